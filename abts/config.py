@@ -56,6 +56,14 @@ class TrainConfig:
     that fills the buffer with varied experience; paper: none)."""
     updates_per_step: int = 1
     """Gradient updates per environment step (paper, DDPG: 1)."""
+    critics: int = 1
+    """Critics: 1 is DDPG (paper); 2 is TD3's clipped double Q, the target is the smaller of the two target critics."""
+    target_noise: float = 0.0
+    """TD3's target policy smoothing: std of the Gaussian noise added to the target action (action units; paper: 0)."""
+    target_noise_clip: float = 0.5
+    """Bound of the target policy noise (TD3: 0.5)."""
+    policy_delay: int = 1
+    """Actor and target updates run every this many critic updates (paper, DDPG: 1; TD3: 2)."""
     ou_theta: float = 0.15
     """Ornstein-Uhlenbeck mean reversion θ per unit of ou_dt; ours: Lillicrap et al. (2015), the paper names the process only."""
     ou_sigma: float = 0.2
@@ -103,8 +111,9 @@ class TrainConfig:
             need(getattr(self, name) >= 0, name, "must be 0 or more")
         for name in ("actor_lr", "critic_lr", "obs_scale_position_m", "obs_scale_velocity_mps", "ou_dt"):
             need(math.isfinite(getattr(self, name)) and getattr(self, name) > 0, name, "must be a positive number")
-        for name in ("ou_theta", "ou_sigma", "noise_scale", "noise_scale_min", "reward_brake_effort", "reward_jerk"):
+        for name in ("ou_theta", "ou_sigma", "noise_scale", "target_noise", "target_noise_clip", "noise_scale_min", "reward_brake_effort", "reward_jerk"):
             need(math.isfinite(getattr(self, name)) and getattr(self, name) >= 0, name, "must be 0 or more")
+        need(self.critics in (1, 2), "critics", "must be 1 (DDPG) or 2 (TD3)")
         need(0 <= self.gamma <= 1, "gamma", "must lie in [0, 1]")
         need(0 < self.tau <= 1, "tau", "must lie in (0, 1]")
         need(0 < self.noise_decay <= 1, "noise_decay", "must lie in (0, 1]")

@@ -1,4 +1,4 @@
-"""Deep Deterministic Policy Gradient (Lillicrap et al. 2015) as Dubey et al. use it.
+"""Deep Deterministic Policy Gradient (Lillicrap et al. 2015) as Dubey et al. use it, with TD3's three fixes as options.
 
 One update, top to bottom (:meth:`DDPG.update`):
 
@@ -12,6 +12,23 @@ One update, top to bottom (:meth:`DDPG.update`):
    so the critic's gradients are neither touched nor computed;
 4. soft update of both targets, ``θ' ← θ' + τ·(θ − θ')``, fused into one
    ``torch._foreach_lerp_`` per network.
+
+TD3 (Fujimoto, van Hoof & Meger 2018, "Addressing Function Approximation Error
+in Actor-Critic Methods") changes three things, each off by default (the paper's
+DDPG):
+
+* ``critics=2`` — clipped double Q: two critics learn from one target, the
+  smaller of the two target critics' values (against DDPG's overestimation);
+  the actor follows the first critic;
+* ``target_noise=σ`` — target policy smoothing: the target action is
+  ``clip(target_actor(s') + clip(N(0, σ²), ±target_noise_clip), −1, 1)``, so the
+  critic's value is smooth in the action and the actor cannot exploit a sharp
+  peak of it (the bang-bang pedal of a plain DDPG policy);
+* ``policy_delay=d`` — the actor step and both soft updates run on every d-th
+  update only (the critic steps every update).
+
+The noise draws from torch's global generator, which the trainer seeds and
+checkpoints, so a run stays reproducible and resumes bit for bit.
 
 The agent works in action units [-1, 1] and on scaled observations; turning the
 action into throttle or brake happens in :mod:`abts.vehicle`.
@@ -30,31 +47,45 @@ from abts.replay import Batch
 
 
 def _adam(module: nn.Module, lr: float) -> torch.optim.Adam:
+    return _adam_over(list(module.parameters()), lr)
+
+
+def _adam_over(params: list, lr: float) -> torch.optim.Adam:
     # The fused CPU kernel does the same arithmetic as the default loop in one call (measured ~25% faster here).
     try:
-        return torch.optim.Adam(module.parameters(), lr=lr, fused=True)
+        return torch.optim.Adam(params, lr=lr, fused=True)
     except (RuntimeError, TypeError):  # a torch build without the fused CPU Adam
-        return torch.optim.Adam(module.parameters(), lr=lr)
+        return torch.optim.Adam(params, lr=lr)
 
 
 class DDPG:
     def __init__(self, obs_dim: int, hidden: tuple[int, ...], actor_lr: float, critic_lr: float, gamma: float, tau: float,
-                 action_dim: int = 1):
+                 action_dim: int = 1, critics: int = 1, target_noise: float = 0.0, target_noise_clip: float = 0.5,
+                 policy_delay: int = 1):
+        if critics not in (1, 2):
+            raise ValueError(f"critics must be 1 (DDPG) or 2 (TD3), got {critics}")
         self.gamma, self.tau = gamma, tau
+        self.target_noise, self.target_noise_clip, self.policy_delay = target_noise, target_noise_clip, policy_delay
         self.actor = Actor(obs_dim, hidden, action_dim)
         self.critic = Critic(obs_dim, hidden, action_dim)
+        # The second critic is built after the first, so critics=1 initialises exactly as before.
+        self.critic2 = Critic(obs_dim, hidden, action_dim) if critics == 2 else None
         self.target_actor = copy.deepcopy(self.actor).requires_grad_(False)
         self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
+        self.target_critic2 = copy.deepcopy(self.critic2).requires_grad_(False) if self.critic2 is not None else None
         self.actor_optimizer = _adam(self.actor, actor_lr)
-        self.critic_optimizer = _adam(self.critic, critic_lr)
+        # One Adam over both critics on the summed loss is two independent Adams: its update is elementwise.
+        self._critic_params = [p for c in self._critics() for p in c.parameters()]
+        self.critic_optimizer = _adam_over(self._critic_params, critic_lr)
         self._actor_params = list(self.actor.parameters())
-        self._critic_params = list(self.critic.parameters())
         self._target_actor_params = list(self.target_actor.parameters())
-        self._target_critic_params = list(self.target_critic.parameters())
+        self._target_critic_params = [p for c in self._target_critics() for p in c.parameters()]
         self._obs = torch.zeros(1, obs_dim)
         # Losses are summed on the tensor side: reading them every update would cost a sync per step.
         self.loss_sums = torch.zeros(2)
         self.updates_since_read = 0
+        self.actor_updates_since_read = 0
+        self.updates_done = 0  # critic updates so far: the policy delay counts them (saved in the state)
 
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -65,16 +96,34 @@ class DDPG:
             return self.actor(self._obs)[0].numpy()
         return self.actor(torch.from_numpy(obs)).numpy()
 
-    def update(self, batch: Batch) -> None:
-        with torch.no_grad():
-            next_actions = self.target_actor(batch.next_obs)
-            next_q_value = batch.rewards + self.gamma * (1.0 - batch.terminated) * self.target_critic(batch.next_obs, next_actions)
+    def _critics(self) -> list[nn.Module]:
+        return [self.critic] if self.critic2 is None else [self.critic, self.critic2]
 
-        q_value = self.critic(batch.obs, batch.actions)
-        critic_loss = nn.functional.mse_loss(q_value, next_q_value)
+    def _target_critics(self) -> list[nn.Module]:
+        return [self.target_critic] if self.target_critic2 is None else [self.target_critic, self.target_critic2]
+
+    @torch.no_grad()
+    def _next_q_value(self, batch: Batch) -> torch.Tensor:
+        next_actions = self.target_actor(batch.next_obs)
+        if self.target_noise > 0:
+            noise = (torch.randn_like(next_actions) * self.target_noise).clamp_(-self.target_noise_clip, self.target_noise_clip)
+            next_actions = (next_actions + noise).clamp_(-1.0, 1.0)
+        values = [c(batch.next_obs, next_actions) for c in self._target_critics()]
+        next_value = values[0] if len(values) == 1 else torch.minimum(values[0], values[1])
+        return batch.rewards + self.gamma * (1.0 - batch.terminated) * next_value
+
+    def update(self, batch: Batch) -> None:
+        next_q_value = self._next_q_value(batch)
+        critic_loss = sum(nn.functional.mse_loss(c(batch.obs, batch.actions), next_q_value) for c in self._critics())
         self.critic_optimizer.zero_grad(set_to_none=False)
         critic_loss.backward()
         self.critic_optimizer.step()
+        self.updates_done += 1
+        with torch.no_grad():
+            self.loss_sums[1] += critic_loss.detach()
+        self.updates_since_read += 1
+        if self.updates_done % self.policy_delay:
+            return
 
         actor_loss = -self.critic(batch.obs, self.actor(batch.obs)).mean()
         self.actor_optimizer.zero_grad(set_to_none=False)
@@ -85,30 +134,36 @@ class DDPG:
             torch._foreach_lerp_(self._target_actor_params, self._actor_params, self.tau)
             torch._foreach_lerp_(self._target_critic_params, self._critic_params, self.tau)
             self.loss_sums[0] += actor_loss.detach()
-            self.loss_sums[1] += critic_loss.detach()
-        self.updates_since_read += 1
+        self.actor_updates_since_read += 1
 
     def read_losses(self) -> tuple[float, float]:
-        """Mean (actor_loss, critic_loss) since the last read; NaN if no update ran."""
-        n = self.updates_since_read
-        means = (self.loss_sums / n).tolist() if n else [float("nan"), float("nan")]
+        """Mean (actor_loss, critic_loss) since the last read, over the updates that computed each; NaN if none ran.
+
+        With two critics the critic loss is the sum of both critics' losses.
+        """
+        sums = self.loss_sums.tolist()
+        actor = sums[0] / self.actor_updates_since_read if self.actor_updates_since_read else float("nan")
+        critic = sums[1] / self.updates_since_read if self.updates_since_read else float("nan")
         self.loss_sums.zero_()
-        self.updates_since_read = 0
-        return means[0], means[1]
+        self.updates_since_read = self.actor_updates_since_read = 0
+        return actor, critic
+
+    def _network_names(self) -> tuple[str, ...]:
+        names = ("actor", "critic", "target_actor", "target_critic")
+        return names if self.critic2 is None else (*names, "critic2", "target_critic2")
 
     def state_dict(self) -> dict:
         return {
-            "actor": self.actor.state_dict(),
-            "critic": self.critic.state_dict(),
-            "target_actor": self.target_actor.state_dict(),
-            "target_critic": self.target_critic.state_dict(),
+            **{name: getattr(self, name).state_dict() for name in self._network_names()},
             "actor_optimizer": self.actor_optimizer.state_dict(),
             "critic_optimizer": self.critic_optimizer.state_dict(),
+            "updates_done": self.updates_done,
         }
 
     def load_state_dict(self, state: dict) -> None:
-        for name in ("actor", "critic", "target_actor", "target_critic"):
+        for name in self._network_names():
             getattr(self, name).load_state_dict(state[name])
+        self.updates_done = int(state.get("updates_done", 0))
         # Optimizer.load_state_dict keeps the given tensors (no copy when dtype and device match):
         # copy them so that this agent never shares Adam moments with the state's owner.
         for name in ("actor_optimizer", "critic_optimizer"):

@@ -183,6 +183,12 @@ def observation_scale(scenario: Scenario, config: TrainConfig) -> np.ndarray:
     return np.tile(np.array(per_step, np.float32), scenario.episode.history_steps)
 
 
+def algorithm_name(config: TrainConfig) -> str:
+    """``DDPG`` for the paper's algorithm, ``TD3`` when any of TD3's three changes is on."""
+    plain = config.critics == 1 and config.target_noise == 0 and config.policy_delay == 1
+    return "DDPG" if plain else "TD3"
+
+
 class Trainer:
     """One training run in one folder; :meth:`run` trains until the episode count or a stop request."""
 
@@ -206,7 +212,9 @@ class Trainer:
         self.scenario = self.env.scenario
         self.obs_scale = observation_scale(self.scenario, config)
         obs_dim = self.obs_scale.size
-        self.agent = DDPG(obs_dim, config.hidden, config.actor_lr, config.critic_lr, config.gamma, config.tau)
+        self.agent = DDPG(obs_dim, config.hidden, config.actor_lr, config.critic_lr, config.gamma, config.tau,
+                          critics=config.critics, target_noise=config.target_noise,
+                          target_noise_clip=config.target_noise_clip, policy_delay=config.policy_delay)
         self.replay = ReplayBuffer(config.buffer_size, obs_dim, 1, config.batch_size, np.random.default_rng(replay_seed))
         self.noise = OrnsteinUhlenbeckNoise(config.envs, config.ou_theta, config.ou_sigma, config.ou_dt, np.random.default_rng(noise_seed))
         self.eval_cases = sample_cases(self.scenario, config.eval_cases, config.eval_seed)
@@ -508,7 +516,7 @@ class Trainer:
         return 130 if self.episodes_done < c.episodes else 0
 
     def _plot_title(self) -> str:
-        return f"{self.scenario.name}: DDPG, seed {self.config.seed}"
+        return f"{self.scenario.name}: {algorithm_name(self.config)}, seed {self.config.seed}"
 
     def close(self) -> None:
         self.metrics.close()

@@ -156,3 +156,88 @@ def test_state_dict_round_trip():
     b.update(batch(0.0, seed=5))
     assert_same(params(a.actor), params(b.actor))
     assert_same(params(a.target_critic), params(b.target_critic))
+
+
+def td3_agent(seed=0, target_noise=0.2, policy_delay=2):
+    torch.manual_seed(seed)
+    return DDPG(OBS, HIDDEN, actor_lr=1e-2, critic_lr=1e-2, gamma=0.9, tau=0.1, critics=2,
+                target_noise=target_noise, target_noise_clip=0.5, policy_delay=policy_delay)
+
+
+def reference_td3_update(ag: DDPG, b: Batch, update_actor: bool):
+    """Fujimoto et al.'s TD3 update written plainly, on deep copies (the noise drawn from the same torch generator)."""
+    nets = {n: copy.deepcopy(getattr(ag, n)) for n in ("actor", "critic", "critic2", "target_actor", "target_critic",
+                                                      "target_critic2")}
+    actor_opt = torch.optim.Adam(nets["actor"].parameters(), lr=1e-2)
+    critic_opt = torch.optim.Adam([*nets["critic"].parameters(), *nets["critic2"].parameters()], lr=1e-2)
+    actor_opt.load_state_dict(copy.deepcopy(ag.actor_optimizer.state_dict()))
+    critic_opt.load_state_dict(copy.deepcopy(ag.critic_optimizer.state_dict()))
+    with torch.no_grad():
+        noise = (torch.randn_like(b.actions) * ag.target_noise).clamp(-0.5, 0.5)
+        a2 = (nets["target_actor"](b.next_obs) + noise).clamp(-1, 1)
+        q_next = torch.min(nets["target_critic"](b.next_obs, a2), nets["target_critic2"](b.next_obs, a2))
+        target = b.rewards + ag.gamma * (1 - b.terminated) * q_next
+    loss = ((nets["critic"](b.obs, b.actions) - target) ** 2).mean() + ((nets["critic2"](b.obs, b.actions) - target) ** 2).mean()
+    critic_opt.zero_grad()
+    loss.backward()
+    critic_opt.step()
+    if update_actor:
+        actor_loss = -nets["critic"](b.obs, nets["actor"](b.obs)).mean()
+        actor_opt.zero_grad()
+        actor_loss.backward()
+        actor_opt.step()
+        with torch.no_grad():
+            for target_name, online in (("target_actor", "actor"), ("target_critic", "critic"), ("target_critic2", "critic2")):
+                for t, p in zip(nets[target_name].parameters(), nets[online].parameters()):
+                    t.copy_(ag.tau * p + (1 - ag.tau) * t)
+    return nets
+
+
+def test_td3_updates_match_the_reference():
+    ag = td3_agent()
+    with torch.no_grad():
+        for p in ag.target_critic2.parameters():
+            p.mul_(0.5)  # the two target critics differ, so the minimum picks from both
+    for step in range(4):
+        b = batch(terminated=float(step % 2), seed=step)
+        rng = torch.get_rng_state()
+        ref = reference_td3_update(ag, b, update_actor=step % 2 == 1)
+        torch.set_rng_state(rng)  # the agent draws the same target noise
+        ag.update(b)
+        for name, net in ref.items():
+            assert_same(params(getattr(ag, name)), params(net), rtol=1e-5, atol=1e-6)
+
+
+def test_policy_delay_holds_the_actor_and_targets():
+    ag = td3_agent(target_noise=0.0, policy_delay=3)
+    before = {n: params(getattr(ag, n)) for n in ("actor", "target_actor", "target_critic", "target_critic2")}
+    for step in range(2):
+        ag.update(batch(0.0, seed=step))
+    for name, old in before.items():
+        assert_same(params(getattr(ag, name)), old)
+    ag.update(batch(0.0, seed=2))
+    assert not torch.allclose(params(ag.actor)[0], before["actor"][0])
+
+
+def test_td3_losses_are_averaged_over_the_updates_that_made_them():
+    ag = td3_agent(policy_delay=2)
+    ag.update(batch(0.0, seed=0))
+    actor_loss, critic_loss = ag.read_losses()
+    assert actor_loss != actor_loss and critic_loss == critic_loss  # no actor step yet: NaN; the critic stepped
+    ag.update(batch(0.0, seed=1))
+    ag.update(batch(0.0, seed=2))
+    actor_loss, critic_loss = ag.read_losses()
+    assert actor_loss == actor_loss and critic_loss == critic_loss
+
+
+def test_td3_state_dict_round_trip_continues_the_delay():
+    a, b = td3_agent(seed=0), td3_agent(seed=1)
+    a.update(batch(0.0))
+    b.load_state_dict(a.state_dict())
+    assert b.updates_done == 1
+    rng = torch.get_rng_state()
+    a.update(batch(0.0, seed=5))
+    torch.set_rng_state(rng)
+    b.update(batch(0.0, seed=5))
+    for name in ("actor", "critic2", "target_critic2"):
+        assert_same(params(getattr(a, name)), params(getattr(b, name)))

@@ -313,3 +313,20 @@ def test_tuned_preset_warms_up_at_random_and_trains_on_the_comfort_reward(tmp_pa
         trainer.close()
     assert PRESETS["paper"] == {}  # the paper preset keeps the paper's reward (comfort weights 0)
     assert TrainConfig().reward_brake_effort == 0.0 and TrainConfig().reward_jerk == 0.0
+
+
+def test_td3_run_resumes_bit_for_bit(tmp_path):
+    """TD3's second critic, policy delay and target noise (torch's generator) survive a checkpoint."""
+    td3 = [*SMALL, "--critics", "2", "--target-noise", "0.2", "--policy-delay", "2"]
+    whole, split = tmp_path / "whole", tmp_path / "split"
+    assert train([*td3, "--episodes", "12", "--out", whole]).returncode == 0
+    first = train([*td3, "--episodes", "6", "--out", split])
+    assert first.returncode == 0, first.stderr
+    resumed = train(["--resume", split, "--episodes", "12"])
+    assert resumed.returncode == 0, resumed.stderr
+    assert without_wall_clock(rows(whole)) == without_wall_clock(rows(split))
+    a, b = (torch.load(run / "last.pt", weights_only=False)["agent"] for run in (whole, split))
+    assert {"critic2", "target_critic2"} <= a.keys() and a["updates_done"] == b["updates_done"] > 0
+    for net in ("actor", "critic", "critic2", "target_actor", "target_critic", "target_critic2"):
+        assert all(torch.equal(a[net][k], b[net][k]) for k in a[net])
+    assert json.loads((whole / "config.json").read_text())["critics"] == 2

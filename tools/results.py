@@ -217,9 +217,18 @@ def evaluate(options) -> None:
         grid = grid_cases(scenario, options.work_dir / f"grid_{scenario}.csv")
         abts_eval(scenario, policies, base / "grid", ["--cases", str(grid), "--plots", "0"])
         if scenario == "intersection":
+            feasibility(options, base / "feasibility.json")
             valley = options.work_dir / "valley.csv"
             valley.write_text(",".join(VALLEY_CASE) + "\n" + ",".join(str(v) for v in VALLEY_CASE.values()) + "\n")
             abts_eval(scenario, [shipped, "ttc-aeb"], base / "valley", ["--cases", str(valley), "--plots", "1", "--fcd"])
+
+
+def feasibility(options, path: Path) -> None:
+    """tools/feasibility.py on the held-out test cases: which of them any plan drives safely."""
+    cmd = [sys.executable, str(ROOT / "tools" / "feasibility.py"), "--net", str(net("intersection")),
+           "--episodes", str(options.eval_episodes), "--seed", str(options.eval_seed), "--json", str(path)]
+    print(f"evaluate: feasibility → {path}", flush=True)
+    subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
 
 
 # -- 4. report -----------------------------------------------------------------------------------
@@ -332,6 +341,35 @@ def quality_bar(scenario: str, summary: dict) -> list[tuple[str, bool, str]]:
     return checks
 
 
+def feasibility_table(options, scenario: str) -> list[str]:
+    """Scenario 2: the test outcomes split by tools/feasibility.py's classes of case."""
+    path = options.work_dir / "eval" / scenario / "feasibility.json"
+    episodes = options.work_dir / "eval" / scenario / "test" / "episodes.csv"
+    if scenario != "intersection" or not path.exists() or not episodes.exists():
+        return []
+    from feasibility import CLASSES
+
+    classes = json.loads(path.read_text())["classes"]
+    rows = [r for r in read_csv(episodes) if r["case"] in classes]
+    counts = {c: sum(v == c for v in classes.values()) for c in CLASSES}
+    lines = ["Which test cases can be driven safely at all (`tools/feasibility.py`: a plan \"hold a target speed until"
+             " the crossing car has left the box, then go on\", for every target speed up to the junction limit):"
+             f" {counts['safe']} safe, {counts['fast only']} only by crossing above the junction's speed limit"
+             f" (the bar's no-collision and ≤ 1 % high-speed conditions conflict there), {counts['unavoidable']} not at all.",
+             "", "| policy | collisions on safely drivable cases | high speed on safely drivable cases |"
+             " collisions on fast-only cases | high speed on fast-only cases |", "|---|---:|---:|---:|---:|"]
+    for policy in dict.fromkeys(r["policy"] for r in rows):
+        mine = [r for r in rows if r["policy"] == policy]
+
+        def share(outcome, kind):
+            group = [r for r in mine if classes[r["case"]] == kind]
+            return f"{sum(r['outcome'] == outcome for r in group) / len(group):.1%}" if group else "–"
+
+        lines.append(f"| {policy} | {share('collision', 'safe')} | {share('high_speed', 'safe')} | "
+                     f"{share('collision', 'fast only')} | {share('high_speed', 'fast only')} |")
+    return [*lines, ""]
+
+
 def report(options) -> None:
     docs = options.docs
     docs.mkdir(parents=True, exist_ok=True)
@@ -366,6 +404,8 @@ def report(options) -> None:
             lines += ["Quality bar for the shipped policy (`" + scenario + "`):", ""]
             lines += [f"- {'PASS' if ok else 'FAIL'} — {name}: {value}" for name, ok, value in quality_bar(scenario, summary)]
             lines.append("")
+            if kind == "test":
+                lines += feasibility_table(options, scenario)
     if plot_valley(options, docs / "valley_intersection.png"):
         lines += ["## One intersection episode (the paper's Figure 4)", "", "![valley](valley_intersection.png)", ""]
     lines += ["## What the paper reports", "",

@@ -1,0 +1,56 @@
+"""tools/feasibility.py sorts intersection cases by what any plan can do, in the real simulation."""
+
+from __future__ import annotations
+
+import sys
+
+import pytest
+
+from conftest import ROOT, net_path
+
+sys.path.insert(0, str(ROOT / "tools"))
+import feasibility  # noqa: E402
+
+from abts.cases import Case  # noqa: E402
+from abts.env import AbtsEnv  # noqa: E402
+from abts.evaluate.baselines import ORACLE, make_builtin  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = AbtsEnv(net=str(net_path("intersection")))
+    yield e
+    e.close()
+
+
+def plans(env):
+    limit = env.scenario.episode.intersection_speed_limit_mps
+    return [feasibility.TargetSpeedPlan(env.scenario, u, limit - 0.5) for u in (0.0, 4.0, 8.0, 12.0, 16.0)]
+
+
+def constants(env):
+    return [make_builtin(name, env.scenario) for name in ORACLE]
+
+
+@pytest.mark.parametrize("ego, foe, expected", [
+    (12.0, 12.0, "safe"),        # arrival times matched: yield, then go
+    (27.6, 21.7, "fast only"),   # cannot stop short of the box before the crossing car is in it, nor slow to 60 km/h and clear it first
+])
+def test_classes_of_known_cases(env, ego, foe, expected):
+    case = Case(ego_speed=ego, foe_speed=foe, ego_distance=45.0, foe_distance=45.0, case="probe")
+    assert feasibility.classify(env, case, plans(env), constants(env)) == expected
+
+
+def test_a_safe_plan_yields_and_resumes(env):
+    from abts.evaluate.runner import play
+
+    case = Case(ego_speed=12.0, foe_speed=12.0, ego_distance=45.0, foe_distance=45.0, case="probe")
+    outcomes = {u: play(env, case, feasibility.TargetSpeedPlan(env.scenario, u, 16.0))[0] for u in (0.0, 4.0, 16.0)}
+    assert outcomes[4.0] == "safe"            # slow down, let it pass, go on
+    assert outcomes[0.0] == "early_stop"      # stopping dead 45 m out is farther than 15 m before the box
+    assert outcomes[16.0] == "collision"      # keeping on at the junction speed meets the crossing car
+
+
+def test_static_scenario_is_refused():
+    with pytest.raises(SystemExit, match="scenario 2"):
+        feasibility.survey(str(net_path("static_obstacle")), 1, 0, 4.0)

@@ -1,0 +1,129 @@
+#!/usr/bin/env python3
+"""How many intersection cases can be driven *safely* at all: the ceiling of the quality bar.
+
+    python tools/feasibility.py                              # 500 cases, seed 2026 (the report's test set)
+    python tools/feasibility.py --episodes 200 --json out.json
+
+abts-eval's avoidability oracle asks whether a *constant* policy (full brake, full
+throttle, hold speed) avoids the collision; crossing fast counts as avoiding it.  The
+quality bar asks for no collision on those cases *and* at most 1 % high-speed crossings,
+which is only possible where some policy avoids both.  This tool searches a richer family
+in the real simulation: "drive at target speed u until the crossing car has left the
+safety box, then go on at the junction speed", for u from 0 (stop and wait) to just
+under the junction's speed limit, with the full brake and throttle of the vehicle model.
+Each case is put in one class:
+
+* ``safe`` — some plan in the family ends the episode safely (no collision, no high
+  speed, no early stop);
+* ``fast only`` — no plan is safe, but a constant policy avoids the collision by crossing
+  above the junction's speed limit (the bar's two conditions conflict here);
+* ``unavoidable`` — nothing tried avoids the collision.
+
+The family is a lower bound on what is possible: a case it cannot drive safely might be
+driven safely by a plan it does not contain.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+CLASSES = ("safe", "fast only", "unavoidable")
+
+
+def get_options(args=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--net", default=str(ROOT / "sumo_nets" / "intersection.net.xml"))
+    p.add_argument("--episodes", type=int, default=500)
+    p.add_argument("--seed", type=int, default=2026, help="case seed (2026: the report's held-out test cases)")
+    p.add_argument("--speed-step", type=float, default=0.5, help="spacing of the target speeds tried (m/s)")
+    p.add_argument("--json", help="also write the per-case classes and the counts here")
+    return p.parse_args(args)
+
+
+class TargetSpeedPlan:
+    """Track ``target_mps`` (gain 5/s, within the vehicle's full brake and throttle) until the crossing car
+    has left the safety box, then go on at ``resume_mps``."""
+
+    GAIN_PER_S = 5.0
+
+    def __init__(self, scenario, target_mps: float, resume_mps: float):
+        self.vehicle, self.target_mps, self.resume_mps = scenario.vehicle, target_mps, resume_mps
+
+    def reset(self, case, info) -> None:
+        pass
+
+    def act(self, obs, info, view) -> float:
+        from abts.vehicle import action_for_acceleration
+
+        v = info["ego_speed_mps"]
+        target = self.resume_mps if view.foe_cleared else self.target_mps
+        accel = float(np.clip(self.GAIN_PER_S * (target - v), -self.vehicle.max_brake_mps2, self.vehicle.max_drive_mps2))
+        return action_for_acceleration(self.vehicle, accel, v)
+
+
+def classify(env, case, plans, constants) -> str:
+    from abts.evaluate.runner import play
+
+    for plan in plans:
+        if play(env, case, plan)[0] == "safe":
+            return "safe"
+    if any(play(env, case, policy)[0] != "collision" for policy in constants):
+        return "fast only"
+    return "unavoidable"
+
+
+def survey(net: str, episodes: int, seed: int, speed_step: float, progress=None) -> dict:
+    from abts.cases import sample_cases
+    from abts.env import AbtsEnv
+    from abts.evaluate.baselines import ORACLE, make_builtin
+
+    env = AbtsEnv(net=net)
+    try:
+        scenario = env.scenario
+        if scenario.is_static:
+            raise SystemExit(f"{net}: feasibility is a question of scenario 2 (intersection); this is {scenario.name}")
+        limit = scenario.episode.intersection_speed_limit_mps
+        resume = limit - 0.5  # go on as fast as the junction allows, with a margin for the controller's overshoot
+        targets = np.arange(0.0, limit - 0.25, speed_step)
+        plans = [TargetSpeedPlan(scenario, float(u), resume) for u in targets]
+        constants = [make_builtin(name, scenario) for name in ORACLE]
+        classes = {}
+        for case in sample_cases(scenario, episodes, seed):
+            classes[case.case] = classify(env, case, plans, constants)
+            if progress:
+                progress()
+    finally:
+        env.close()
+    counts = {name: sum(c == name for c in classes.values()) for name in CLASSES}
+    return {"net": net, "episodes": episodes, "seed": seed, "target_speeds_mps": [float(u) for u in targets],
+            "counts": counts, "classes": classes}
+
+
+def main(args=None) -> int:
+    options = get_options(args)
+    from tqdm import tqdm
+
+    with tqdm(total=options.episodes, unit="case", disable=None) as bar:
+        result = survey(options.net, options.episodes, options.seed, options.speed_step, bar.update)
+    n = result["episodes"]
+    for name in CLASSES:
+        k = result["counts"][name]
+        print(f"{name:12s} {k:5d}  {k / n:6.1%}")
+    if options.json:
+        from abts import atomic
+
+        atomic.write_bytes(Path(options.json), (json.dumps(result, indent=2) + "\n").encode())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
