@@ -156,6 +156,14 @@ PRESETS: dict[str, dict] = {
         "reward_brake_effort": 0.2,  # paper: no comfort term; its aim "apply control smoothly": brake early and gently
         "reward_jerk": 1.0,        # paper: no comfort term; penalises sudden pedal changes
     },
+    # The paper's hyperparameters with TD3's three fixes (Fujimoto et al. 2018) and milder comfort terms:
+    "td3": {
+        "critics": 2,              # paper: one critic; the smaller of two target critics' values curbs overestimation
+        "target_noise": 0.2,       # paper: none; TD3's target policy smoothing (σ 0.2, clipped at ±0.5): no bang-bang
+        "policy_delay": 2,         # paper: 1; the actor and targets follow every second critic step (TD3's value)
+        "reward_brake_effort": 0.5,  # paper: no comfort term; its aim "apply control smoothly": brake early and gently
+        "reward_jerk": 0.5,        # paper: no comfort term; penalises sudden pedal changes
+    },
 }
 
 

@@ -8,9 +8,10 @@
 Stages, each skipping work that is already complete (a killed run resumes):
 
 1. ``train``: ``abts-train`` for every scenario × preset × seed, ``--jobs`` at a time;
-2. ``ship``: per scenario, the finished run (any preset and seed, or ``--ship-preset``'s)
-   with the best training-time evaluation (the trainer's fixed case set, never the
-   test cases) becomes ``policies/<scenario>.pt``;
+2. ``ship``: per scenario, every finished run's ``best.pt`` (any preset and seed, or
+   ``--ship-preset``'s) is evaluated on validation cases (``--validation-episodes``
+   sampled with the trainer's evaluation seed, never the test cases); the safest, then
+   the smoothest (success rate, then RMS jerk) becomes ``policies/<scenario>.pt``;
 3. ``evaluate``: ``abts-eval`` of every seed's policy and the baselines on held-out
    cases (``--eval-episodes`` sampled with ``--eval-seed``, which no training run
    uses) and on a grid over the paper's whole speed range, plus one intersection
@@ -47,10 +48,14 @@ def get_options(args=None) -> argparse.Namespace:
     p.add_argument("--scenarios", nargs="+", choices=SCENARIOS, default=list(SCENARIOS))
     p.add_argument("--presets", nargs="+", default=["paper", "tuned"], help="presets to train (default: paper tuned)")
     p.add_argument("--ship-preset", default=None,
-                   help="ship only this preset's runs (default: any preset: the best training-time evaluation wins)")
+                   help="ship only this preset's runs (default: any preset; the best on the validation cases wins)")
     p.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3])
     p.add_argument("--episodes", type=int, help="training episodes (default: the preset's, 2000)")
     p.add_argument("--jobs", type=int, default=2, help="training runs at once (default 2: one per core here)")
+    p.add_argument("--validation-episodes", type=int, default=200,
+                   help="cases on which the shipped run is chosen (default 200)")
+    p.add_argument("--validation-seed", type=int, default=12_345,
+                   help="their seed: the trainer's evaluation seed, never the test cases' (default 12345)")
     p.add_argument("--eval-episodes", type=int, default=500)
     p.add_argument("--eval-seed", type=int, default=2026, help="seed of the held-out test cases (no training run uses it)")
     p.add_argument("--work-dir", type=Path, default=ROOT / "results", help="runs and evaluations (default: results/)")
@@ -145,6 +150,31 @@ def best_eval(path: Path) -> tuple[float, float]:
     return max(((float(r["success_rate"]), float(r["mean_return"])) for r in rows), default=(-1.0, -float("inf")))
 
 
+def validation(options, scenario: str, runs: list[Path]) -> dict:
+    """abts-eval of every run's best.pt on validation cases: its summary per run folder name."""
+    from abts import policy
+
+    out = options.work_dir / "eval" / scenario / "validation"
+    folder = options.work_dir / "policies" / "validation"
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for run in runs:
+        paths.append(folder / f"{run.name}.pt")
+        policy.save(policy.load(run / "best.pt"), paths[-1])
+    abts_eval(scenario, [str(p) for p in paths], out,
+              ["--episodes", str(options.validation_episodes), "--seed", str(options.validation_seed), "--plots", "0"])
+    summary = json.loads((out / "summary.json").read_text())["policies"]
+    return {run.name: summary[path.stem] for run, path in zip(runs, paths)}
+
+
+def selection_key(stats: dict) -> tuple[float, float]:
+    """Safest first (success rate: no collision, early stop or high speed), then the smoothest (RMS jerk).
+
+    The return is no tie-break: presets with comfort terms are paid on another scale.
+    """
+    return stats["success_rate"], -stats["jerk_rms"]
+
+
 def ship(options) -> None:
     from abts import policy
 
@@ -155,11 +185,16 @@ def ship(options) -> None:
                 if run_state(r) == "done"]
         if not runs:
             raise FileNotFoundError(f"no finished {'/'.join(presets)} run of {scenario} in {options.work_dir / 'runs'}")
-        chosen = max(runs, key=best_eval)
+        scores = validation(options, scenario, runs)
+        chosen = max(runs, key=lambda run: selection_key(scores[run.name]))
+        stats = scores[chosen.name]
         shipped = policy.load(chosen / "best.pt")
-        shipped.config = {**shipped.config, "shipped_from": chosen.name, "selection": "best training-time evaluation"}
+        shipped.config = {**shipped.config, "shipped_from": chosen.name,
+                          "selection": f"validation: {options.validation_episodes} cases, seed {options.validation_seed}; "
+                                       "success rate, then RMS jerk"}
         policy.save(shipped, options.policies_dir / f"{scenario}.pt")
-        print(f"ship: policies/{scenario}.pt from {chosen.name} (training-time evaluation {best_eval(chosen)})")
+        print(f"ship: policies/{scenario}.pt from {chosen.name} (validation: safe {stats['success_rate']:.1%}, "
+              f"RMS jerk {stats['jerk_rms']:.2f})")
 
 
 # -- 3. evaluate ---------------------------------------------------------------------------------
@@ -341,6 +376,21 @@ def quality_bar(scenario: str, summary: dict) -> list[tuple[str, bool, str]]:
     return checks
 
 
+def validation_lines(options, scenario: str) -> list[str]:
+    """Which run was shipped, and the validation figures it was chosen on."""
+    path = options.work_dir / "eval" / scenario / "validation" / "summary.json"
+    shipped = options.policies_dir / f"{scenario}.pt"
+    if not path.exists() or not shipped.exists():
+        return []
+    from abts import policy
+
+    chosen = policy.load(shipped).config.get("shipped_from")
+    scores = json.loads(path.read_text())["policies"]
+    cells = [f"{name}: safe {s['success_rate']:.1%}, RMS jerk {s['jerk_rms']:.2f}" + (" (**shipped**)" if name == chosen else "")
+             for name, s in scores.items() if s.get("source", "").endswith(".pt")]
+    return [f"Validation ({options.validation_episodes} cases, seed {options.validation_seed}): " + "; ".join(cells) + ".", ""]
+
+
 def feasibility_table(options, scenario: str) -> list[str]:
     """Scenario 2: the test outcomes split by tools/feasibility.py's classes of case."""
     path = options.work_dir / "eval" / scenario / "feasibility.json"
@@ -379,8 +429,9 @@ def report(options) -> None:
              " do not edit by hand.", "",
              f"Presets {', '.join(options.presets)}; seeds {', '.join(map(str, options.seeds))} (the runs found are listed"
              " per scenario). The shipped policy is the finished run"
-             f"{' of preset ' + options.ship_preset if options.ship_preset else ''} with the best training-time evaluation"
-             " (success rate, then mean return, on the trainer's fixed evaluation cases; never the test cases).",
+             f"{' of preset ' + options.ship_preset if options.ship_preset else ''} whose `best.pt` is safest, then"
+             f" smoothest (success rate, then RMS jerk) on {options.validation_episodes} validation cases (seed"
+             f" {options.validation_seed}, the trainer's evaluation seed; never the test cases).",
              f"Test cases: {options.eval_episodes} sampled from the paper's distribution with seed {options.eval_seed}"
              " (no training run uses it), and a grid over the paper's whole speed range 8.33–27.77 m/s.", ""]
     for scenario in options.scenarios:
@@ -394,6 +445,7 @@ def report(options) -> None:
         missing = [f"{preset} seed {seed}" for preset in options.presets for seed in options.seeds
                    if run_state(run_dir(options, scenario, preset, seed)) != "done"]
         lines += ["", f"Not trained (no finished run in the work folder): {', '.join(missing)}." if missing else "", ""]
+        lines += validation_lines(options, scenario)
         for kind in ("test", "grid"):
             summary_path = options.work_dir / "eval" / scenario / kind / "summary.json"
             if not summary_path.exists():
