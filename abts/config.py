@@ -64,6 +64,8 @@ class TrainConfig:
     """Bound of the target policy noise (TD3: 0.5)."""
     policy_delay: int = 1
     """Actor and target updates run every this many critic updates (paper, DDPG: 1; TD3: 2)."""
+    pre_activation_weight: float = 0.0
+    """Weight of mean(x²) of the actor's pre-tanh output in the actor loss (paper: 0): keeps tanh out of saturation."""
     ou_theta: float = 0.15
     """Ornstein-Uhlenbeck mean reversion θ per unit of ou_dt; ours: Lillicrap et al. (2015), the paper names the process only."""
     ou_sigma: float = 0.2
@@ -86,6 +88,9 @@ class TrainConfig:
     """Weight of the comfort term −w·brake² per step (abts.scenario.RewardWeights); 0 keeps the scenario file's (the paper's 0)."""
     reward_jerk: float = 0.0
     """Weight of the comfort term −w·(Δaction)² per step; 0 keeps the scenario file's (the paper's 0)."""
+    reward_hard_brake: float = 0.0
+    """Weight of the comfort term −w·excess² per step, excess = the brake beyond the scenario's comfortable
+    deceleration (3.4 m/s², about 0.43 of full brake); 0 keeps the scenario file's (the paper's 0)."""
     eval_every: int = 100
     """Greedy evaluation every this many training episodes (0: never); also after the last episode."""
     eval_cases: int = 50
@@ -111,7 +116,9 @@ class TrainConfig:
             need(getattr(self, name) >= 0, name, "must be 0 or more")
         for name in ("actor_lr", "critic_lr", "obs_scale_position_m", "obs_scale_velocity_mps", "ou_dt"):
             need(math.isfinite(getattr(self, name)) and getattr(self, name) > 0, name, "must be a positive number")
-        for name in ("ou_theta", "ou_sigma", "noise_scale", "target_noise", "target_noise_clip", "noise_scale_min", "reward_brake_effort", "reward_jerk"):
+        for name in ("ou_theta", "ou_sigma", "noise_scale", "target_noise", "target_noise_clip",
+                     "pre_activation_weight", "noise_scale_min", "reward_brake_effort", "reward_jerk",
+                     "reward_hard_brake"):
             need(math.isfinite(getattr(self, name)) and getattr(self, name) >= 0, name, "must be 0 or more")
         need(self.critics in (1, 2), "critics", "must be 1 (DDPG) or 2 (TD3)")
         need(0 <= self.gamma <= 1, "gamma", "must lie in [0, 1]")
@@ -161,6 +168,7 @@ PRESETS: dict[str, dict] = {
         "critics": 2,              # paper: one critic; the smaller of two target critics' values curbs overestimation
         "target_noise": 0.2,       # paper: none; TD3's target policy smoothing (σ 0.2, clipped at ±0.5): no bang-bang
         "policy_delay": 2,         # paper: 1; the actor and targets follow every second critic step (TD3's value)
+        "pre_activation_weight": 0.01,  # paper: none; keeps the actor's tanh responsive (a pedal pinned at −1 learns nothing)
         "reward_brake_effort": 0.5,  # paper: no comfort term; its aim "apply control smoothly": brake early and gently
         "reward_jerk": 0.5,        # paper: no comfort term; penalises sudden pedal changes
     },

@@ -27,6 +27,12 @@ DDPG):
 * ``policy_delay=d`` — the actor step and both soft updates run on every d-th
   update only (the critic steps every update).
 
+One more option, not TD3's: ``pre_activation_weight=w`` adds ``w·mean(x²)`` of the
+actor's pre-tanh output x to the actor loss (rlkit's ``policy_pre_activation_weight``).
+A saturated tanh (|x| ≫ 1, the pedal pinned at full brake) passes almost no gradient
+from the critic back to the actor, so a policy that brakes fully everywhere cannot
+learn where braking less would pay; the penalty keeps x where tanh still responds.
+
 The noise draws from torch's global generator, which the trainer seeds and
 checkpoints, so a run stays reproducible and resumes bit for bit.
 
@@ -61,11 +67,12 @@ def _adam_over(params: list, lr: float) -> torch.optim.Adam:
 class DDPG:
     def __init__(self, obs_dim: int, hidden: tuple[int, ...], actor_lr: float, critic_lr: float, gamma: float, tau: float,
                  action_dim: int = 1, critics: int = 1, target_noise: float = 0.0, target_noise_clip: float = 0.5,
-                 policy_delay: int = 1):
+                 policy_delay: int = 1, pre_activation_weight: float = 0.0):
         if critics not in (1, 2):
             raise ValueError(f"critics must be 1 (DDPG) or 2 (TD3), got {critics}")
         self.gamma, self.tau = gamma, tau
         self.target_noise, self.target_noise_clip, self.policy_delay = target_noise, target_noise_clip, policy_delay
+        self.pre_activation_weight = pre_activation_weight
         self.actor = Actor(obs_dim, hidden, action_dim)
         self.critic = Critic(obs_dim, hidden, action_dim)
         # The second critic is built after the first, so critics=1 initialises exactly as before.
@@ -75,11 +82,12 @@ class DDPG:
         self.target_critic2 = copy.deepcopy(self.critic2).requires_grad_(False) if self.critic2 is not None else None
         self.actor_optimizer = _adam(self.actor, actor_lr)
         # One Adam over both critics on the summed loss is two independent Adams: its update is elementwise.
-        self._critic_params = [p for c in self._critics() for p in c.parameters()]
+        self._critic_params = [p for c in (self.critic, self.critic2) if c is not None for p in c.parameters()]
         self.critic_optimizer = _adam_over(self._critic_params, critic_lr)
         self._actor_params = list(self.actor.parameters())
         self._target_actor_params = list(self.target_actor.parameters())
-        self._target_critic_params = [p for c in self._target_critics() for p in c.parameters()]
+        self._target_critic_params = [p for c in (self.target_critic, self.target_critic2) if c is not None
+                                      for p in c.parameters()]
         self._obs = torch.zeros(1, obs_dim)
         # Losses are summed on the tensor side: reading them every update would cost a sync per step.
         self.loss_sums = torch.zeros(2)
@@ -96,25 +104,22 @@ class DDPG:
             return self.actor(self._obs)[0].numpy()
         return self.actor(torch.from_numpy(obs)).numpy()
 
-    def _critics(self) -> list[nn.Module]:
-        return [self.critic] if self.critic2 is None else [self.critic, self.critic2]
-
-    def _target_critics(self) -> list[nn.Module]:
-        return [self.target_critic] if self.target_critic2 is None else [self.target_critic, self.target_critic2]
-
     @torch.no_grad()
     def _next_q_value(self, batch: Batch) -> torch.Tensor:
         next_actions = self.target_actor(batch.next_obs)
         if self.target_noise > 0:
             noise = (torch.randn_like(next_actions) * self.target_noise).clamp_(-self.target_noise_clip, self.target_noise_clip)
             next_actions = (next_actions + noise).clamp_(-1.0, 1.0)
-        values = [c(batch.next_obs, next_actions) for c in self._target_critics()]
-        next_value = values[0] if len(values) == 1 else torch.minimum(values[0], values[1])
+        next_value = self.target_critic(batch.next_obs, next_actions)
+        if self.target_critic2 is not None:
+            next_value = torch.minimum(next_value, self.target_critic2(batch.next_obs, next_actions))
         return batch.rewards + self.gamma * (1.0 - batch.terminated) * next_value
 
     def update(self, batch: Batch) -> None:
         next_q_value = self._next_q_value(batch)
-        critic_loss = sum(nn.functional.mse_loss(c(batch.obs, batch.actions), next_q_value) for c in self._critics())
+        critic_loss = nn.functional.mse_loss(self.critic(batch.obs, batch.actions), next_q_value)
+        if self.critic2 is not None:
+            critic_loss = critic_loss + nn.functional.mse_loss(self.critic2(batch.obs, batch.actions), next_q_value)
         self.critic_optimizer.zero_grad(set_to_none=False)
         critic_loss.backward()
         self.critic_optimizer.step()
@@ -125,7 +130,11 @@ class DDPG:
         if self.updates_done % self.policy_delay:
             return
 
-        actor_loss = -self.critic(batch.obs, self.actor(batch.obs)).mean()
+        if self.pre_activation_weight:
+            pre = self.actor.net(batch.obs)
+            actor_loss = -self.critic(batch.obs, torch.tanh(pre)).mean() + self.pre_activation_weight * pre.square().mean()
+        else:
+            actor_loss = -self.critic(batch.obs, self.actor(batch.obs)).mean()
         self.actor_optimizer.zero_grad(set_to_none=False)
         actor_loss.backward(inputs=self._actor_params)
         self.actor_optimizer.step()

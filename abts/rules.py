@@ -36,8 +36,8 @@ Reward (paper, Sec. 4.2/4.3; terms named as in ``info["reward_terms"]``):
 v_ego − v_obj), ``early_stop`` −(α·d² + γ), ``high_speed`` −(α·v_ego² + μ), else
 ``safe`` +δ; d is the Euclidean distance from the ego's front bumper to the object,
 except for scenario 2's early stop, where it is the gap to the safety box.
-Two comfort terms that are not the paper's, ``brake_effort`` and ``jerk``, are 0
-unless their weights are set (see :class:`abts.scenario.RewardWeights`).
+Three comfort terms that are not the paper's, ``brake_effort``, ``jerk`` and
+``hard_brake``, are 0 unless their weights are set (see :class:`abts.scenario.RewardWeights`).
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ OBS_FEATURES = 4
 """Per step: relative x, y (m) and vx, vy (m/s) of the object in the ego's frame."""
 OUTCOMES = ("collision", "early_stop", "high_speed", "safe")
 #: The paper's four terms (one per outcome), then the optional comfort terms (0 in the paper's reward).
-REWARD_TERMS = (*OUTCOMES, "brake_effort", "jerk")
+REWARD_TERMS = (*OUTCOMES, "brake_effort", "jerk", "hard_brake")
 _COLLISION, _EARLY, _HIGH, _SAFE = range(4)
 
 
@@ -170,6 +170,7 @@ def reward_terms(scenario: Scenario, outcome, sit: Situation, action, previous_a
     early_d2 = d2 if scenario.is_static else xp.maximum(sit.gap_m, 0.0) * xp.maximum(sit.gap_m, 0.0)
     impact = ego_speed if scenario.is_static else ego_speed - other_speed
     brake = xp.maximum(-action, 0.0)
+    excess = xp.maximum(brake - w.comfort_decel_mps2 / scenario.vehicle.max_brake_mps2, 0.0)
     change = action - previous_action
     return (
         xp.where(outcome == _COLLISION, -(w.alpha * d2 + w.beta) * xp.abs(action) - (w.eta * impact * impact + w.lambda_), 0.0),
@@ -178,4 +179,5 @@ def reward_terms(scenario: Scenario, outcome, sit: Situation, action, previous_a
         xp.where(outcome == _SAFE, w.delta, 0.0),
         -w.brake_effort * brake * brake,
         -w.jerk * change * change,
+        -w.hard_brake * excess * excess,
     )

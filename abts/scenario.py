@@ -95,9 +95,9 @@ class Episode:
 class RewardWeights:
     """The paper's weights (Section 4); ``lambda`` is spelled ``lambda_`` in Python.
 
-    ``brake_effort`` and ``jerk`` are not the paper's: comfort terms for its stated aim
-    that the car "apply control smoothly instead of sudden brake/throttle".  Both are 0
-    in the scenario files (the paper's reward); the ``tuned`` training preset sets them.
+    ``brake_effort``, ``jerk`` and ``hard_brake`` are not the paper's: comfort terms for
+    its stated aim that the car "apply control smoothly instead of sudden brake/throttle".
+    All are 0 in the scenario files (the paper's reward); training presets set them.
     """
 
     alpha: float
@@ -111,6 +111,12 @@ class RewardWeights:
     """Per step −brake_effort·brake², brake in [0, 1]: favours braking early and gently."""
     jerk: float = 0.0
     """Per step −jerk·(Δaction)², the change of the [-1, 1] action since the last step."""
+    hard_brake: float = 0.0
+    """Per step −hard_brake·excess², excess = brake − comfort_decel_mps2 / max_brake_mps2 where positive:
+    only braking harder than a comfortable deceleration costs, so peaks cost and moderate braking does not."""
+    comfort_decel_mps2: float = 3.4
+    """The comfortable deceleration of hard_brake: 3.4 m/s², the rate AASHTO's stopping sight distance assumes
+    (most drivers stay below it when stopping for an unexpected object in the road)."""
 
 
 @dataclass(frozen=True)

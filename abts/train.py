@@ -201,7 +201,8 @@ class Trainer:
         replay_seed, noise_seed = np.random.SeedSequence(config.seed).spawn(2)
         self.vector = config.envs > 1
         # Only weights that are set override the scenario file's (whose comfort weights are the paper's 0).
-        reward = {k: v for k, v in (("brake_effort", config.reward_brake_effort), ("jerk", config.reward_jerk)) if v}
+        reward = {k: v for k, v in (("brake_effort", config.reward_brake_effort), ("jerk", config.reward_jerk),
+                                    ("hard_brake", config.reward_hard_brake)) if v}
         if self.vector:
             from abts.vector import AbtsVectorEnv
 
@@ -214,7 +215,8 @@ class Trainer:
         obs_dim = self.obs_scale.size
         self.agent = DDPG(obs_dim, config.hidden, config.actor_lr, config.critic_lr, config.gamma, config.tau,
                           critics=config.critics, target_noise=config.target_noise,
-                          target_noise_clip=config.target_noise_clip, policy_delay=config.policy_delay)
+                          target_noise_clip=config.target_noise_clip, policy_delay=config.policy_delay,
+                          pre_activation_weight=config.pre_activation_weight)
         self.replay = ReplayBuffer(config.buffer_size, obs_dim, 1, config.batch_size, np.random.default_rng(replay_seed))
         self.noise = OrnsteinUhlenbeckNoise(config.envs, config.ou_theta, config.ou_sigma, config.ou_dt, np.random.default_rng(noise_seed))
         self.eval_cases = sample_cases(self.scenario, config.eval_cases, config.eval_seed)

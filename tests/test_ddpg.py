@@ -241,3 +241,18 @@ def test_td3_state_dict_round_trip_continues_the_delay():
     b.update(batch(0.0, seed=5))
     for name in ("actor", "critic2", "target_critic2"):
         assert_same(params(getattr(a, name)), params(getattr(b, name)))
+
+
+def test_pre_activation_penalty_is_added_to_the_actor_loss():
+    plain = agent()
+    torch.manual_seed(0)
+    penalised = DDPG(OBS, HIDDEN, actor_lr=1e-2, critic_lr=1e-2, gamma=0.9, tau=0.1, pre_activation_weight=0.5)
+    b = batch(0.0)
+    plain.update(b)
+    penalised.update(b)
+    assert_same(params(plain.critic), params(penalised.critic))  # the critic step is the same
+    probe = copy.deepcopy(agent().actor)  # the actor before the update
+    pre = probe.net(b.obs)
+    loss = -penalised.critic(b.obs, torch.tanh(pre)).mean() + 0.5 * (pre ** 2).mean()
+    assert penalised.read_losses()[0] == pytest.approx(loss.item(), rel=1e-5)
+    assert not torch.allclose(params(plain.actor)[0], params(penalised.actor)[0])

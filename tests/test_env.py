@@ -242,6 +242,18 @@ def test_comfort_terms_are_off_in_the_paper_reward_and_computed_when_set(make_en
     assert reward == pytest.approx(0.5 - 0.05 - 0.5)
     _, _, _, _, info = tuned.step(np.array([0.3], np.float32))
     assert info["reward_terms"]["brake_effort"] == 0.0 and info["reward_terms"]["jerk"] == pytest.approx(-2.0 * 0.64)
+    assert info["reward_terms"]["hard_brake"] == 0.0
+    tuned.close()
+
+
+def test_hard_brake_costs_only_braking_beyond_the_comfortable_deceleration(make_env):
+    env = make_env("static_obstacle", reward={"hard_brake": 3.0})
+    comfort = env.scenario.reward.comfort_decel_mps2 / env.scenario.vehicle.max_brake_mps2  # 3.4 / 8 of full brake
+    env.reset(options={"case": STATIC})
+    for brake, expected in ((comfort - 0.1, 0.0), (0.9, -3.0 * (0.9 - comfort) ** 2), (1.0, -3.0 * (1.0 - comfort) ** 2)):
+        info = env.step(np.array([-brake], np.float32))[4]
+        assert info["reward_terms"]["hard_brake"] == pytest.approx(expected, rel=1e-5, abs=1e-9)
+    env.close()
 
 
 def test_reward_overrides_are_checked(make_env):

@@ -330,3 +330,11 @@ def test_td3_run_resumes_bit_for_bit(tmp_path):
     for net in ("actor", "critic", "critic2", "target_actor", "target_critic", "target_critic2"):
         assert all(torch.equal(a[net][k], b[net][k]) for k in a[net])
     assert json.loads((whole / "config.json").read_text())["critics"] == 2
+
+
+def test_td3_preset_is_the_paper_with_td3s_fixes_and_comfort_terms():
+    paper, td3 = preset("paper"), preset("td3")
+    changed = {name for name in TrainConfig.__dataclass_fields__ if getattr(paper, name) != getattr(td3, name)}
+    assert changed == {"critics", "target_noise", "policy_delay", "pre_activation_weight", "reward_brake_effort",
+                       "reward_jerk"}
+    assert (td3.critics, td3.target_noise, td3.target_noise_clip, td3.policy_delay) == (2, 0.2, 0.5, 2)

@@ -135,19 +135,21 @@ def measure_env(options) -> dict:
     return figures
 
 
-def _update_rate(updates: int) -> float:
-    """Pure DDPG updates per second on the paper's networks and minibatch, no environment."""
+def _update_rate(updates: int, preset_name: str = "paper") -> float:
+    """Pure updates per second of a preset's agent (paper: DDPG; td3: TD3) on the paper's networks, no environment."""
     import numpy as np
     import torch
 
-    from abts.config import TrainConfig
+    from abts.config import preset
     from abts.ddpg import DDPG
     from abts.replay import ReplayBuffer
 
-    config = TrainConfig()
+    config = preset(preset_name)
     torch.set_num_threads(config.torch_threads)  # as the trainer does: 2 threads on 2 busy cores spin-wait badly
     torch.manual_seed(0)
-    agent = DDPG(40, tuple(config.hidden), config.actor_lr, config.critic_lr, config.gamma, config.tau)
+    agent = DDPG(40, tuple(config.hidden), config.actor_lr, config.critic_lr, config.gamma, config.tau,
+                 critics=config.critics, target_noise=config.target_noise, target_noise_clip=config.target_noise_clip,
+                 policy_delay=config.policy_delay, pre_activation_weight=config.pre_activation_weight)
     buffer = ReplayBuffer(config.buffer_size, 40, 1, config.batch_size, np.random.default_rng(0))
     rng = np.random.default_rng(1)
     for _ in range(2000):
@@ -217,7 +219,9 @@ def _highway_rate(seconds: float) -> float:
 
 
 def measure_train(options) -> dict:
-    figures = {"ddpg_updates_per_s (no env)": best_rate(lambda n: _in_subprocess("_update_rate", n), 3000, options.repeats)}
+    figures = {f"{name}_updates_per_s (no env)": best_rate(lambda n, p=preset_name: _in_subprocess("_update_rate", n, p), 3000,
+                                                          options.repeats)
+               for name, preset_name in (("ddpg", "paper"), ("td3", "td3"))}
     for envs in (1, 8):
         try:
             figures[f"trainer_K{envs}_env_steps_per_s"] = _in_subprocess("_trainer_rate", options.net, options.train_episodes, envs)

@@ -46,7 +46,8 @@ def get_options(args=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--stage", choices=(*STAGES, "all"), default="all")
     p.add_argument("--scenarios", nargs="+", choices=SCENARIOS, default=list(SCENARIOS))
-    p.add_argument("--presets", nargs="+", default=["paper", "tuned"], help="presets to train (default: paper tuned)")
+    p.add_argument("--presets", nargs="+", default=["paper", "tuned", "td3"],
+                   help="presets to train (default: paper tuned td3)")
     p.add_argument("--ship-preset", default=None,
                    help="ship only this preset's runs (default: any preset; the best on the validation cases wins)")
     p.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3])
@@ -391,6 +392,12 @@ def validation_lines(options, scenario: str) -> list[str]:
     return [f"Validation ({options.validation_episodes} cases, seed {options.validation_seed}): " + "; ".join(cells) + ".", ""]
 
 
+def share(rows: list[dict], classes: dict, outcome: str, kind: str) -> float:
+    """Share of ``outcome`` among the rows whose case is of feasibility class ``kind`` (NaN if none is)."""
+    group = [r for r in rows if classes[r["case"]] == kind]
+    return sum(r["outcome"] == outcome for r in group) / len(group) if group else float("nan")
+
+
 def feasibility_table(options, scenario: str) -> list[str]:
     """Scenario 2: the test outcomes split by tools/feasibility.py's classes of case."""
     path = options.work_dir / "eval" / scenario / "feasibility.json"
@@ -402,21 +409,25 @@ def feasibility_table(options, scenario: str) -> list[str]:
     classes = json.loads(path.read_text())["classes"]
     rows = [r for r in read_csv(episodes) if r["case"] in classes]
     counts = {c: sum(v == c for v in classes.values()) for c in CLASSES}
-    lines = ["Which test cases can be driven safely at all (`tools/feasibility.py`: a plan \"hold a target speed until"
-             " the crossing car has left the box, then go on\", for every target speed up to the junction limit):"
-             f" {counts['safe']} safe, {counts['fast only']} only by crossing above the junction's speed limit"
-             f" (the bar's no-collision and ≤ 1 % high-speed conditions conflict there), {counts['unavoidable']} not at all.",
-             "", "| policy | collisions on safely drivable cases | high speed on safely drivable cases |"
+    lines = ["Which test cases can be driven safely at all (`tools/feasibility.py` tries, in the simulation, the plans"
+             " \"hold a target speed until the crossing car has left the box, then go on\" for every target speed up to"
+             f" the junction's limit): {counts['safe']} can be, {counts['fast only']} could not by any such plan but a"
+             f" constant policy avoids the collision by crossing above the junction's speed limit, {counts['unavoidable']}"
+             " not at all. On the fast-only cases the bar's two conditions (no collision, ≤ 1 % high speed) pull apart:"
+             " they are 'avoidable' only by speeding, unless a plan outside the family (the learned policies find a few)"
+             " gets through.", "",
+             "| policy | collisions on safely drivable cases | high speed on safely drivable cases |"
              " collisions on fast-only cases | high speed on fast-only cases |", "|---|---:|---:|---:|---:|"]
     for policy in dict.fromkeys(r["policy"] for r in rows):
         mine = [r for r in rows if r["policy"] == policy]
-
-        def share(outcome, kind):
-            group = [r for r in mine if classes[r["case"]] == kind]
-            return f"{sum(r['outcome'] == outcome for r in group) / len(group):.1%}" if group else "–"
-
-        lines.append(f"| {policy} | {share('collision', 'safe')} | {share('high_speed', 'safe')} | "
-                     f"{share('collision', 'fast only')} | {share('high_speed', 'fast only')} |")
+        lines.append(f"| {policy} | {share(mine, classes, 'collision', 'safe'):.1%} | "
+                     f"{share(mine, classes, 'high_speed', 'safe'):.1%} | {share(mine, classes, 'collision', 'fast only'):.1%}"
+                     f" | {share(mine, classes, 'high_speed', 'fast only'):.1%} |")
+    shipped = [r for r in rows if r["policy"] == scenario]
+    if shipped:
+        rate = share(shipped, classes, "collision", "safe")
+        lines += ["", f"- {'PASS' if rate == 0 else 'FAIL'} — (ours, beside the bar) no collision on a case a plan drives"
+                      f" safely: {rate:.1%}"]
     return [*lines, ""]
 
 
