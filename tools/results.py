@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import signal
 import subprocess
 import sys
 import time
@@ -121,6 +122,8 @@ def train(options) -> None:
                 pending.append((out, cmd))
     running: list[tuple[Path, subprocess.Popen, float]] = []
     (options.work_dir / "runs").mkdir(parents=True, exist_ok=True)
+    # A plain SIGTERM would end this process without the clean-up below and leave the runs training.
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
     try:
         while pending or running:
             while pending and len(running) < options.jobs:
@@ -352,6 +355,23 @@ def table(summary: dict) -> list[str]:
     return lines
 
 
+def spread(options, scenario: str, summary: dict) -> list[str]:
+    """Per preset, the range over its seeds of each metric (the seeds' policies are labelled ``<preset>-s<seed>``)."""
+    lines = ["| preset (seeds) | " + " | ".join(label for _, label, _ in METRICS) + " |", "|---" * (len(METRICS) + 1) + "|"]
+    for preset in options.presets:
+        runs = [summary["policies"][f"{preset}-s{seed}.{scenario}"] for seed in options.seeds
+                if f"{preset}-s{seed}.{scenario}" in summary["policies"]]
+        if not runs:
+            continue
+        cells = []
+        for key, _, fmt in METRICS:
+            values = [r[key] for r in runs if r.get(key) is not None]
+            cells.append("–" if not values else fmt.format(min(values)) + (" – " + fmt.format(max(values))
+                                                                           if max(values) != min(values) else ""))
+        lines.append(f"| {preset} ({len(runs)}) | " + " | ".join(cells) + " |")
+    return lines if len(lines) > 2 else []
+
+
 def quality_bar(scenario: str, summary: dict) -> list[tuple[str, bool, str]]:
     """Issue 6's bar for the shipped policy against ttc-aeb on the same cases."""
     me, aeb = summary["policies"][scenario], summary["policies"]["ttc-aeb"]
@@ -464,6 +484,8 @@ def report(options) -> None:
             summary = json.loads(summary_path.read_text())
             lines += [f"### {'Held-out sampled cases' if kind == 'test' else 'Speed grid'} ({summary['cases']} cases, "
                       f"{summary['avoidable_cases']} avoidable)", "", *table(summary), ""]
+            if kind == "test":
+                lines += ["Spread over the seeds (lowest – highest):", "", *spread(options, scenario, summary), ""]
             lines += ["Quality bar for the shipped policy (`" + scenario + "`):", ""]
             lines += [f"- {'PASS' if ok else 'FAIL'} — {name}: {value}" for name, ok, value in quality_bar(scenario, summary)]
             lines.append("")

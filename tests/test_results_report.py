@@ -1,0 +1,43 @@
+"""tools/results.py: how the shipped run is chosen and what the report says about seeds and feasibility."""
+
+from __future__ import annotations
+
+import sys
+from types import SimpleNamespace
+
+from conftest import ROOT
+
+sys.path.insert(0, str(ROOT / "tools"))
+import results  # noqa: E402
+
+
+def stats(safe, jerk, **more):
+    return {"success_rate": safe, "jerk_rms": jerk, **more}
+
+
+def test_the_safest_run_is_shipped_and_jerk_breaks_ties():
+    runs = {"a": stats(0.95, 5.0), "b": stats(0.98, 9.0), "c": stats(0.98, 7.0)}
+    assert max(runs, key=lambda name: results.selection_key(runs[name])) == "c"
+
+
+def test_spread_gives_each_presets_range_over_its_seeds():
+    row = dict.fromkeys((key for key, _, _ in results.METRICS), 0.0)
+    summary = {"policies": {
+        "paper-s1.intersection": {**row, "success_rate": 0.90, "jerk_rms": 17.0},
+        "paper-s2.intersection": {**row, "success_rate": 0.92, "jerk_rms": 11.0},
+        "td3-s1.intersection": {**row, "success_rate": 0.93, "jerk_rms": 7.5},
+        "ttc-aeb": {**row, "success_rate": 0.76},
+    }}
+    options = SimpleNamespace(presets=["paper", "td3", "tuned"], seeds=[1, 2, 3])
+    lines = results.spread(options, "intersection", summary)
+    assert len(lines) == 4  # header, rule, paper, td3 (tuned has no runs)
+    assert lines[2].startswith("| paper (2) |") and "90.0% – 92.0%" in lines[2] and "11.00 – 17.00" in lines[2]
+    assert lines[3].startswith("| td3 (1) |") and "93.0%" in lines[3] and "–  93" not in lines[3]
+
+
+def test_share_counts_outcomes_within_one_feasibility_class():
+    classes = {"c1": "safe", "c2": "safe", "c3": "fast only"}
+    rows = [{"case": "c1", "outcome": "collision"}, {"case": "c2", "outcome": "safe"}, {"case": "c3", "outcome": "high_speed"}]
+    assert results.share(rows, classes, "collision", "safe") == 0.5
+    assert results.share(rows, classes, "high_speed", "fast only") == 1.0
+    assert results.share(rows, classes, "collision", "unavoidable") != results.share(rows, classes, "collision", "unavoidable")
