@@ -154,21 +154,13 @@ def best_eval(path: Path) -> tuple[float, float]:
     return max(((float(r["success_rate"]), float(r["mean_return"])) for r in rows), default=(-1.0, -float("inf")))
 
 
-def validation(options, scenario: str, runs: list[Path]) -> dict:
-    """abts-eval of every run's best.pt on validation cases: its summary per run folder name."""
-    from abts import policy
-
+def validation(options, scenario: str, files: dict[Path, Path]) -> dict[Path, dict]:
+    """abts-eval of every run's policy file on the validation cases: {run folder: its summary}."""
     out = options.work_dir / "eval" / scenario / "validation"
-    folder = options.work_dir / "policies" / "validation"
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for run in runs:
-        paths.append(folder / f"{run.name}.pt")
-        policy.save(policy.load(run / "best.pt"), paths[-1])
-    abts_eval(scenario, [str(p) for p in paths], out,
+    abts_eval(scenario, [str(p) for p in files.values()], out,
               ["--episodes", str(options.validation_episodes), "--seed", str(options.validation_seed), "--plots", "0"])
     summary = json.loads((out / "summary.json").read_text())["policies"]
-    return {run.name: summary[path.stem] for run, path in zip(runs, paths)}
+    return {run: summary[path.stem] for run, path in files.items()}
 
 
 def selection_key(stats: dict) -> tuple[float, float]:
@@ -185,20 +177,18 @@ def ship(options) -> None:
     options.policies_dir.mkdir(parents=True, exist_ok=True)
     for scenario in options.scenarios:
         presets = [options.ship_preset] if options.ship_preset else options.presets
-        runs = [r for r in (run_dir(options, scenario, preset, seed) for preset in presets for seed in options.seeds)
-                if run_state(r) == "done"]
-        if not runs:
+        files = seed_policies(options, scenario, presets)
+        if not files:
             raise FileNotFoundError(f"no finished {'/'.join(presets)} run of {scenario} in {options.work_dir / 'runs'}")
-        scores = validation(options, scenario, runs)
-        chosen = max(runs, key=lambda run: selection_key(scores[run.name]))
-        stats = scores[chosen.name]
+        scores = validation(options, scenario, files)
+        chosen = max(files, key=lambda run: selection_key(scores[run]))
         shipped = policy.load(chosen / "best.pt")
-        shipped.config = {**shipped.config, "shipped_from": chosen.name,
+        shipped.config = {**shipped.config, "shipped_from": chosen.name, "shipped_label": files[chosen].stem,
                           "selection": f"validation: {options.validation_episodes} cases, seed {options.validation_seed}; "
                                        "success rate, then RMS jerk"}
         policy.save(shipped, options.policies_dir / f"{scenario}.pt")
-        print(f"ship: policies/{scenario}.pt from {chosen.name} (validation: safe {stats['success_rate']:.1%}, "
-              f"RMS jerk {stats['jerk_rms']:.2f})")
+        print(f"ship: {options.policies_dir / (scenario + '.pt')} from {chosen.name} (validation: safe {scores[chosen]['success_rate']:.1%}, "
+              f"RMS jerk {scores[chosen]['jerk_rms']:.2f})")
 
 
 # -- 3. evaluate ---------------------------------------------------------------------------------
@@ -220,23 +210,23 @@ def grid_cases(scenario: str, path: Path) -> Path:
     return path
 
 
-def seed_policies(options, scenario: str) -> list[Path]:
-    """Every trained seed's best policy under a distinct name (abts-eval labels policies by file name)."""
+def seed_policies(options, scenario: str, presets=None) -> dict[Path, Path]:
+    """Every finished run's best.pt under a distinct name, ``<preset>-s<seed>.<scenario>.pt`` (abts-eval labels
+    policies by file name): {run folder: policy file}."""
     from abts import policy
 
     folder = options.work_dir / "policies"
     folder.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for preset in options.presets:
+    files = {}
+    for preset in presets or options.presets:
         for seed in options.seeds:
-            source = run_dir(options, scenario, preset, seed) / "best.pt"
-            if run_state(source.parent) != "done":
-                print(f"evaluate: {source.parent.name} is not a finished run; left out")
+            run = run_dir(options, scenario, preset, seed)
+            if run_state(run) != "done":
+                print(f"{run.name} is not a finished run; left out")
                 continue
-            target = folder / f"{preset}-s{seed}.{scenario}.pt"
-            policy.save(policy.load(source), target)
-            paths.append(target)
-    return paths
+            files[run] = folder / f"{preset}-s{seed}.{scenario}.pt"
+            policy.save(policy.load(run / "best.pt"), files[run])
+    return files
 
 
 def abts_eval(scenario: str, policies: list[str], out: Path, extra: list[str]) -> None:
@@ -250,7 +240,7 @@ def abts_eval(scenario: str, policies: list[str], out: Path, extra: list[str]) -
 def evaluate(options) -> None:
     for scenario in options.scenarios:
         shipped = str(options.policies_dir / f"{scenario}.pt")
-        policies = [shipped, *map(str, seed_policies(options, scenario)), *BASELINES]
+        policies = [shipped, *map(str, seed_policies(options, scenario).values()), *BASELINES]
         base = options.work_dir / "eval" / scenario
         abts_eval(scenario, policies, base / "test", ["--episodes", str(options.eval_episodes), "--seed", str(options.eval_seed)])
         grid = grid_cases(scenario, options.work_dir / f"grid_{scenario}.csv")
@@ -405,10 +395,10 @@ def validation_lines(options, scenario: str) -> list[str]:
         return []
     from abts import policy
 
-    chosen = policy.load(shipped).config.get("shipped_from")
+    chosen = policy.load(shipped).config.get("shipped_label")
     scores = json.loads(path.read_text())["policies"]
     cells = [f"{name}: safe {s['success_rate']:.1%}, RMS jerk {s['jerk_rms']:.2f}" + (" (**shipped**)" if name == chosen else "")
-             for name, s in scores.items() if s.get("source", "").endswith(".pt")]
+             for name, s in scores.items()]
     return [f"Validation ({options.validation_episodes} cases, seed {options.validation_seed}): " + "; ".join(cells) + ".", ""]
 
 
