@@ -34,7 +34,7 @@ def constants(env):
 
 @pytest.mark.parametrize("ego, foe, expected", [
     (12.0, 12.0, "safe"),        # arrival times matched: yield, then go
-    (27.6, 21.7, "fast only"),   # cannot stop short of the box before the crossing car is in it, nor slow to 60 km/h and clear it first
+    (27.6, 21.7, "only unsafely"),   # cannot stop short of the box before the crossing car is in it, nor slow to 60 km/h and clear it first
 ])
 def test_classes_of_known_cases(env, ego, foe, expected):
     case = Case(ego_speed=ego, foe_speed=foe, ego_distance=45.0, foe_distance=45.0, case="probe")

@@ -36,8 +36,8 @@ def test_spread_gives_each_presets_range_over_its_seeds():
 
 
 def test_share_counts_outcomes_within_one_feasibility_class():
-    classes = {"c1": "safe", "c2": "safe", "c3": "fast only"}
+    classes = {"c1": "safe", "c2": "safe", "c3": "only unsafely"}
     rows = [{"case": "c1", "outcome": "collision"}, {"case": "c2", "outcome": "safe"}, {"case": "c3", "outcome": "high_speed"}]
     assert results.share(rows, classes, "collision", "safe") == 0.5
-    assert results.share(rows, classes, "high_speed", "fast only") == 1.0
+    assert results.share(rows, classes, "high_speed", "only unsafely") == 1.0
     assert results.share(rows, classes, "collision", "unavoidable") != results.share(rows, classes, "collision", "unavoidable")

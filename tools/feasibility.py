@@ -15,8 +15,10 @@ Each case is put in one class:
 
 * ``safe`` — some plan in the family ends the episode safely (no collision, no high
   speed, no early stop);
-* ``fast only`` — no plan is safe, but a constant policy avoids the collision by crossing
-  above the junction's speed limit (the bar's two conditions conflict here);
+* ``only unsafely`` — no plan is safe, but a constant policy avoids the collision: by
+  crossing above the junction's speed limit (full throttle, hold speed) or by stopping far
+  too early (full brake).  Here the bar's conditions conflict: no collision, and at most
+  1 % high-speed crossings and 1 % early stops;
 * ``unavoidable`` — nothing tried avoids the collision.
 
 The family is a lower bound on what is possible: a case it cannot drive safely might be
@@ -36,7 +38,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-CLASSES = ("safe", "fast only", "unavoidable")
+CLASSES = ("safe", "only unsafely", "unavoidable")
 
 
 def get_options(args=None):
@@ -77,7 +79,7 @@ def classify(env, case, plans, constants) -> str:
         if play(env, case, plan)[0] == "safe":
             return "safe"
     if any(play(env, case, policy)[0] != "collision" for policy in constants):
-        return "fast only"
+        return "only unsafely"
     return "unavoidable"
 
 

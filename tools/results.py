@@ -421,18 +421,18 @@ def feasibility_table(options, scenario: str) -> list[str]:
     counts = {c: sum(v == c for v in classes.values()) for c in CLASSES}
     lines = ["Which test cases can be driven safely at all (`tools/feasibility.py` tries, in the simulation, the plans"
              " \"hold a target speed until the crossing car has left the box, then go on\" for every target speed up to"
-             f" the junction's limit): {counts['safe']} can be, {counts['fast only']} could not by any such plan but a"
-             f" constant policy avoids the collision by crossing above the junction's speed limit, {counts['unavoidable']}"
-             " not at all. On the fast-only cases the bar's two conditions (no collision, ≤ 1 % high speed) pull apart:"
-             " they are 'avoidable' only by speeding, unless a plan outside the family (the learned policies find a few)"
-             " gets through.", "",
+             f" the junction's limit): {counts['safe']} can be; {counts['only unsafely']} cannot by any such plan, but a"
+             " constant policy avoids the collision there, by crossing above the junction's speed limit or by stopping"
+             f" far too early; {counts['unavoidable']} cannot at all. On the second kind the bar's conditions (no"
+             " collision, ≤ 1 % high speed, ≤ 1 % early stops) pull apart, unless a plan outside the family (the learned"
+             " policies find a few) gets through.", "",
              "| policy | collisions on safely drivable cases | high speed on safely drivable cases |"
-             " collisions on fast-only cases | high speed on fast-only cases |", "|---|---:|---:|---:|---:|"]
+             " collisions on the others | high speed on the others |", "|---|---:|---:|---:|---:|"]
     for policy in dict.fromkeys(r["policy"] for r in rows):
         mine = [r for r in rows if r["policy"] == policy]
         lines.append(f"| {policy} | {share(mine, classes, 'collision', 'safe'):.1%} | "
-                     f"{share(mine, classes, 'high_speed', 'safe'):.1%} | {share(mine, classes, 'collision', 'fast only'):.1%}"
-                     f" | {share(mine, classes, 'high_speed', 'fast only'):.1%} |")
+                     f"{share(mine, classes, 'high_speed', 'safe'):.1%} | {share(mine, classes, 'collision', 'only unsafely'):.1%}"
+                     f" | {share(mine, classes, 'high_speed', 'only unsafely'):.1%} |")
     shipped = [r for r in rows if r["policy"] == scenario]
     if shipped:
         rate = share(shipped, classes, "collision", "safe")
