@@ -38,6 +38,12 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from abts.cases import sample_cases  # noqa: E402
+from abts.env import AbtsEnv  # noqa: E402
+from abts.evaluate.baselines import ORACLE, make_builtin  # noqa: E402
+from abts.evaluate.runner import play  # noqa: E402
+from abts.vehicle import action_for_acceleration  # noqa: E402
+
 CLASSES = ("safe", "only unsafely", "unavoidable")
 
 
@@ -64,8 +70,6 @@ class TargetSpeedPlan:
         pass
 
     def act(self, obs, info, view) -> float:
-        from abts.vehicle import action_for_acceleration
-
         v = info["ego_speed_mps"]
         target = self.resume_mps if view.foe_cleared else self.target_mps
         accel = float(np.clip(self.GAIN_PER_S * (target - v), -self.vehicle.max_brake_mps2, self.vehicle.max_drive_mps2))
@@ -73,8 +77,6 @@ class TargetSpeedPlan:
 
 
 def classify(env, case, plans, constants) -> str:
-    from abts.evaluate.runner import play
-
     for plan in plans:
         if play(env, case, plan)[0] == "safe":
             return "safe"
@@ -84,10 +86,6 @@ def classify(env, case, plans, constants) -> str:
 
 
 def survey(net: str, episodes: int, seed: int, speed_step: float, progress=None) -> dict:
-    from abts.cases import sample_cases
-    from abts.env import AbtsEnv
-    from abts.evaluate.baselines import ORACLE, make_builtin
-
     env = AbtsEnv(net=net)
     try:
         scenario = env.scenario
@@ -119,7 +117,7 @@ def main(args=None) -> int:
     n = result["episodes"]
     for name in CLASSES:
         k = result["counts"][name]
-        print(f"{name:12s} {k:5d}  {k / n:6.1%}")
+        print(f"{name:14s} {k:5d}  {k / n:6.1%}")
     if options.json:
         from abts import atomic
 
