@@ -11,13 +11,21 @@ sys.path.insert(0, str(ROOT / "tools"))
 import results  # noqa: E402
 
 
-def stats(safe, jerk, **more):
-    return {"success_rate": safe, "jerk_rms": jerk, **more}
+def stats(safe, jerk, collisions=0.0, **more):
+    return {"success_rate": safe, "jerk_rms": jerk, "avoidable_collision_rate": collisions, **more}
+
+
+def shipped(runs):
+    return max(runs, key=lambda name: results.selection_key(runs[name]))
 
 
 def test_the_safest_run_is_shipped_and_jerk_breaks_ties():
-    runs = {"a": stats(0.95, 5.0), "b": stats(0.98, 9.0), "c": stats(0.98, 7.0)}
-    assert max(runs, key=lambda name: results.selection_key(runs[name])) == "c"
+    assert shipped({"a": stats(0.95, 5.0), "b": stats(0.98, 9.0), "c": stats(0.98, 7.0)}) == "c"
+
+
+def test_fewer_avoidable_collisions_outrank_a_higher_success_rate():
+    # b is safe more often, but a never crashes where a crash was avoidable: speeding past is the lesser failure
+    assert shipped({"a": stats(0.94, 6.0, collisions=0.005), "b": stats(0.95, 6.8, collisions=0.01)}) == "a"
 
 
 def test_spread_gives_each_presets_range_over_its_seeds():

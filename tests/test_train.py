@@ -336,5 +336,6 @@ def test_td3_preset_is_the_paper_with_td3s_fixes_and_comfort_terms():
     paper, td3 = preset("paper"), preset("td3")
     changed = {name for name in TrainConfig.__dataclass_fields__ if getattr(paper, name) != getattr(td3, name)}
     assert changed == {"critics", "target_noise", "policy_delay", "pre_activation_weight", "reward_brake_effort",
-                       "reward_jerk"}
+                       "reward_jerk", "reward_hard_brake", "eval_cases"}
+    assert (td3.reward_hard_brake, td3.eval_cases) == (2.0, 200)
     assert (td3.critics, td3.target_noise, td3.target_noise_clip, td3.policy_delay) == (2, 0.2, 0.5, 2)

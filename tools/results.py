@@ -10,8 +10,9 @@ Stages, each skipping work that is already complete (a killed run resumes):
 1. ``train``: ``abts-train`` for every scenario × preset × seed, ``--jobs`` at a time;
 2. ``ship``: per scenario, every finished run's ``best.pt`` (any preset and seed, or
    ``--ship-preset``'s) is evaluated on validation cases (``--validation-episodes``
-   sampled with the trainer's evaluation seed, never the test cases); the safest, then
-   the smoothest (success rate, then RMS jerk) becomes ``policies/<scenario>.pt``;
+   sampled with the trainer's evaluation seed, never the test cases); the one with the
+   fewest avoidable collisions, then the safest, then the smoothest becomes
+   ``policies/<scenario>.pt`` (:data:`SELECTION`);
 3. ``evaluate``: ``abts-eval`` of every seed's policy and the baselines on held-out
    cases (``--eval-episodes`` sampled with ``--eval-seed``, which no training run
    uses) and on a grid over the paper's whole speed range, plus one intersection
@@ -163,12 +164,16 @@ def validation(options, scenario: str, files: dict[Path, Path]) -> dict[Path, di
     return {run: summary[path.stem] for run, path in files.items()}
 
 
-def selection_key(stats: dict) -> tuple[float, float]:
-    """Safest first (success rate: no collision, early stop or high speed), then the smoothest (RMS jerk).
+SELECTION = "fewest collisions on avoidable cases, then success rate, then RMS jerk"
+
+
+def selection_key(stats: dict) -> tuple[float, float, float]:
+    """The fewest avoidable collisions first (the quality bar's first point, and the worst outcome), then the
+    safest (success rate: no collision, early stop or high speed), then the smoothest (RMS jerk).
 
     The return is no tie-break: presets with comfort terms are paid on another scale.
     """
-    return stats["success_rate"], -stats["jerk_rms"]
+    return -stats["avoidable_collision_rate"], stats["success_rate"], -stats["jerk_rms"]
 
 
 def ship(options) -> None:
@@ -185,10 +190,11 @@ def ship(options) -> None:
         shipped = policy.load(chosen / "best.pt")
         shipped.config = {**shipped.config, "shipped_from": chosen.name, "shipped_label": files[chosen].stem,
                           "selection": f"validation: {options.validation_episodes} cases, seed {options.validation_seed}; "
-                                       "success rate, then RMS jerk"}
+                                       + SELECTION}
         policy.save(shipped, options.policies_dir / f"{scenario}.pt")
-        print(f"ship: {options.policies_dir / (scenario + '.pt')} from {chosen.name} (validation: safe {scores[chosen]['success_rate']:.1%}, "
-              f"RMS jerk {scores[chosen]['jerk_rms']:.2f})")
+        best = scores[chosen]
+        print(f"ship: {options.policies_dir / (scenario + '.pt')} from {chosen.name} (validation: avoidable collisions "
+              f"{best['avoidable_collision_rate']:.1%}, safe {best['success_rate']:.1%}, RMS jerk {best['jerk_rms']:.2f})")
 
 
 # -- 3. evaluate ---------------------------------------------------------------------------------
@@ -331,7 +337,8 @@ def plot_valley(options, path: Path) -> bool:
 METRICS = (("avoidable_collision_rate", "coll. (avoidable)", "{:.1%}"), ("collision_rate", "coll. (all)", "{:.1%}"),
            ("early_stop_rate", "early stop", "{:.1%}"), ("high_speed_rate", "high speed", "{:.1%}"),
            ("success_rate", "safe", "{:.1%}"), ("jerk_rms", "RMS jerk (m/s³)", "{:.2f}"),
-           ("max_decel_p95", "p95 peak decel (m/s²)", "{:.2f}"), ("final_gap_median", "median final gap (m)", "{:.1f}"),
+           ("max_decel_p95", "p95 peak decel (m/s²)", "{:.2f}"),
+           ("max_decel_median", "median peak decel (m/s²)", "{:.2f}"), ("final_gap_median", "median final gap (m)", "{:.1f}"),
            ("time_to_clear_median", "median time to clear (s)", "{:.2f}"), ("mean_return", "mean return", "{:.1f}"))
 
 
@@ -397,9 +404,12 @@ def validation_lines(options, scenario: str) -> list[str]:
 
     chosen = policy.load(shipped).config.get("shipped_label")
     scores = json.loads(path.read_text())["policies"]
-    cells = [f"{name}: safe {s['success_rate']:.1%}, RMS jerk {s['jerk_rms']:.2f}" + (" (**shipped**)" if name == chosen else "")
-             for name, s in scores.items()]
-    return [f"Validation ({options.validation_episodes} cases, seed {options.validation_seed}): " + "; ".join(cells) + ".", ""]
+    lines = [f"Validation ({options.validation_episodes} cases, seed {options.validation_seed}; the shipped run is"
+             " in bold):", "", "| run | collisions on avoidable cases | safe | RMS jerk (m/s³) |", "|---|---:|---:|---:|"]
+    for name, s in scores.items():
+        label = f"**{name}**" if name == chosen else name
+        lines.append(f"| {label} | {s['avoidable_collision_rate']:.1%} | {s['success_rate']:.1%} | {s['jerk_rms']:.2f} |")
+    return [*lines, ""]
 
 
 def share(rows: list[dict], classes: dict, outcome: str, kind: str) -> float:
@@ -450,8 +460,8 @@ def report(options) -> None:
              " do not edit by hand.", "",
              f"Presets {', '.join(options.presets)}; seeds {', '.join(map(str, options.seeds))} (the runs found are listed"
              " per scenario). The shipped policy is the finished run"
-             f"{' of preset ' + options.ship_preset if options.ship_preset else ''} whose `best.pt` is safest, then"
-             f" smoothest (success rate, then RMS jerk) on {options.validation_episodes} validation cases (seed"
+             f"{' of preset ' + options.ship_preset if options.ship_preset else ''} whose `best.pt` is best on"
+             f" {options.validation_episodes} validation cases ({SELECTION}; seed"
              f" {options.validation_seed}, the trainer's evaluation seed; never the test cases).",
              f"Test cases: {options.eval_episodes} sampled from the paper's distribution with seed {options.eval_seed}"
              " (no training run uses it), and a grid over the paper's whole speed range 8.33–27.77 m/s.", ""]

@@ -106,6 +106,7 @@ def summarise(rows: list[dict], policies: list[str]) -> dict:
             "mean_return": float(np.mean([r["return"] for r in mine])) if mine else None,
             "jerk_rms": float(np.mean([r["jerk_rms_mps3"] for r in mine])) if mine else None,
             "max_decel_p95": float(np.percentile([r["peak_decel_mps2"] for r in mine], 95)) if mine else None,
+            "max_decel_median": _median([r["peak_decel_mps2"] for r in mine]),
             "final_gap_median": _median([r["final_gap_m"] for r in mine]),
             "time_to_clear_median": _median([r["time_to_clear_s"] for r in mine]),
         }
@@ -123,6 +124,7 @@ COMPARE_ROWS = (
     ("mean_return", "mean return", "{:.2f}"),
     ("jerk_rms", "RMS jerk, mean (m/s³)", "{:.2f}"),
     ("max_decel_p95", "peak deceleration, p95 (m/s²)", "{:.2f}"),
+    ("max_decel_median", "peak deceleration, median (m/s²)", "{:.2f}"),
     ("final_gap_median", "final gap, median (m)", "{:.2f}"),
     ("time_to_clear_median", "time to clear, median (s)", "{:.2f}"),
 )
