@@ -172,7 +172,7 @@ PRESETS: dict[str, dict] = {
         "reward_brake_effort": 0.5,  # paper: no comfort term; its aim "apply control smoothly": brake early and gently
         "reward_jerk": 0.5,        # paper: no comfort term; penalises sudden pedal changes
         "reward_hard_brake": 2.0,  # paper: no comfort term; braking harder than 3.4 m/s² costs quadratically more,
-                                   # so a stop spreads its braking evenly instead of front-loading it
+                                   # so a stop spreads its braking more evenly over its length
         "eval_cases": 200,         # ours, not the paper's (trainer default 50): 50 cases saturate at 100 % safe,
                                    # so best.pt stopped improving; 200 still separate the checkpoints
     },
