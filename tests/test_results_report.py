@@ -26,6 +26,8 @@ def test_the_safest_run_is_shipped_and_jerk_breaks_ties():
 def test_fewer_avoidable_collisions_outrank_a_higher_success_rate():
     # b is safe more often, but a never crashes where a crash was avoidable: speeding past is the lesser failure
     assert shipped({"a": stats(0.94, 6.0, collisions=0.005), "b": stats(0.95, 6.8, collisions=0.01)}) == "a"
+    # no avoidable case among the validation cases: abts-eval reports None, which counts as no avoidable collision
+    assert shipped({"a": stats(0.90, 6.0, collisions=None), "b": stats(0.95, 6.8, collisions=0.01)}) == "a"
 
 
 def test_spread_gives_each_presets_range_over_its_seeds():

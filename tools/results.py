@@ -173,7 +173,8 @@ def selection_key(stats: dict) -> tuple[float, float, float]:
 
     The return is no tie-break: presets with comfort terms are paid on another scale.
     """
-    return -stats["avoidable_collision_rate"], stats["success_rate"], -stats["jerk_rms"]
+    # None: no case was avoidable, so none of the collisions counts against the run
+    return -(stats["avoidable_collision_rate"] or 0.0), stats["success_rate"], -stats["jerk_rms"]
 
 
 def ship(options) -> None:
@@ -194,7 +195,7 @@ def ship(options) -> None:
         policy.save(shipped, options.policies_dir / f"{scenario}.pt")
         best = scores[chosen]
         print(f"ship: {options.policies_dir / (scenario + '.pt')} from {chosen.name} (validation: avoidable collisions "
-              f"{best['avoidable_collision_rate']:.1%}, safe {best['success_rate']:.1%}, RMS jerk {best['jerk_rms']:.2f})")
+              f"{best['avoidable_collision_rate'] or 0.0:.1%}, safe {best['success_rate']:.1%}, RMS jerk {best['jerk_rms']:.2f})")
 
 
 # -- 3. evaluate ---------------------------------------------------------------------------------
@@ -408,7 +409,7 @@ def validation_lines(options, scenario: str) -> list[str]:
              " in bold):", "", "| run | collisions on avoidable cases | safe | RMS jerk (m/s³) |", "|---|---:|---:|---:|"]
     for name, s in scores.items():
         label = f"**{name}**" if name == chosen else name
-        lines.append(f"| {label} | {s['avoidable_collision_rate']:.1%} | {s['success_rate']:.1%} | {s['jerk_rms']:.2f} |")
+        lines.append(f"| {label} | {s['avoidable_collision_rate'] or 0.0:.1%} | {s['success_rate']:.1%} | {s['jerk_rms']:.2f} |")
     return [*lines, ""]
 
 
