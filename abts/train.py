@@ -189,6 +189,13 @@ def algorithm_name(config: TrainConfig) -> str:
     return "DDPG" if plain else "TD3"
 
 
+def make_agent(obs_dim: int, config: TrainConfig) -> DDPG:
+    """The agent a configuration describes: DDPG, or TD3 with its options set."""
+    return DDPG(obs_dim, config.hidden, config.actor_lr, config.critic_lr, config.gamma, config.tau,
+                critics=config.critics, target_noise=config.target_noise, target_noise_clip=config.target_noise_clip,
+                policy_delay=config.policy_delay, pre_activation_weight=config.pre_activation_weight)
+
+
 class Trainer:
     """One training run in one folder; :meth:`run` trains until the episode count or a stop request."""
 
@@ -213,10 +220,7 @@ class Trainer:
         self.scenario = self.env.scenario
         self.obs_scale = observation_scale(self.scenario, config)
         obs_dim = self.obs_scale.size
-        self.agent = DDPG(obs_dim, config.hidden, config.actor_lr, config.critic_lr, config.gamma, config.tau,
-                          critics=config.critics, target_noise=config.target_noise,
-                          target_noise_clip=config.target_noise_clip, policy_delay=config.policy_delay,
-                          pre_activation_weight=config.pre_activation_weight)
+        self.agent = make_agent(obs_dim, config)
         self.replay = ReplayBuffer(config.buffer_size, obs_dim, 1, config.batch_size, np.random.default_rng(replay_seed))
         self.noise = OrnsteinUhlenbeckNoise(config.envs, config.ou_theta, config.ou_sigma, config.ou_dt, np.random.default_rng(noise_seed))
         self.eval_cases = sample_cases(self.scenario, config.eval_cases, config.eval_seed)

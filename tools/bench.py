@@ -141,15 +141,13 @@ def _update_rate(updates: int, preset_name: str = "paper") -> float:
     import torch
 
     from abts.config import preset
-    from abts.ddpg import DDPG
     from abts.replay import ReplayBuffer
+    from abts.train import make_agent
 
     config = preset(preset_name)
     torch.set_num_threads(config.torch_threads)  # as the trainer does: 2 threads on 2 busy cores spin-wait badly
     torch.manual_seed(0)
-    agent = DDPG(40, tuple(config.hidden), config.actor_lr, config.critic_lr, config.gamma, config.tau,
-                 critics=config.critics, target_noise=config.target_noise, target_noise_clip=config.target_noise_clip,
-                 policy_delay=config.policy_delay, pre_activation_weight=config.pre_activation_weight)
+    agent = make_agent(40, config)
     buffer = ReplayBuffer(config.buffer_size, 40, 1, config.batch_size, np.random.default_rng(0))
     rng = np.random.default_rng(1)
     for _ in range(2000):

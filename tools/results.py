@@ -425,11 +425,9 @@ def feasibility_table(options, scenario: str) -> list[str]:
     episodes = options.work_dir / "eval" / scenario / "test" / "episodes.csv"
     if scenario != "intersection" or not path.exists() or not episodes.exists():
         return []
-    from feasibility import CLASSES
-
-    classes = json.loads(path.read_text())["classes"]
+    survey = json.loads(path.read_text())
+    classes, counts = survey["classes"], survey["counts"]
     rows = [r for r in read_csv(episodes) if r["case"] in classes]
-    counts = {c: sum(v == c for v in classes.values()) for c in CLASSES}
     lines = ["Which test cases can be driven safely at all (`tools/feasibility.py` tries, in the simulation, the plans"
              " \"hold a target speed until the crossing car has left the box, then go on\" for every target speed up to"
              f" the junction's limit): {counts['safe']} can be; {counts['only unsafely']} cannot by any such plan, but a"
