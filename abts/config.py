@@ -27,6 +27,10 @@ def flag(name: str) -> str:
     return "--" + name.replace("_", "-")
 
 
+BEST_BY = ("success", "collisions")
+"""The rules that pick best.pt among a run's evaluations (TrainConfig.best_by)."""
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Everything that decides a training run's result (the run folder's ``config.json``)."""
@@ -91,10 +95,16 @@ class TrainConfig:
     reward_hard_brake: float = 0.0
     """Weight of the comfort term −w·excess² per step, excess = the brake beyond the scenario's comfortable
     deceleration (3.4 m/s², about 0.43 of full brake); 0 keeps the scenario file's (the paper's 0)."""
+    reward_progress: float = 0.0
+    """Weight of scenario 2's term +w·min(v_ego, limit)/limit per step (limit: the intersection's speed limit);
+    0 keeps the scenario file's (the paper's 0)."""
     eval_every: int = 100
     """Greedy evaluation every this many training episodes (0: never); also after the last episode."""
     eval_cases: int = 50
     """Cases in the fixed evaluation set."""
+    best_by: str = "success"
+    """What makes an evaluation the new best.pt: 'success' (the success rate, then the mean return) or 'collisions'
+    (the fewest collisions, then the success rate, then the mean return: a crash ranks below speeding or stopping)."""
     eval_seed: int = 12_345
     """Seed of the evaluation cases: fixed, independent of --seed, so runs of different seeds compare on one set."""
     checkpoint_every: int = 10
@@ -118,9 +128,10 @@ class TrainConfig:
             need(math.isfinite(getattr(self, name)) and getattr(self, name) > 0, name, "must be a positive number")
         for name in ("ou_theta", "ou_sigma", "noise_scale", "target_noise", "target_noise_clip",
                      "pre_activation_weight", "noise_scale_min", "reward_brake_effort", "reward_jerk",
-                     "reward_hard_brake"):
+                     "reward_hard_brake", "reward_progress"):
             need(math.isfinite(getattr(self, name)) and getattr(self, name) >= 0, name, "must be 0 or more")
         need(self.critics in (1, 2), "critics", "must be 1 (DDPG) or 2 (TD3)")
+        need(self.best_by in BEST_BY, "best_by", f"must be one of {', '.join(BEST_BY)}")
         need(0 <= self.gamma <= 1, "gamma", "must lie in [0, 1]")
         need(0 < self.tau <= 1, "tau", "must lie in (0, 1]")
         need(0 < self.noise_decay <= 1, "noise_decay", "must lie in (0, 1]")

@@ -37,7 +37,8 @@ v_ego − v_obj), ``early_stop`` −(α·d² + γ), ``high_speed`` −(α·v_ego
 ``safe`` +δ; d is the Euclidean distance from the ego's front bumper to the object,
 except for scenario 2's early stop, where it is the gap to the safety box.
 Three comfort terms that are not the paper's, ``brake_effort``, ``jerk`` and
-``hard_brake``, are 0 unless their weights are set (see :class:`abts.scenario.RewardWeights`).
+``hard_brake``, and scenario 2's ``progress`` term (not the paper's either) are 0 unless
+their weights are set (see :class:`abts.scenario.RewardWeights`).
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ OBS_FEATURES = 4
 """Per step: relative x, y (m) and vx, vy (m/s) of the object in the ego's frame."""
 OUTCOMES = ("collision", "early_stop", "high_speed", "safe")
 #: The paper's four terms (one per outcome), then the optional comfort terms (0 in the paper's reward).
-REWARD_TERMS = (*OUTCOMES, "brake_effort", "jerk", "hard_brake")
+REWARD_TERMS = (*OUTCOMES, "brake_effort", "jerk", "hard_brake", "progress")
 _COLLISION, _EARLY, _HIGH, _SAFE = range(4)
 
 
@@ -172,6 +173,11 @@ def reward_terms(scenario: Scenario, outcome, sit: Situation, action, previous_a
     brake = xp.maximum(-action, 0.0)
     excess = xp.maximum(brake - w.comfort_decel_mps2 / scenario.vehicle.max_brake_mps2, 0.0)
     change = action - previous_action
+    if scenario.is_static:
+        progress = 0.0 * ego_speed  # scenario 1's task is to stop: no progress term
+    else:
+        limit = scenario.episode.intersection_speed_limit_mps
+        progress = w.progress * xp.minimum(ego_speed, limit) / limit
     return (
         xp.where(outcome == _COLLISION, -(w.alpha * d2 + w.beta) * xp.abs(action) - (w.eta * impact * impact + w.lambda_), 0.0),
         xp.where(outcome == _EARLY, -(w.alpha * early_d2 + w.gamma), 0.0),
@@ -180,4 +186,5 @@ def reward_terms(scenario: Scenario, outcome, sit: Situation, action, previous_a
         -w.brake_effort * brake * brake,
         -w.jerk * change * change,
         -w.hard_brake * excess * excess,
+        progress,
     )

@@ -97,7 +97,9 @@ class RewardWeights:
 
     ``brake_effort``, ``jerk`` and ``hard_brake`` are not the paper's: comfort terms for
     its stated aim that the car "apply control smoothly instead of sudden brake/throttle".
-    All are 0 in the scenario files (the paper's reward); training presets set them.
+    ``progress`` is not the paper's either: a term for its scenario-2 aim that the ego go on
+    through the intersection instead of waiting.  All are 0 in the scenario files (the
+    paper's reward); training presets set them.
     """
 
     alpha: float
@@ -114,6 +116,10 @@ class RewardWeights:
     hard_brake: float = 0.0
     """Per step −hard_brake·excess², excess = brake − comfort_decel_mps2 / max_brake_mps2 where positive:
     only braking harder than a comfortable deceleration costs, so peaks cost and moderate braking does not."""
+    progress: float = 0.0
+    """Scenario 2 only, per step +progress·min(v_ego, limit)/limit, limit the intersection's speed limit: driving on
+    at up to the limit pays, so the ego slows for the crossing car only as much as it must.  0 in scenario 1, where
+    the task is to stop."""
     comfort_decel_mps2: float = 3.4
     """The comfortable deceleration of hard_brake: 3.4 m/s², the rate AASHTO's stopping sight distance assumes
     (most drivers stay below it when stopping for an unexpected object in the road)."""

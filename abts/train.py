@@ -189,6 +189,13 @@ def algorithm_name(config: TrainConfig) -> str:
     return "DDPG" if plain else "TD3"
 
 
+def best_key(result: dict, best_by: str) -> tuple:
+    """Sort key of an evaluation under TrainConfig.best_by: larger is better."""
+    if best_by == "collisions":
+        return -result.get("collision_rate", math.inf), result["success_rate"], result["mean_return"]
+    return result["success_rate"], result["mean_return"]
+
+
 def make_agent(obs_dim: int, config: TrainConfig) -> DDPG:
     """The agent a configuration describes: DDPG, or TD3 with its options set."""
     return DDPG(obs_dim, config.hidden, config.actor_lr, config.critic_lr, config.gamma, config.tau,
@@ -209,7 +216,7 @@ class Trainer:
         self.vector = config.envs > 1
         # Only weights that are set override the scenario file's (whose comfort weights are the paper's 0).
         reward = {k: v for k, v in (("brake_effort", config.reward_brake_effort), ("jerk", config.reward_jerk),
-                                    ("hard_brake", config.reward_hard_brake)) if v}
+                                    ("hard_brake", config.reward_hard_brake), ("progress", config.reward_progress)) if v}
         if self.vector:
             from abts.vector import AbtsVectorEnv
 
@@ -228,7 +235,7 @@ class Trainer:
         self.env_steps = 0
         self.updates = 0
         self.wall_clock_s = 0.0
-        self.best = {"success_rate": -1.0, "mean_return": -math.inf, "episode": 0}
+        self.best = {"success_rate": -1.0, "collision_rate": 1.0, "mean_return": -math.inf, "episode": 0}
         self.env_rng_state = None  # None until the first reset seeds the environment
         self.stop_requested = False
         self._vector_fresh = True  # the copies need a reset before the next training step
@@ -505,8 +512,8 @@ class Trainer:
                 if evaluated:
                     result = self.evaluate()
                     self._log_eval(result)
-                    if (result["success_rate"], result["mean_return"]) > (self.best["success_rate"], self.best["mean_return"]):
-                        self.best = {"success_rate": result["success_rate"], "mean_return": result["mean_return"], "episode": n}
+                    if self.best["episode"] == 0 or best_key(result, c.best_by) > best_key(self.best, c.best_by):
+                        self.best = {**{k: result[k] for k in ("success_rate", "collision_rate", "mean_return")}, "episode": n}
                         self.save("best.pt")
                     plot_reward_curve(self.out / "reward_curve.png", self.returns, self._plot_title())
                 if evaluated or n % c.checkpoint_every == 0 or n == c.episodes or self.stop_requested:

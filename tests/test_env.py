@@ -256,6 +256,20 @@ def test_hard_brake_costs_only_braking_beyond_the_comfortable_deceleration(make_
     env.close()
 
 
+def test_progress_pays_for_speed_up_to_the_intersection_limit_and_nothing_in_scenario_1(make_env):
+    env = make_env("intersection", reward={"progress": 0.5})
+    limit = env.scenario.episode.intersection_speed_limit_mps
+    for speed in (8.0, 25.0):  # below and above the junction's speed limit
+        env.reset(options={"case": {"ego_speed": speed, "foe_speed": 10.0, "ego_distance": 45.0, "foe_distance": 45.0}})
+        info = env.step(np.array([0.0], np.float32))[4]
+        assert info["reward_terms"]["progress"] == pytest.approx(0.5 * min(info["ego_speed_mps"], limit) / limit, rel=1e-6)
+    env.close()
+    static = make_env("static_obstacle", reward={"progress": 0.5})
+    static.reset(options={"case": STATIC})
+    assert static.step(np.array([0.0], np.float32))[4]["reward_terms"]["progress"] == 0.0
+    static.close()
+
+
 def test_reward_overrides_are_checked(make_env):
     from abts.scenario import ScenarioError
 

@@ -60,10 +60,11 @@ def test_outputs_and_fcd_match_episodes(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     for key in ("episodes", "collision_rate", "avoidable_collision_rate", "early_stop_rate", "high_speed_rate",
                 "success_rate", "jerk_rms", "max_decel_p95", "max_decel_median", "final_gap_median",
-                "time_to_clear_median"):
+                "cleared_rate", "time_to_clear_median"):
         assert key in summary["policies"]["ttc-aeb"]
     assert summary["policies"]["hold-speed"]["collision_rate"] == 1.0
     assert summary["policies"]["ttc-aeb"]["avoidable_collision_rate"] == 0.0
+    assert summary["policies"]["ttc-aeb"]["cleared_rate"] is None  # scenario 1 has no intersection to clear
     assert set(summary["versions"]) >= {"abts", "sumo", "torch", "numpy", "gymnasium"}
     assert summary["seeds"] == {"cases": 4, "sumo": 0}
     compare = (out / "compare.md").read_text()

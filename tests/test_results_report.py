@@ -51,3 +51,22 @@ def test_share_counts_outcomes_within_one_feasibility_class():
     assert results.share(rows, classes, "collision", "safe") == 0.5
     assert results.share(rows, classes, "high_speed", "only unsafely") == 1.0
     assert results.share(rows, classes, "collision", "unavoidable") != results.share(rows, classes, "collision", "unavoidable")
+
+
+def test_time_to_clear_is_compared_on_the_cases_both_policies_cleared():
+    from abts.evaluate.metrics import paired_time_to_clear
+
+    rows = [{"case": "c1", "policy": "intersection", "time_to_clear_s": "6.0"},
+            {"case": "c1", "policy": "ttc-aeb", "time_to_clear_s": "5.0"},
+            # ttc-aeb never cleared c2 (it sped, or the time ran out): c2 says nothing about who is quicker
+            {"case": "c2", "policy": "intersection", "time_to_clear_s": "7.0"},
+            {"case": "c2", "policy": "ttc-aeb", "time_to_clear_s": ""},
+            {"case": "c3", "policy": "intersection", "time_to_clear_s": "4.0"},
+            {"case": "c3", "policy": "ttc-aeb", "time_to_clear_s": "4.5"},
+            {"case": "c3", "policy": "idm", "time_to_clear_s": "1.0"}]
+    assert paired_time_to_clear(rows, "intersection", "ttc-aeb") == {"cases": 2, "intersection": 5.0, "ttc-aeb": 4.75}
+    summary = {"policies": {name: {"avoidable_collision_rate": 0.0, "early_stop_rate": 0.0, "high_speed_rate": 0.0,
+                                   "jerk_rms": 1.0, "max_decel_p95": 1.0} for name in ("intersection", "ttc-aeb")}}
+    checks = {name: (ok, value) for name, ok, value in results.quality_bar("intersection", summary, rows)}
+    assert checks["median time to clear no worse than ttc-aeb's, on the cases both cleared"] == (
+        False, "5.00 vs 4.75 s on 2 cases")

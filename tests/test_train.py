@@ -339,3 +339,15 @@ def test_td3_preset_is_the_paper_with_td3s_fixes_and_comfort_terms():
                        "reward_jerk", "reward_hard_brake", "eval_cases"}
     assert (td3.reward_hard_brake, td3.eval_cases) == (2.0, 200)
     assert (td3.critics, td3.target_noise, td3.target_noise_clip, td3.policy_delay) == (2, 0.2, 0.5, 2)
+
+
+def test_best_checkpoint_rule_puts_collisions_first_only_when_asked():
+    from abts.train import best_key
+
+    crashes = {"success_rate": 0.95, "collision_rate": 0.045, "mean_return": 40.0}  # safe more often, but crashes
+    speeds = {"success_rate": 0.92, "collision_rate": 0.005, "mean_return": 39.0}  # speeds past instead
+    assert best_key(crashes, "success") > best_key(speeds, "success")
+    assert best_key(speeds, "collisions") > best_key(crashes, "collisions")
+    assert best_key({**speeds, "mean_return": 41.0}, "collisions") > best_key(speeds, "collisions")
+    with pytest.raises(ConfigError, match="--best-by"):
+        TrainConfig(best_by="return")

@@ -340,29 +340,39 @@ METRICS = (("avoidable_collision_rate", "coll. (avoidable)", "{:.1%}"), ("collis
            ("success_rate", "safe", "{:.1%}"), ("jerk_rms", "RMS jerk (m/s³)", "{:.2f}"),
            ("max_decel_p95", "p95 peak decel (m/s²)", "{:.2f}"),
            ("max_decel_median", "median peak decel (m/s²)", "{:.2f}"), ("final_gap_median", "median final gap (m)", "{:.1f}"),
-           ("time_to_clear_median", "median time to clear (s)", "{:.2f}"), ("mean_return", "mean return", "{:.1f}"))
+           ("cleared_rate", "cleared the intersection", "{:.1%}"),
+           ("time_to_clear_median", "median time to clear, over cleared (s)", "{:.2f}"), ("mean_return", "mean return", "{:.1f}"))
+
+
+def scenario_metrics(summary: dict) -> tuple:
+    """The rows of :data:`METRICS` that some policy has (final gap in scenario 1, clearing in scenario 2)."""
+    return tuple(m for m in METRICS if any(stats.get(m[0]) is not None for stats in summary["policies"].values()))
+
+
+def header(first: str, columns: tuple) -> list[str]:
+    return [f"| {first} | " + " | ".join(label for _, label, _ in columns) + " |", "|---" * (len(columns) + 1) + "|"]
 
 
 def table(summary: dict) -> list[str]:
-    names = list(summary["policies"])
-    lines = ["| policy | " + " | ".join(label for _, label, _ in METRICS) + " |", "|---" * (len(METRICS) + 1) + "|"]
-    for name in names:
-        stats = summary["policies"][name]
-        cells = ["–" if stats.get(key) is None else fmt.format(stats[key]) for key, _, fmt in METRICS]
+    columns = scenario_metrics(summary)
+    lines = header("policy", columns)
+    for name, stats in summary["policies"].items():
+        cells = ["–" if stats.get(key) is None else fmt.format(stats[key]) for key, _, fmt in columns]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return lines
 
 
 def spread(options, scenario: str, summary: dict) -> list[str]:
     """Per preset, the range over its seeds of each metric (the seeds' policies are labelled ``<preset>-s<seed>``)."""
-    lines = ["| preset (seeds) | " + " | ".join(label for _, label, _ in METRICS) + " |", "|---" * (len(METRICS) + 1) + "|"]
+    columns = scenario_metrics(summary)
+    lines = header("preset (seeds)", columns)
     for preset in options.presets:
         runs = [summary["policies"][f"{preset}-s{seed}.{scenario}"] for seed in options.seeds
                 if f"{preset}-s{seed}.{scenario}" in summary["policies"]]
         if not runs:
             continue
         cells = []
-        for key, _, fmt in METRICS:
+        for key, _, fmt in columns:
             values = [r[key] for r in runs if r.get(key) is not None]
             cells.append("–" if not values else fmt.format(min(values)) + (" – " + fmt.format(max(values))
                                                                            if max(values) != min(values) else ""))
@@ -370,8 +380,8 @@ def spread(options, scenario: str, summary: dict) -> list[str]:
     return lines if len(lines) > 2 else []
 
 
-def quality_bar(scenario: str, summary: dict) -> list[tuple[str, bool, str]]:
-    """Issue 6's bar for the shipped policy against ttc-aeb on the same cases."""
+def quality_bar(scenario: str, summary: dict, rows: list[dict]) -> list[tuple[str, bool, str]]:
+    """Issue 6's bar for the shipped policy against ttc-aeb on the same cases (``rows``: their episodes.csv)."""
     me, aeb = summary["policies"][scenario], summary["policies"]["ttc-aeb"]
     num = lambda value: "–" if value is None else f"{value:.2f}"  # noqa: E731
     checks = [
@@ -382,12 +392,14 @@ def quality_bar(scenario: str, summary: dict) -> list[tuple[str, bool, str]]:
          f"{me['max_decel_p95']:.2f} vs {aeb['max_decel_p95']:.2f}"),
     ]
     if scenario == "intersection":
+        from abts.evaluate.metrics import paired_time_to_clear
+
+        paired = paired_time_to_clear(rows, scenario, "ttc-aeb")
         checks += [
             ("high speed ≤ 1 %", me["high_speed_rate"] <= 0.01, f"{me['high_speed_rate']:.1%}"),
-            ("median time to clear no worse than ttc-aeb's",
-             me["time_to_clear_median"] is not None and aeb["time_to_clear_median"] is not None
-             and me["time_to_clear_median"] <= aeb["time_to_clear_median"],
-             f"{num(me['time_to_clear_median'])} vs {num(aeb['time_to_clear_median'])} s"),
+            ("median time to clear no worse than ttc-aeb's, on the cases both cleared",
+             paired[scenario] is not None and paired["ttc-aeb"] is not None and paired[scenario] <= paired["ttc-aeb"],
+             f"{num(paired[scenario])} vs {num(paired['ttc-aeb'])} s on {paired['cases']} cases"),
         ]
     else:
         gap = me["final_gap_median"]
@@ -486,7 +498,8 @@ def report(options) -> None:
             if kind == "test":
                 lines += ["Spread over the seeds (lowest – highest):", "", *spread(options, scenario, summary), ""]
             lines += ["Quality bar for the shipped policy (`" + scenario + "`):", ""]
-            lines += [f"- {'PASS' if ok else 'FAIL'} — {name}: {value}" for name, ok, value in quality_bar(scenario, summary)]
+            rows = read_csv(summary_path.with_name("episodes.csv"))
+            lines += [f"- {'PASS' if ok else 'FAIL'} — {name}: {value}" for name, ok, value in quality_bar(scenario, summary, rows)]
             lines.append("")
             if kind == "test":
                 lines += feasibility_table(options, scenario)

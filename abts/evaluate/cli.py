@@ -234,7 +234,7 @@ def run(argv) -> int:
 
     rows = [row for _, case_rows, _ in results for row in case_rows]
     atomic.write_text(out / "episodes.csv", csv_text(metrics.episode_columns(scenario), rows))
-    summary = metrics.summarise(rows, labels)
+    summary = metrics.summarise(rows, labels, scenario.is_static)
     avoidable = sum(r["avoidable"] for r in rows if r["policy"] == labels[0])
     report = {
         "scenario": scenario.name,

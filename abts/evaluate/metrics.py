@@ -83,8 +83,14 @@ def _median(values):
     return float(np.median(values)) if values else None
 
 
-def summarise(rows: list[dict], policies: list[str]) -> dict:
-    """Per policy: rates over its episodes and distributions of the comfort metrics."""
+def summarise(rows: list[dict], policies: list[str], static: bool) -> dict:
+    """Per policy: rates over its episodes and distributions of the comfort metrics.
+
+    Scenario 2's ``time_to_clear_median`` is over the episodes in which the ego cleared the
+    intersection (``cleared_rate`` of them): an episode that ends first (collision, high
+    speed, the time limit) has no time to clear.  So two policies' medians can be over
+    different cases; compare them on the cases both cleared (``paired_time_to_clear``).
+    """
     summary = {}
     for policy in policies:
         mine = [r for r in rows if r["policy"] == policy]
@@ -108,6 +114,7 @@ def summarise(rows: list[dict], policies: list[str]) -> dict:
             "max_decel_p95": float(np.percentile([r["peak_decel_mps2"] for r in mine], 95)) if mine else None,
             "max_decel_median": _median([r["peak_decel_mps2"] for r in mine]),
             "final_gap_median": _median([r["final_gap_m"] for r in mine]),
+            "cleared_rate": None if static or not mine else sum(r["time_to_clear_s"] is not None for r in mine) / n,
             "time_to_clear_median": _median([r["time_to_clear_s"] for r in mine]),
         }
     return summary
@@ -126,14 +133,28 @@ COMPARE_ROWS = (
     ("max_decel_p95", "peak deceleration, p95 (m/s²)", "{:.2f}"),
     ("max_decel_median", "peak deceleration, median (m/s²)", "{:.2f}"),
     ("final_gap_median", "final gap, median (m)", "{:.2f}"),
-    ("time_to_clear_median", "time to clear, median (s)", "{:.2f}"),
+    ("cleared_rate", "cleared the intersection", "{:.1%}"),
+    ("time_to_clear_median", "time to clear, median over cleared (s)", "{:.2f}"),
 )
 
 
+def paired_time_to_clear(rows: list[dict], policy: str, reference: str) -> dict:
+    """Median time to clear of ``policy`` and ``reference`` on the cases both cleared (scenario 2)."""
+    cleared = {}
+    for r in rows:
+        if r["policy"] in (policy, reference) and r["time_to_clear_s"] not in (None, ""):
+            cleared.setdefault(r["case"], {})[r["policy"]] = float(r["time_to_clear_s"])
+    both = [times for times in cleared.values() if len(times) == 2]
+    return {"cases": len(both), policy: _median([t[policy] for t in both]),
+            reference: _median([t[reference] for t in both])}
+
+
 def compare_table(summary: dict, policies: list[str]) -> str:
-    """Markdown: one column per policy, one row per summary metric."""
+    """Markdown: one column per policy, one row per summary metric that applies to the scenario."""
     lines = ["| metric | " + " | ".join(policies) + " |", "|---|" + "---:|" * len(policies)]
     for key, label, fmt in COMPARE_ROWS:
+        if all(summary[policy][key] is None for policy in policies):
+            continue  # e.g. the final gap at the intersection, clearing the intersection in scenario 1
         cells = []
         for policy in policies:
             value = summary[policy][key]
