@@ -96,8 +96,8 @@ class TrainConfig:
     """Weight of the comfort term −w·excess² per step, excess = the brake beyond the scenario's comfortable
     deceleration (3.4 m/s², about 0.43 of full brake); 0 keeps the scenario file's (the paper's 0)."""
     reward_progress: float = 0.0
-    """Weight of scenario 2's term +w·min(v_ego, limit)/limit per step (limit: the intersection's speed limit);
-    0 keeps the scenario file's (the paper's 0)."""
+    """Weight of scenario 2's term +w·min(v_ego, limit)/limit per step once the crossing car has left the safety box
+    (limit: the intersection's speed limit); 0 keeps the scenario file's (the paper's 0)."""
     eval_every: int = 100
     """Greedy evaluation every this many training episodes (0: never); also after the last episode."""
     eval_cases: int = 50

@@ -175,9 +175,9 @@ def reward_terms(scenario: Scenario, outcome, sit: Situation, action, previous_a
     change = action - previous_action
     if scenario.is_static:
         progress = 0.0 * ego_speed  # scenario 1's task is to stop: no progress term
-    else:
+    else:  # paid once the crossing car has left the box, so it never urges the ego to cross first
         limit = scenario.episode.intersection_speed_limit_mps
-        progress = w.progress * xp.minimum(ego_speed, limit) / limit
+        progress = xp.where(sit.other_to_clear_m <= 0.0, w.progress * xp.minimum(ego_speed, limit) / limit, 0.0)
     return (
         xp.where(outcome == _COLLISION, -(w.alpha * d2 + w.beta) * xp.abs(action) - (w.eta * impact * impact + w.lambda_), 0.0),
         xp.where(outcome == _EARLY, -(w.alpha * early_d2 + w.gamma), 0.0),

@@ -117,9 +117,10 @@ class RewardWeights:
     """Per step −hard_brake·excess², excess = brake − comfort_decel_mps2 / max_brake_mps2 where positive:
     only braking harder than a comfortable deceleration costs, so peaks cost and moderate braking does not."""
     progress: float = 0.0
-    """Scenario 2 only, per step +progress·min(v_ego, limit)/limit, limit the intersection's speed limit: driving on
-    at up to the limit pays, so the ego slows for the crossing car only as much as it must.  0 in scenario 1, where
-    the task is to stop."""
+    """Scenario 2 only, per step +progress·min(v_ego, limit)/limit once the crossing car has left the safety box
+    (limit: the intersection's speed limit): after the crossing car has passed, driving on pays, so the ego resumes
+    instead of idling, and slowing down more than it must costs it later.  Before that nothing is paid, so the term
+    never urges the ego to cross first.  0 in scenario 1, where the task is to stop."""
     comfort_decel_mps2: float = 3.4
     """The comfortable deceleration of hard_brake: 3.4 m/s², the rate AASHTO's stopping sight distance assumes
     (most drivers stay below it when stopping for an unexpected object in the road)."""

@@ -256,13 +256,18 @@ def test_hard_brake_costs_only_braking_beyond_the_comfortable_deceleration(make_
     env.close()
 
 
-def test_progress_pays_for_speed_up_to_the_intersection_limit_and_nothing_in_scenario_1(make_env):
+def test_progress_pays_for_speed_once_the_crossing_car_has_passed_and_nothing_in_scenario_1(make_env):
     env = make_env("intersection", reward={"progress": 0.5})
     limit = env.scenario.episode.intersection_speed_limit_mps
-    for speed in (8.0, 25.0):  # below and above the junction's speed limit
-        env.reset(options={"case": {"ego_speed": speed, "foe_speed": 10.0, "ego_distance": 45.0, "foe_distance": 45.0}})
-        info = env.step(np.array([0.0], np.float32))[4]
-        assert info["reward_terms"]["progress"] == pytest.approx(0.5 * min(info["ego_speed_mps"], limit) / limit, rel=1e-6)
+    for speed in (8.0, 25.0):  # below and above the junction's speed limit; the fast foe is gone within a second
+        env.reset(options={"case": {"ego_speed": speed, "foe_speed": 27.0, "ego_distance": 45.0, "foe_distance": 10.0}})
+        paid = []
+        for _ in range(15):
+            info = env.step(np.array([0.0], np.float32))[4]
+            expected = 0.5 * min(info["ego_speed_mps"], limit) / limit if info["foe_to_clear_m"] <= 0 else 0.0
+            assert info["reward_terms"]["progress"] == pytest.approx(expected, rel=1e-6)
+            paid.append(expected > 0)
+        assert not paid[0] and paid[-1]  # nothing while the crossing car is still to pass, then every step
     env.close()
     static = make_env("static_obstacle", reward={"progress": 0.5})
     static.reset(options={"case": STATIC})

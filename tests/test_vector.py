@@ -11,8 +11,8 @@ from abts.env import AbtsEnv
 from conftest import net_path
 
 
-def run_vector(env_id: str, copies: int, seed: int, actions: np.ndarray):
-    venv = gym.make_vec(env_id, num_envs=copies)
+def run_vector(env_id: str, copies: int, seed: int, actions: np.ndarray, reward: dict | None = None):
+    venv = gym.make_vec(env_id, num_envs=copies, reward=reward)
     try:
         obs, _ = venv.reset(seed=seed)
         cases = list(venv.cases)
@@ -35,12 +35,17 @@ def run_vector(env_id: str, copies: int, seed: int, actions: np.ndarray):
         venv.close()
 
 
+#: Every optional term switched on (the td3 preset's comfort weights and a progress term).
+ALL_TERMS = {"brake_effort": 0.5, "jerk": 0.5, "hard_brake": 2.0, "progress": 0.5}
+
+
+@pytest.mark.parametrize("reward", [None, ALL_TERMS], ids=["paper", "all-terms"])
 @pytest.mark.parametrize("env_id,name", [("abts/Intersection-v0", "intersection"), ("abts/StaticObstacle-v0", "static_obstacle")])
-def test_copies_match_single_environment(env_id, name):
+def test_copies_match_single_environment(env_id, name, reward):
     copies, seed = 4, 10
     actions = np.random.default_rng(0).uniform(-1, 1, (130, copies, 1))
-    cases, traces, rewards, outcomes = run_vector(env_id, copies, seed, actions)
-    env = AbtsEnv(net=net_path(name))
+    cases, traces, rewards, outcomes = run_vector(env_id, copies, seed, actions, reward)
+    env = AbtsEnv(net=net_path(name), reward=reward)
     try:
         for i in range(copies):
             obs, info = env.reset(seed=seed + i)
