@@ -55,8 +55,12 @@ def get_options(args=None) -> argparse.Namespace:
     p.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3])
     p.add_argument("--episodes", type=int, help="training episodes (default: the preset's, 2000)")
     p.add_argument("--jobs", type=int, default=2, help="training runs at once (default 2: one per core here)")
-    p.add_argument("--validation-episodes", type=int, default=200,
-                   help="cases on which the shipped run is chosen (default 200)")
+    # 1000, not the trainer's 200: on 200 cases a run's collision rate is 0, 1 or 2 of them, too few to tell 0.5 %
+    # from 2 % (two intersection runs that both scored 0.5 % there, td3 with --reward-progress 0.2, collided on
+    # 0.8 % and 2.4 % of the 500 test cases).
+    p.add_argument("--validation-episodes", type=int, default=1000,
+                   help="cases on which the shipped run is chosen (default 1000; the first 200 are the trainer's"
+                        " evaluation cases)")
     p.add_argument("--validation-seed", type=int, default=12_345,
                    help="their seed: the trainer's evaluation seed, never the test cases' (default 12345)")
     p.add_argument("--eval-episodes", type=int, default=500)
