@@ -95,6 +95,9 @@ class TrainConfig:
     reward_hard_brake: float = 0.0
     """Weight of the comfort term −w·excess² per step, excess = the brake beyond the scenario's comfortable
     deceleration (3.4 m/s², about 0.43 of full brake); 0 keeps the scenario file's (the paper's 0)."""
+    reward_hard_brake_need_share: float = 0.0
+    """With reward_hard_brake: braking up to this share of the deceleration the situation needs (v²/2·room) costs
+    nothing, so emergency stops are not made costly for comfort (abts.scenario.RewardWeights); 0: off (the paper's)."""
     reward_progress: float = 0.0
     """Weight of scenario 2's term +w·min(v_ego, limit)/limit per step once the crossing car has left the safety box
     (limit: the intersection's speed limit); 0 keeps the scenario file's (the paper's 0)."""
@@ -128,7 +131,7 @@ class TrainConfig:
             need(math.isfinite(getattr(self, name)) and getattr(self, name) > 0, name, "must be a positive number")
         for name in ("ou_theta", "ou_sigma", "noise_scale", "target_noise", "target_noise_clip",
                      "pre_activation_weight", "noise_scale_min", "reward_brake_effort", "reward_jerk",
-                     "reward_hard_brake", "reward_progress"):
+                     "reward_hard_brake", "reward_hard_brake_need_share", "reward_progress"):
             need(math.isfinite(getattr(self, name)) and getattr(self, name) >= 0, name, "must be 0 or more")
         need(self.critics in (1, 2), "critics", "must be 1 (DDPG) or 2 (TD3)")
         need(self.best_by in BEST_BY, "best_by", f"must be one of {', '.join(BEST_BY)}")

@@ -121,6 +121,11 @@ class RewardWeights:
     (limit: the intersection's speed limit): after the crossing car has passed, driving on pays, so the ego resumes
     instead of idling, and slowing down more than it must costs it later.  Before that nothing is paid, so the term
     never urges the ego to cross first.  0 in scenario 1, where the task is to stop."""
+    hard_brake_need_share: float = 0.0
+    """With hard_brake: braking up to this share of the deceleration the situation needs is never hard braking.
+    The need is v²/(2·room), the constant deceleration that stops in the room left (scenario 1: to the safety
+    distance; scenario 2: to the safety box).  So an emergency stop is not made costly for comfort, while braking
+    harder than both comfort and the situation ask still is.  0 (the default): the comfortable deceleration alone."""
     comfort_decel_mps2: float = 3.4
     """The comfortable deceleration of hard_brake: 3.4 m/s², the rate AASHTO's stopping sight distance assumes
     (most drivers stay below it when stopping for an unexpected object in the road)."""

@@ -216,7 +216,9 @@ class Trainer:
         self.vector = config.envs > 1
         # Only weights that are set override the scenario file's (whose comfort weights are the paper's 0).
         reward = {k: v for k, v in (("brake_effort", config.reward_brake_effort), ("jerk", config.reward_jerk),
-                                    ("hard_brake", config.reward_hard_brake), ("progress", config.reward_progress)) if v}
+                                    ("hard_brake", config.reward_hard_brake),
+                                    ("hard_brake_need_share", config.reward_hard_brake_need_share),
+                                    ("progress", config.reward_progress)) if v}
         if self.vector:
             from abts.vector import AbtsVectorEnv
 

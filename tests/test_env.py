@@ -256,6 +256,21 @@ def test_hard_brake_costs_only_braking_beyond_the_comfortable_deceleration(make_
     env.close()
 
 
+def test_hard_brake_spares_the_braking_the_situation_needs_when_asked(make_env):
+    env = make_env("static_obstacle", reward={"hard_brake": 2.0, "hard_brake_need_share": 1.0})
+    e, v = env.scenario.episode, env.scenario.vehicle
+    env.reset(options={"case": {"ego_speed": 27.0, "obstacle_distance": 60.0}})  # needs about 7 m/s²: an emergency
+    for _ in range(5):
+        info = env.step(np.array([-1.0], np.float32))[4]
+        need = info["ego_speed_mps"] ** 2 / (2 * (info["gap_m"] - e.safety_distance_m))
+        assert need > env.scenario.reward.comfort_decel_mps2 + 2.5  # far above the comfortable 3.4 m/s²
+        expected = -2.0 * max(1.0 - need / v.max_brake_mps2, 0.0) ** 2
+        assert info["reward_terms"]["hard_brake"] == pytest.approx(expected, rel=1e-5)
+        without_share = -2.0 * (1.0 - env.scenario.reward.comfort_decel_mps2 / v.max_brake_mps2) ** 2
+        assert expected > without_share / 5
+    env.close()
+
+
 def test_progress_pays_for_speed_once_the_crossing_car_has_passed_and_nothing_in_scenario_1(make_env):
     env = make_env("intersection", reward={"progress": 0.5})
     limit = env.scenario.episode.intersection_speed_limit_mps
