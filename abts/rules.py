@@ -50,7 +50,7 @@ from abts.scenario import Scenario
 OBS_FEATURES = 4
 """Per step: relative x, y (m) and vx, vy (m/s) of the object in the ego's frame."""
 OUTCOMES = ("collision", "early_stop", "high_speed", "safe")
-#: The paper's four terms (one per outcome), then the optional comfort terms (0 in the paper's reward).
+#: The paper's four terms (one per outcome), then the optional ones: comfort, progress (0 in the paper's reward).
 REWARD_TERMS = (*OUTCOMES, "brake_effort", "jerk", "hard_brake", "progress")
 _COLLISION, _EARLY, _HIGH, _SAFE = range(4)
 

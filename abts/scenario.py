@@ -116,16 +116,16 @@ class RewardWeights:
     hard_brake: float = 0.0
     """Per step −hard_brake·excess², excess = brake − comfort_decel_mps2 / max_brake_mps2 where positive:
     only braking harder than a comfortable deceleration costs, so peaks cost and moderate braking does not."""
-    progress: float = 0.0
-    """Scenario 2 only, per step +progress·min(v_ego, limit)/limit once the crossing car has left the safety box
-    (limit: the intersection's speed limit): after the crossing car has passed, driving on pays, so the ego resumes
-    instead of idling, and slowing down more than it must costs it later.  Before that nothing is paid, so the term
-    never urges the ego to cross first.  0 in scenario 1, where the task is to stop."""
     hard_brake_need_share: float = 0.0
     """With hard_brake: braking up to this share of the deceleration the situation needs is never hard braking.
     The need is v²/(2·room), the constant deceleration that stops in the room left (scenario 1: to the safety
     distance; scenario 2: to the safety box).  So an emergency stop is not made costly for comfort, while braking
     harder than both comfort and the situation ask still is.  0 (the default): the comfortable deceleration alone."""
+    progress: float = 0.0
+    """Scenario 2 only, per step +progress·min(v_ego, limit)/limit once the crossing car has left the safety box
+    (limit: the intersection's speed limit): after the crossing car has passed, driving on pays, so the ego resumes
+    instead of idling, and slowing down more than it must costs it later.  Before that nothing is paid, so the term
+    never urges the ego to cross first.  0 in scenario 1, where the task is to stop."""
     comfort_decel_mps2: float = 3.4
     """The comfortable deceleration of hard_brake: 3.4 m/s², the rate AASHTO's stopping sight distance assumes
     (most drivers stay below it when stopping for an unexpected object in the road)."""
