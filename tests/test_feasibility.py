@@ -41,6 +41,16 @@ def test_classes_of_known_cases(env, ego, foe, expected):
     assert feasibility.classify(env, case, plans(env), constants(env)) == expected
 
 
+def test_a_case_only_a_rule_based_controller_drives_safely_counts_as_drivable(env):
+    # Fast ego, fast crossing car: no target speed gets through, ttc-aeb's "brake hard, then go gently" does
+    # (validation case s12345_016).
+    case = Case(ego_speed=26.447853740483517, foe_speed=22.41974965962887, ego_distance=45.0, foe_distance=45.0,
+                case="probe")
+    assert feasibility.classify(env, case, plans(env), constants(env)) == "only unsafely"
+    rules = [make_builtin(name, env.scenario) for name in feasibility.RULE_BASED]
+    assert feasibility.classify(env, case, plans(env) + rules, constants(env)) == "safe"
+
+
 def test_a_safe_plan_yields_and_resumes(env):
     from abts.evaluate.runner import play
 

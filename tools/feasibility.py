@@ -10,19 +10,20 @@ quality bar asks for no collision on those cases *and* at most 1 % high-speed cr
 which is only possible where some policy avoids both.  This tool searches a richer family
 in the real simulation: "drive at target speed u until the crossing car has left the
 safety box, then go on at the junction speed", for u from 0 (stop and wait) to just
-under the junction's speed limit, with the full brake and throttle of the vehicle model.
-Each case is put in one class:
+under the junction's speed limit, with the full brake and throttle of the vehicle model;
+and the rule-based controllers ``ttc-aeb`` and ``idm``, whose "brake hard, then go gently"
+gets through a few cases the family does not.  Each case is put in one class:
 
-* ``safe`` — some plan in the family ends the episode safely (no collision, no high
-  speed, no early stop);
+* ``safe`` — some plan in the family, or a rule-based controller, ends the episode
+  safely (no collision, no high speed, no early stop);
 * ``only unsafely`` — no plan is safe, but a constant policy avoids the collision: by
   crossing above the junction's speed limit (full throttle, hold speed) or by stopping far
   too early (full brake).  Here the bar's conditions conflict: no collision, and at most
   1 % high-speed crossings and 1 % early stops;
 * ``unavoidable`` — nothing tried avoids the collision.
 
-The family is a lower bound on what is possible: a case it cannot drive safely might be
-driven safely by a plan it does not contain.
+The plans tried are a lower bound on what is possible: a case none of them drives safely
+might be driven safely by a plan not among them.
 """
 
 from __future__ import annotations
@@ -45,6 +46,8 @@ from abts.evaluate.runner import play  # noqa: E402
 from abts.vehicle import action_for_acceleration  # noqa: E402
 
 CLASSES = ("safe", "only unsafely", "unavoidable")
+RULE_BASED = ("ttc-aeb", "idm")
+"""Controllers tried beside the target-speed family."""
 
 
 def get_options(args=None):
@@ -94,7 +97,8 @@ def survey(net: str, episodes: int, seed: int, speed_step: float, progress=None)
         limit = scenario.episode.intersection_speed_limit_mps
         resume = limit - 0.5  # go on as fast as the junction allows, with a margin for the controller's overshoot
         targets = np.arange(0.0, limit - 0.25, speed_step)
-        plans = [TargetSpeedPlan(scenario, float(u), resume) for u in targets]
+        plans = [*(TargetSpeedPlan(scenario, float(u), resume) for u in targets),
+                 *(make_builtin(name, scenario) for name in RULE_BASED)]
         constants = [make_builtin(name, scenario) for name in ORACLE]
         classes = {}
         for case in sample_cases(scenario, episodes, seed):
