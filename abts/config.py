@@ -96,7 +96,7 @@ class TrainConfig:
     """Weight of the comfort term −w·excess² per step, excess = the brake beyond the scenario's comfortable
     deceleration (3.4 m/s², about 0.43 of full brake); 0 keeps the scenario file's (the paper's 0)."""
     reward_hard_brake_need_share: float = 0.0
-    """With reward_hard_brake: braking up to this share of the deceleration the situation needs (v²/2·room) costs
+    """With reward_hard_brake: braking up to this share of the deceleration the situation needs, v²/(2·room), costs
     nothing, so emergency stops are not made costly for comfort (abts.scenario.RewardWeights); 0: off (the paper's)."""
     reward_progress: float = 0.0
     """Weight of scenario 2's term +w·min(v_ego, limit)/limit per step once the crossing car has left the safety box

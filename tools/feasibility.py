@@ -11,8 +11,8 @@ which is only possible where some policy avoids both.  This tool searches a rich
 in the real simulation: "drive at target speed u until the crossing car has left the
 safety box, then go on at the junction speed", for u from 0 (stop and wait) to just
 under the junction's speed limit, with the full brake and throttle of the vehicle model;
-and the rule-based controllers ``ttc-aeb`` and ``idm``, whose "brake hard, then go gently"
-gets through a few cases the family does not.  Each case is put in one class:
+and the rule-based controllers ``ttc-aeb`` and ``idm`` (``ttc-aeb``'s "brake hard, then go
+gently" gets through a few cases the family does not).  Each case is put in one class:
 
 * ``safe`` — some plan in the family, or a rule-based controller, ends the episode
   safely (no collision, no high speed, no early stop);
