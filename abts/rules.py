@@ -171,9 +171,11 @@ def reward_terms(scenario: Scenario, outcome, sit: Situation, action, previous_a
     early_d2 = d2 if scenario.is_static else xp.maximum(sit.gap_m, 0.0) * xp.maximum(sit.gap_m, 0.0)
     impact = ego_speed if scenario.is_static else ego_speed - other_speed
     brake = xp.maximum(-action, 0.0)
-    room = sit.gap_m - scenario.episode.safety_distance_m if scenario.is_static else sit.gap_m
-    need = ego_speed * ego_speed / (2.0 * xp.maximum(room, 0.1))  # m/s², to stop in the room left
-    threshold = xp.maximum(w.comfort_decel_mps2, w.hard_brake_need_share * need)
+    threshold = w.comfort_decel_mps2
+    if w.hard_brake_need_share:  # only then: this runs every step
+        room = sit.gap_m - scenario.episode.safety_distance_m if scenario.is_static else sit.gap_m
+        need = ego_speed * ego_speed / (2.0 * xp.maximum(room, 0.1))  # m/s², to stop in the room left
+        threshold = xp.maximum(threshold, w.hard_brake_need_share * need)
     excess = xp.maximum(brake - threshold / scenario.vehicle.max_brake_mps2, 0.0)
     change = action - previous_action
     if scenario.is_static:

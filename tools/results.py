@@ -446,8 +446,9 @@ def feasibility_table(options, scenario: str) -> list[str]:
     rows = [r for r in read_csv(episodes) if r["case"] in classes]
     lines = ["Which test cases can be driven safely at all (`tools/feasibility.py` tries, in the simulation, the plans"
              " \"hold a target speed until the crossing car has left the box, then go on\" for every target speed up to"
-             f" the junction's limit, and the rule-based ttc-aeb and idm): {counts['safe']} can be; {counts['only unsafely']} cannot by any such plan, but a"
-             " constant policy avoids the collision there, by crossing above the junction's speed limit or by stopping"
+             f" the junction's limit, and the rule-based ttc-aeb and idm): {counts['safe']} can be;"
+             f" {counts['only unsafely']} cannot by any such plan, but a constant policy avoids the collision there,"
+             " by crossing above the junction's speed limit or by stopping"
              f" far too early; {counts['unavoidable']} cannot at all. On the second kind the bar's conditions (no"
              " collision, ≤ 1 % high speed, ≤ 1 % early stops) pull apart, unless a plan outside the family (the learned"
              " policies find a few) gets through.", "",
