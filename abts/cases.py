@@ -95,14 +95,16 @@ def case_ttc_s(scenario: Scenario, case: Case) -> tuple[float, ...]:
     return (reach(case.ego_distance, case.ego_speed), reach(case.foe_distance, case.foe_speed))
 
 
-def sample_case(scenario: Scenario, rng: np.random.Generator, max_tries: int = 100_000) -> Case:
+def sample_case(scenario: Scenario, rng: np.random.Generator, max_tries: int = 100_000,
+                ego_speed_mps: tuple[float, float] | None = None) -> Case:
     """Draw uniformly from the scenario's ranges, keeping only cases inside the TTC window.
 
     Rejection sampling keeps the ranges' uniform shape inside the window; the
     scenario loader has already checked that the window admits some case.
+    ``ego_speed_mps`` narrows the ego's speed range (a part of the scenario's).
     """
     ranges = scenario.cases
-    spec = {"ego_speed": ranges.ego_speed_mps}
+    spec = {"ego_speed": ego_speed_mps or ranges.ego_speed_mps}
     if scenario.is_static:
         spec["obstacle_distance"] = ranges.obstacle_distance_m
     else:
@@ -113,6 +115,25 @@ def sample_case(scenario: Scenario, rng: np.random.Generator, max_tries: int = 1
         if all(lo <= t <= hi for t in case_ttc_s(scenario, case)):
             return case
     raise CaseError(f"{scenario.name}: no case inside the TTC window {ranges.ttc_s} after {max_tries} draws")
+
+
+#: The top share of the ego-speed range that TrainConfig.fast_case_share draws from.
+FAST_SPEED_SHARE = 0.25
+
+
+def sample_training_case(scenario: Scenario, rng: np.random.Generator, fast_share: float = 0.0) -> Case:
+    """A training case: with probability ``fast_share`` the ego's speed is drawn from the top quarter of its range.
+
+    Fast cases are where a policy must brake hardest from the first step, and where the
+    shipped policies brake harder than needed or collide; drawing more of them is
+    ordinary oversampling of the hard part of the distribution.  Evaluation always
+    uses :func:`sample_case`.  ``fast_share`` 0 draws exactly what :func:`sample_case`
+    draws (same generator calls), so runs without the option are unchanged.
+    """
+    if fast_share <= 0.0 or rng.uniform() >= fast_share:
+        return sample_case(scenario, rng)
+    lo, hi = scenario.cases.ego_speed_mps
+    return sample_case(scenario, rng, ego_speed_mps=(hi - FAST_SPEED_SHARE * (hi - lo), hi))
 
 
 def sample_cases(scenario: Scenario, count: int, seed: int) -> list[Case]:

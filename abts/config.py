@@ -101,6 +101,9 @@ class TrainConfig:
     reward_progress: float = 0.0
     """Weight of scenario 2's term +w·min(v_ego, limit)/limit per step once the crossing car has left the safety box
     (limit: the intersection's speed limit); 0 keeps the scenario file's (the paper's 0)."""
+    fast_case_share: float = 0.0
+    """Share of training episodes whose ego speed is drawn from the top quarter of the scenario's range, where
+    braking is hardest (abts.cases.sample_training_case); evaluation cases stay uniform; 0: uniform (the paper's)."""
     eval_every: int = 100
     """Greedy evaluation every this many training episodes (0: never); also after the last episode."""
     eval_cases: int = 50
@@ -133,6 +136,7 @@ class TrainConfig:
                      "pre_activation_weight", "noise_scale_min", "reward_brake_effort", "reward_jerk",
                      "reward_hard_brake", "reward_hard_brake_need_share", "reward_progress"):
             need(math.isfinite(getattr(self, name)) and getattr(self, name) >= 0, name, "must be 0 or more")
+        need(0 <= self.fast_case_share <= 1, "fast_case_share", "must lie in [0, 1]")
         need(self.critics in (1, 2), "critics", "must be 1 (DDPG) or 2 (TD3)")
         need(self.best_by in BEST_BY, "best_by", f"must be one of {', '.join(BEST_BY)}")
         need(0 <= self.gamma <= 1, "gamma", "must lie in [0, 1]")

@@ -14,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 
 from abts import rules
-from abts.cases import Case, case_from_mapping, sample_case
+from abts.cases import Case, case_from_mapping, sample_training_case
 from abts.network import read_network, scenario_path_for
 from abts.scenario import Scenario, load_scenario, with_reward
 from abts.sumo_stepper import SumoStepper
@@ -214,7 +214,9 @@ class AbtsEnv(gym.Env):
     ``net``: a network made by ``tools/make_nets.py`` (default: the scenario's
     network in ``sumo_nets/``); ``scenario``: its scenario file (default: the one
     the network records); ``sumo_seed``: SUMO's ``--seed``; ``reward``: reward weights
-    to override, e.g. ``{"brake_effort": 0.2, "jerk": 1.0}`` (the tuned preset's).
+    to override, e.g. ``{"brake_effort": 0.2, "jerk": 1.0}`` (the tuned preset's);
+    ``fast_case_share``: the share of sampled cases whose ego speed comes from the top
+    quarter of its range (a training option, :func:`abts.cases.sample_training_case`; 0: uniform).
 
     ## Version History
     * v0: initial release.
@@ -223,7 +225,10 @@ class AbtsEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, net: str | Path | None = None, scenario: str | Path | None = None, default_name: str | None = None,
-                 sumo_seed: int = 0, reward: dict | None = None):
+                 sumo_seed: int = 0, reward: dict | None = None, fast_case_share: float = 0.0):
+        if not 0.0 <= fast_case_share <= 1.0:
+            raise ValueError(f"fast_case_share must lie in [0, 1], got {fast_case_share!r}")
+        self.fast_case_share = fast_case_share
         if net is None:
             if default_name is None:
                 raise ValueError("AbtsEnv needs net= (a network made by tools/make_nets.py)")
@@ -258,7 +263,7 @@ class AbtsEnv(gym.Env):
             case = options["case"]
             self.case = case if isinstance(case, Case) else case_from_mapping(self.scenario, dict(case), "reset case")
         else:
-            self.case = sample_case(self.scenario, self.np_random)
+            self.case = sample_training_case(self.scenario, self.np_random, self.fast_case_share)
         result = self.core.step(0.0, {0: self.case})
         self._case_dict = asdict(self.case)
         return result.obs[0], self._info(result)

@@ -223,9 +223,10 @@ class Trainer:
             from abts.vector import AbtsVectorEnv
 
             self.env = AbtsVectorEnv(num_envs=config.envs, net=run["net"], scenario=run["scenario"], sumo_seed=config.seed,
-                                     reward=reward)
+                                     reward=reward, fast_case_share=config.fast_case_share)
         else:
-            self.env = AbtsEnv(net=run["net"], scenario=run["scenario"], sumo_seed=config.seed, reward=reward)
+            self.env = AbtsEnv(net=run["net"], scenario=run["scenario"], sumo_seed=config.seed, reward=reward,
+                               fast_case_share=config.fast_case_share)
         self.scenario = self.env.scenario
         self.obs_scale = observation_scale(self.scenario, config)
         obs_dim = self.obs_scale.size

@@ -25,7 +25,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from abts import rules
-from abts.cases import Case, case_from_mapping, sample_case
+from abts.cases import Case, case_from_mapping, sample_training_case
 from abts.env import ACTION_SPACE, ScenarioCore, StepResult, default_net, load_world, observation_space
 from abts.netgen import generate
 from abts.vehicle import split_action
@@ -64,9 +64,13 @@ class AbtsVectorEnv(VectorEnv):
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 1, net: str | Path | None = None, scenario: str | Path | None = None,
-                 default_name: str | None = None, sumo_seed: int = 0, reward: dict | None = None):
+                 default_name: str | None = None, sumo_seed: int = 0, reward: dict | None = None,
+                 fast_case_share: float = 0.0):
         if num_envs < 1:
             raise ValueError(f"num_envs must be ≥ 1, got {num_envs}")
+        if not 0.0 <= fast_case_share <= 1.0:
+            raise ValueError(f"fast_case_share must lie in [0, 1], got {fast_case_share!r}")
+        self.fast_case_share = fast_case_share
         if net is None:
             if default_name is None:
                 raise ValueError("AbtsVectorEnv needs net= (a network made by tools/make_nets.py)")
@@ -90,7 +94,7 @@ class AbtsVectorEnv(VectorEnv):
 
     def _case(self, copy: int, given) -> Case:
         if given is None:
-            return sample_case(self.scenario, self._rngs[copy])
+            return sample_training_case(self.scenario, self._rngs[copy], self.fast_case_share)
         return given if isinstance(given, Case) else case_from_mapping(self.scenario, dict(given), f"reset cases[{copy}]")
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):

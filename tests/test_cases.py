@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from abts.cases import CaseError, case_from_mapping, case_ttc_s, read_cases_csv, sample_case, sample_cases
+from abts.cases import (CaseError, case_from_mapping, case_ttc_s, read_cases_csv, sample_case, sample_cases,
+                        sample_training_case)
 from abts.scenario import load_scenario
 from conftest import SCENARIOS
 
@@ -32,6 +33,26 @@ def test_samples_respect_ranges_and_ttc_window(scenario):
 def test_sampling_is_seeded(scenario):
     assert sample_cases(scenario, 5, seed=3) == sample_cases(scenario, 5, seed=3)
     assert sample_cases(scenario, 5, seed=3) != sample_cases(scenario, 5, seed=4)
+
+
+def test_training_cases_without_fast_share_are_the_uniform_ones(scenario):
+    uniform, training = np.random.default_rng(7), np.random.default_rng(7)
+    for _ in range(50):
+        assert sample_training_case(scenario, training, fast_share=0.0) == sample_case(scenario, uniform)
+
+
+def test_fast_share_draws_that_share_from_the_top_quarter_of_the_speed_range(scenario):
+    lo, hi = scenario.cases.ego_speed_mps
+    fast_from = hi - 0.25 * (hi - lo)
+    window_lo, window_hi = scenario.cases.ttc_s
+    always = [sample_training_case(scenario, np.random.default_rng(i), fast_share=1.0) for i in range(200)]
+    assert all(fast_from <= c.ego_speed <= hi for c in always)
+    assert all(window_lo <= t <= window_hi for c in always for t in case_ttc_s(scenario, c))
+    rng = np.random.default_rng(0)
+    half = [sample_training_case(scenario, rng, fast_share=0.5).ego_speed for _ in range(2000)]
+    uniform_fast = np.mean([sample_case(scenario, rng).ego_speed >= fast_from for _ in range(2000)])
+    # half of the draws are fast by construction, the other half as often as the uniform draws
+    assert np.mean(np.array(half) >= fast_from) == pytest.approx(0.5 + 0.5 * uniform_fast, abs=0.04)
 
 
 def test_explicit_case_errors():

@@ -94,6 +94,7 @@ def test_every_field_is_a_flag_with_help():
     ({"tau": 0.0}, "--tau must lie in (0, 1]"),
     ({"episodes": 0}, "--episodes must be at least 1"),
     ({"hidden": ()}, "--hidden must be positive layer sizes"),
+    ({"fast_case_share": 1.5}, "--fast-case-share must lie in [0, 1]"),
 ])
 def test_config_errors_name_the_flag(change, message):
     with pytest.raises(ConfigError) as err:

@@ -81,3 +81,25 @@ def test_next_step_autoreset_starts_a_new_episode():
         assert venv.core.stepper.vehicle_count() == 4  # two copies × (ego + obstacle), nothing leaked
     finally:
         venv.close()
+
+
+def test_fast_case_share_samples_the_same_cases_in_copies_and_single_environments():
+    share, seed = 0.5, 3
+    venv = gym.make_vec("abts/StaticObstacle-v0", num_envs=3, fast_case_share=share)
+    try:
+        venv.reset(seed=seed)
+        cases = list(venv.cases)
+    finally:
+        venv.close()
+    env = AbtsEnv(net=net_path("static_obstacle"), fast_case_share=share)
+    try:
+        for i, case in enumerate(cases):
+            env.reset(seed=seed + i)
+            assert env.case == case
+        lo, hi = env.scenario.cases.ego_speed_mps
+        env.fast_case_share = 1.0
+        assert all(env.reset(seed=s)[1]["case"]["ego_speed"] >= hi - 0.25 * (hi - lo) for s in range(20))
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="fast_case_share must lie in"):
+        AbtsEnv(net=net_path("static_obstacle"), fast_case_share=2.0)
