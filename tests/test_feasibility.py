@@ -64,3 +64,22 @@ def test_a_safe_plan_yields_and_resumes(env):
 def test_static_scenario_is_refused():
     with pytest.raises(SystemExit, match="scenario 2"):
         feasibility.survey(str(net_path("static_obstacle")), 1, 0, 4.0)
+
+
+def test_survey_takes_another_scenario_file(tmp_path):
+    from conftest import SCENARIOS
+
+    text = (SCENARIOS / "intersection.toml").read_text()
+    assert "intersection_speed_limit_mps = 16.67" in text
+    faster = tmp_path / "intersection.toml"
+    faster.write_text(text.replace("intersection_speed_limit_mps = 16.67", "intersection_speed_limit_mps = 22.22"))
+    result = feasibility.survey(str(net_path("intersection")), 2, 0, 4.0, scenario_path=str(faster))
+    assert result["intersection_speed_limit_mps"] == 22.22 and result["scenario"] == str(faster)
+    assert result["target_speeds_mps"][-1] == 20.0  # targets up to just under the file's limit, not 16.67's
+    assert sum(result["counts"].values()) == 2
+
+
+def test_a_missing_scenario_file_is_one_line_and_exit_2(tmp_path, capsys):
+    missing = tmp_path / "missing.toml"
+    assert feasibility.main(["--scenario", str(missing), "--episodes", "1"]) == 2
+    assert capsys.readouterr().err.strip() == f"feasibility.py: error: {missing}: scenario file not found"

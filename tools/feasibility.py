@@ -3,6 +3,7 @@
 
     python tools/feasibility.py                              # 500 cases, seed 2026 (the report's test set)
     python tools/feasibility.py --episodes 200 --json out.json
+    python tools/feasibility.py --scenario my_intersection.toml   # e.g. another junction speed limit
 
 abts-eval's avoidability oracle asks whether a *constant* policy (full brake, full
 throttle, hold speed) avoids the collision; crossing fast counts as avoiding it.  The
@@ -53,6 +54,8 @@ RULE_BASED = ("ttc-aeb", "idm")
 def get_options(args=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--net", default=str(ROOT / "sumo_nets" / "intersection.net.xml"))
+    p.add_argument("--scenario", help="scenario file (default: the one the network records), e.g. a copy with"
+                                      " another intersection_speed_limit_mps")
     p.add_argument("--episodes", type=int, default=500)
     p.add_argument("--seed", type=int, default=2026, help="case seed (2026: the report's held-out test cases)")
     p.add_argument("--speed-step", type=float, default=0.5, help="spacing of the target speeds tried (m/s)")
@@ -88,8 +91,9 @@ def classify(env, case, plans, constants) -> str:
     return "unavoidable"
 
 
-def survey(net: str, episodes: int, seed: int, speed_step: float, progress=None) -> dict:
-    env = AbtsEnv(net=net)
+def survey(net: str, episodes: int, seed: int, speed_step: float, progress=None,
+           scenario_path: str | None = None) -> dict:
+    env = AbtsEnv(net=net, scenario=scenario_path)
     try:
         scenario = env.scenario
         if scenario.is_static:
@@ -108,7 +112,8 @@ def survey(net: str, episodes: int, seed: int, speed_step: float, progress=None)
     finally:
         env.close()
     counts = {name: sum(c == name for c in classes.values()) for name in CLASSES}
-    return {"net": net, "episodes": episodes, "seed": seed, "target_speeds_mps": [float(u) for u in targets],
+    return {"net": net, "scenario": str(scenario.path) if scenario.path else None, "episodes": episodes, "seed": seed,
+            "intersection_speed_limit_mps": limit, "target_speeds_mps": [float(u) for u in targets],
             "counts": counts, "classes": classes}
 
 
@@ -116,8 +121,15 @@ def main(args=None) -> int:
     options = get_options(args)
     from tqdm import tqdm
 
-    with tqdm(total=options.episodes, unit="case", disable=None) as bar:
-        result = survey(options.net, options.episodes, options.seed, options.speed_step, bar.update)
+    from abts.network import NetworkError
+    from abts.scenario import ScenarioError
+
+    try:
+        with tqdm(total=options.episodes, unit="case", disable=None) as bar:
+            result = survey(options.net, options.episodes, options.seed, options.speed_step, bar.update, options.scenario)
+    except (NetworkError, ScenarioError) as err:
+        print(f"feasibility.py: error: {err}", file=sys.stderr)
+        return 2
     n = result["episodes"]
     for name in CLASSES:
         k = result["counts"][name]
