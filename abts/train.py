@@ -7,8 +7,9 @@
 The run folder holds ``config.json`` (the resolved configuration), ``metrics.csv``
 (one row per training episode), ``eval.csv`` (greedy evaluation on a fixed,
 seeded case set), ``tb/`` (TensorBoard), ``last.pt`` and ``best.pt``
-(checkpoints; ``abts.policy.load`` reads their ``"policy"`` entry) and
-``reward_curve.png`` (the paper's Figure 3).
+(checkpoints; ``abts.policy.load`` reads their ``"policy"`` entry), ``evals/`` (the
+policy at every evaluation, ``ep<episode>.pt``, 0.9 MB each, for choosing a checkpoint
+on cases of one's own with ``abts-eval``) and ``reward_curve.png`` (the paper's Figure 3).
 
 Resume is exact.  A checkpoint is taken at an episode boundary and restores the
 networks, targets, optimisers, replay buffer, noise and every generator (the
@@ -48,6 +49,7 @@ from abts.ddpg import DDPG
 from abts.network import NetworkError, scenario_path_for
 from abts.noise import OrnsteinUhlenbeckNoise
 from abts.policy import Policy, PolicyError, describe_scenario
+from abts.policy import save as save_policy
 from abts.replay import ReplayBuffer
 from abts.rules import OBS_FEATURES, OUTCOMES
 from abts.scenario import Scenario, ScenarioError
@@ -142,6 +144,11 @@ class CsvLog:
 
     def close(self) -> None:
         self._handle.close()
+
+
+def eval_policy_path(run: Path, episode: int) -> Path:
+    """Where a run keeps the policy it evaluated after ``episode`` training episodes."""
+    return run / "evals" / f"ep{episode:05d}.pt"
 
 
 def plot_reward_curve(path: Path, returns: list[float], title: str, window: int = 50) -> None:
@@ -244,6 +251,7 @@ class Trainer:
         self._vector_fresh = True  # the copies need a reset before the next training step
         if checkpoint is not None:
             self._restore(checkpoint)
+        (out / "evals").mkdir(exist_ok=True)
         self.metrics = CsvLog(out / "metrics.csv", METRICS_COLUMNS)
         self.eval_log = CsvLog(out / "eval.csv", EVAL_COLUMNS)
         done = self.episodes_done
@@ -515,6 +523,7 @@ class Trainer:
                 if evaluated:
                     result = self.evaluate()
                     self._log_eval(result)
+                    save_policy(self.policy(), eval_policy_path(self.out, n))
                     if self.best["episode"] == 0 or best_key(result, c.best_by) > best_key(self.best, c.best_by):
                         self.best = {**{k: result[k] for k in ("success_rate", "collision_rate", "mean_return")}, "episode": n}
                         self.save("best.pt")

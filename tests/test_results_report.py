@@ -70,3 +70,46 @@ def test_time_to_clear_is_compared_on_the_cases_both_policies_cleared():
     checks = {name: (ok, value) for name, ok, value in results.quality_bar("intersection", summary, rows)}
     assert checks["median time to clear no worse than ttc-aeb's, on the cases both cleared"] == (
         False, "5.00 vs 4.75 s on 2 cases")
+
+
+def fake_run(folder, evals, best_by=None, keep_evals=True):
+    """A run folder as abts-train leaves it, as far as the ship stage reads it."""
+    import json
+
+    import torch
+
+    folder.mkdir(parents=True)
+    (folder / "config.json").write_text(json.dumps({"episodes": 300, **({"best_by": best_by} if best_by else {})}))
+    rows = ["episode,success_rate,collision_rate,mean_return"]
+    rows += [f"{episode},{safe},{collisions},{ret}" for episode, safe, collisions, ret in evals]
+    (folder / "eval.csv").write_text("\n".join(rows) + "\n")
+    best = max(evals, key=lambda e: (e[1], e[3]))  # the default rule; the first such among ties
+    torch.save({"best": {"episode": best[0]}}, folder / "best.pt")
+    if keep_evals:
+        (folder / "evals").mkdir()
+    return folder
+
+
+EVALS = [(100, 0.90, 0.02, 10.0), (200, 0.95, 0.01, 12.0), (300, 0.95, 0.00, 11.0)]
+
+
+def test_candidates_are_a_runs_best_evaluations_by_its_own_rule(tmp_path):
+    run = fake_run(tmp_path / "a", EVALS)
+    assert results.run_candidates(run, 1) == [(200, run / "best.pt")]
+    assert results.run_candidates(run, 2) == [(200, run / "evals" / "ep00200.pt"), (300, run / "evals" / "ep00300.pt")]
+    assert [e for e, _ in results.run_candidates(run, 5)] == [200, 300, 100]
+    by_collisions = fake_run(tmp_path / "b", EVALS, best_by="collisions")
+    assert [e for e, _ in results.run_candidates(by_collisions, 2)] == [300, 200]
+
+
+def test_a_run_without_kept_evaluations_offers_best_pt_alone(tmp_path):
+    run = fake_run(tmp_path / "old", EVALS, keep_evals=False)
+    assert results.run_candidates(run, 3) == [(200, run / "best.pt")]
+
+
+def test_ship_candidates_must_be_positive(capsys):
+    import pytest
+
+    with pytest.raises(SystemExit):
+        results.get_options(["--ship-candidates", "0"])
+    assert "--ship-candidates must be at least 1, got 0" in capsys.readouterr().err

@@ -200,6 +200,11 @@ def test_smoke_run_folder_contents(tmp_path):
     static, _ = load_world(STATIC_NET)
     with pytest.raises(ValueError, match="trained for intersection"):
         load(run / "best.pt", static)
+    # the policy of every evaluation is kept; best.pt's is one of them
+    assert sorted(p.name for p in (run / "evals").iterdir()) == ["ep00012.pt", "ep00024.pt"]
+    best_episode = torch.load(run / "best.pt", weights_only=False)["best"]["episode"]
+    kept = load(run / "evals" / f"ep{best_episode:05d}.pt", scenario)
+    assert (kept(obs) == actions).all()
 
 
 def test_same_seed_same_run(reference, tmp_path):

@@ -9,10 +9,11 @@ Stages, each skipping work that is already complete (a killed run resumes):
 
 1. ``train``: ``abts-train`` for every scenario × preset × seed, ``--jobs`` at a time;
 2. ``ship``: per scenario, every finished run's ``best.pt`` (any preset and seed, or
-   ``--ship-preset``'s) is evaluated on validation cases (``--validation-episodes``
-   sampled with the trainer's evaluation seed, never the test cases); the one with the
-   fewest avoidable collisions, then the safest, then the smoothest becomes
-   ``policies/<scenario>.pt`` (:data:`SELECTION`);
+   ``--ship-preset``'s; with ``--ship-candidates K``, its K best training-time
+   evaluations, from the policies abts-train keeps in ``evals/``) is evaluated on
+   validation cases (``--validation-episodes`` sampled with the trainer's evaluation
+   seed, never the test cases); the one with the fewest avoidable collisions, then the
+   safest, then the smoothest becomes ``policies/<scenario>.pt`` (:data:`SELECTION`);
 3. ``evaluate``: ``abts-eval`` of every seed's policy and the baselines on held-out
    cases (``--eval-episodes`` sampled with ``--eval-seed``, which no training run
    uses) and on a grid over the paper's whole speed range, plus one intersection
@@ -61,6 +62,9 @@ def get_options(args=None) -> argparse.Namespace:
     p.add_argument("--validation-episodes", type=int, default=1000,
                    help="cases on which the shipped run is chosen (default 1000; the first 200 are the trainer's"
                         " evaluation cases)")
+    p.add_argument("--ship-candidates", type=int, default=1, metavar="K",
+                   help="candidates per run for the ship stage: its K best training-time evaluations (1: best.pt"
+                        " alone; more read the policies abts-train keeps in the run's evals/)")
     p.add_argument("--validation-seed", type=int, default=12_345,
                    help="their seed: the trainer's evaluation seed, never the test cases' (default 12345)")
     p.add_argument("--eval-episodes", type=int, default=500)
@@ -69,6 +73,8 @@ def get_options(args=None) -> argparse.Namespace:
     p.add_argument("--policies-dir", type=Path, default=ROOT / "policies")
     p.add_argument("--docs", type=Path, default=ROOT / "docs")
     options = p.parse_args(args)
+    if options.ship_candidates < 1:
+        p.error(f"--ship-candidates must be at least 1, got {options.ship_candidates}")
     if options.ship_preset is not None and options.ship_preset not in options.presets:
         p.error(f"--ship-preset {options.ship_preset} is not among --presets {options.presets}")
     return options
@@ -93,6 +99,12 @@ def read_csv(path: Path) -> list[dict]:
 
 # -- 1. train ------------------------------------------------------------------------------------
 
+def torch_load(path: Path) -> dict:
+    import torch
+
+    return torch.load(path, map_location="cpu", weights_only=False)
+
+
 def run_state(path: Path) -> str:
     """'done', 'partial' (resume it) or 'new'.
 
@@ -101,10 +113,8 @@ def run_state(path: Path) -> str:
     """
     if not (path / "last.pt").exists() or not (path / "config.json").exists():
         return "new"
-    import torch
-
     wanted = json.loads((path / "config.json").read_text())["episodes"]
-    done = torch.load(path / "last.pt", map_location="cpu", weights_only=False)["episodes_done"]
+    done = torch_load(path / "last.pt")["episodes_done"]
     return "done" if done >= wanted else "partial"
 
 
@@ -159,8 +169,43 @@ def best_eval(path: Path) -> tuple[float, float]:
     return max(((float(r["success_rate"]), float(r["mean_return"])) for r in rows), default=(-1.0, -float("inf")))
 
 
-def validation(options, scenario: str, files: dict[Path, Path]) -> dict[Path, dict]:
-    """abts-eval of every run's policy file on the validation cases: {run folder: its summary}."""
+def run_candidates(run: Path, count: int) -> list[tuple[int, Path]]:
+    """A finished run's ``count`` best training-time evaluations, best first: (episode, policy file).
+
+    Ranked by the run's own rule for best.pt (TrainConfig.best_by; ties go to the earlier
+    evaluation, as for best.pt), so the first is always best.pt's.  A run without the
+    ``evals/`` folder (trained before abts-train kept it) offers best.pt alone.
+    """
+    from abts.train import best_key, eval_policy_path
+
+    best_episode = torch_load(run / "best.pt")["best"]["episode"]
+    if count == 1 or not (run / "evals").is_dir():
+        return [(best_episode, run / "best.pt")]
+    best_by = json.loads((run / "config.json").read_text()).get("best_by", "success")  # runs before --best-by: success
+    rows = [{k: float(v) for k, v in r.items()} for r in read_csv(run / "eval.csv")]
+    ranked = sorted(rows, key=lambda r: best_key(r, best_by), reverse=True)  # stable: earlier first among ties
+    return [(int(r["episode"]), eval_policy_path(run, int(r["episode"]))) for r in ranked[:count]]
+
+
+def ship_policies(options, scenario: str, presets: list[str]) -> dict[tuple[Path, int], Path]:
+    """The ship stage's candidates under distinct names: {(run folder, episode): policy file}.
+
+    With one candidate per run it is the run's best.pt, named as in :func:`seed_policies`;
+    more are named ``<preset>-s<seed>-ep<episode>.<scenario>.pt``.
+    """
+    from abts import policy
+
+    files = {}
+    for preset, seed, run in finished_runs(options, scenario, presets):
+        for episode, source in run_candidates(run, options.ship_candidates):
+            tag = "" if options.ship_candidates == 1 else f"-ep{episode}"
+            files[run, episode] = policy_folder(options) / f"{preset}-s{seed}{tag}.{scenario}.pt"
+            policy.save(policy.load(source), files[run, episode])
+    return files
+
+
+def validation(options, scenario: str, files: dict) -> dict:
+    """abts-eval of every candidate's policy file on the validation cases: {candidate: its summary}."""
     out = options.work_dir / "eval" / scenario / "validation"
     abts_eval(scenario, [str(p) for p in files.values()], out,
               ["--episodes", str(options.validation_episodes), "--seed", str(options.validation_seed), "--plots", "0"])
@@ -187,19 +232,22 @@ def ship(options) -> None:
     options.policies_dir.mkdir(parents=True, exist_ok=True)
     for scenario in options.scenarios:
         presets = [options.ship_preset] if options.ship_preset else options.presets
-        files = seed_policies(options, scenario, presets)
+        files = ship_policies(options, scenario, presets)
         if not files:
             raise FileNotFoundError(f"no finished {'/'.join(presets)} run of {scenario} in {options.work_dir / 'runs'}")
         scores = validation(options, scenario, files)
-        chosen = max(files, key=lambda run: selection_key(scores[run]))
-        shipped = policy.load(chosen / "best.pt")
-        shipped.config = {**shipped.config, "shipped_from": chosen.name, "shipped_label": files[chosen].stem,
+        chosen = max(files, key=lambda candidate: selection_key(scores[candidate]))
+        (run, episode) = chosen
+        shipped = policy.load(files[chosen])
+        shipped.config = {**shipped.config, "shipped_from": run.name, "shipped_episode": episode,
+                          "shipped_label": files[chosen].stem,
                           "selection": f"validation: {options.validation_episodes} cases, seed {options.validation_seed}; "
                                        + SELECTION}
         policy.save(shipped, options.policies_dir / f"{scenario}.pt")
         best = scores[chosen]
-        print(f"ship: {options.policies_dir / (scenario + '.pt')} from {chosen.name} (validation: avoidable collisions "
-              f"{best['avoidable_collision_rate'] or 0.0:.1%}, safe {best['success_rate']:.1%}, RMS jerk {best['jerk_rms']:.2f})")
+        print(f"ship: {options.policies_dir / (scenario + '.pt')} from {run.name}, episode {episode} (validation:"
+              f" avoidable collisions {best['avoidable_collision_rate'] or 0.0:.1%}, safe {best['success_rate']:.1%},"
+              f" RMS jerk {best['jerk_rms']:.2f})")
 
 
 # -- 3. evaluate ---------------------------------------------------------------------------------
@@ -221,22 +269,32 @@ def grid_cases(scenario: str, path: Path) -> Path:
     return path
 
 
-def seed_policies(options, scenario: str, presets=None) -> dict[Path, Path]:
-    """Every finished run's best.pt under a distinct name, ``<preset>-s<seed>.<scenario>.pt`` (abts-eval labels
-    policies by file name): {run folder: policy file}."""
-    from abts import policy
-
-    folder = options.work_dir / "policies"
-    folder.mkdir(parents=True, exist_ok=True)
-    files = {}
+def finished_runs(options, scenario: str, presets=None):
+    """(preset, seed, run folder) of every finished run; the others are named and left out."""
     for preset in presets or options.presets:
         for seed in options.seeds:
             run = run_dir(options, scenario, preset, seed)
             if run_state(run) != "done":
                 print(f"{run.name} is not a finished run; left out")
                 continue
-            files[run] = folder / f"{preset}-s{seed}.{scenario}.pt"
-            policy.save(policy.load(run / "best.pt"), files[run])
+            yield preset, seed, run
+
+
+def policy_folder(options) -> Path:
+    folder = options.work_dir / "policies"
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def seed_policies(options, scenario: str, presets=None) -> dict[Path, Path]:
+    """Every finished run's best.pt under a distinct name, ``<preset>-s<seed>.<scenario>.pt`` (abts-eval labels
+    policies by file name): {run folder: policy file}."""
+    from abts import policy
+
+    files = {}
+    for preset, seed, run in finished_runs(options, scenario, presets):
+        files[run] = policy_folder(options) / f"{preset}-s{seed}.{scenario}.pt"
+        policy.save(policy.load(run / "best.pt"), files[run])
     return files
 
 
@@ -467,6 +525,12 @@ def feasibility_table(options, scenario: str) -> list[str]:
     return [*lines, ""]
 
 
+def candidates_text(options) -> str:
+    if options.ship_candidates == 1:
+        return "the `best.pt`"
+    return f"the {options.ship_candidates} best training-time evaluations (policies in `evals/`; `best.pt` is the first)"
+
+
 def report(options) -> None:
     docs = options.docs
     docs.mkdir(parents=True, exist_ok=True)
@@ -475,8 +539,9 @@ def report(options) -> None:
              f"in `{options.work_dir.relative_to(ROOT) if options.work_dir.is_relative_to(ROOT) else options.work_dir}`;"
              " do not edit by hand.", "",
              f"Presets {', '.join(options.presets)}; seeds {', '.join(map(str, options.seeds))} (the runs found are listed"
-             " per scenario). The shipped policy is the finished run"
-             f"{' of preset ' + options.ship_preset if options.ship_preset else ''} whose `best.pt` is best on"
+             " per scenario). The shipped policy is, "
+             f"among {candidates_text(options)} of every finished run"
+             f"{' of preset ' + options.ship_preset if options.ship_preset else ''}, the one that is best on"
              f" {options.validation_episodes} validation cases ({SELECTION}; seed"
              f" {options.validation_seed}, the trainer's evaluation seed; never the test cases).",
              f"Test cases: {options.eval_episodes} sampled from the paper's distribution with seed {options.eval_seed}"
