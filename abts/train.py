@@ -6,7 +6,7 @@
 
 The run folder holds ``config.json`` (the resolved configuration), ``metrics.csv``
 (one row per training episode), ``eval.csv`` (greedy evaluation on a fixed,
-seeded case set), ``tb/`` (TensorBoard), ``last.pt`` and ``best.pt``
+seeded case set: outcome rates, return, and abts-eval's comfort figures), ``tb/`` (TensorBoard), ``last.pt`` and ``best.pt``
 (checkpoints; ``abts.policy.load`` reads their ``"policy"`` entry), ``evals/`` (the
 policy at every evaluation, ``ep<episode>.pt``, 0.9 MB each, for choosing a checkpoint
 on cases of one's own with ``abts-eval``) and ``reward_curve.png`` (the paper's Figure 3).
@@ -46,6 +46,7 @@ from abts import __version__, atomic
 from abts.cases import CaseError, sample_cases
 from abts.config import PRESETS, ConfigError, TrainConfig, field_docs, field_types, flag, parse_field, preset
 from abts.ddpg import DDPG
+from abts.evaluate.metrics import jerk_rms_mps3, peak_decel_mps2
 from abts.network import NetworkError, scenario_path_for
 from abts.noise import OrnsteinUhlenbeckNoise
 from abts.policy import Policy, PolicyError, describe_scenario
@@ -59,7 +60,10 @@ CHECKPOINT_FORMAT = "abts-train-1"
 METRICS_COLUMNS = ("episode", "return", "steps", "outcome", "actor_loss", "critic_loss", "noise_scale", "wall_clock_s",
                    "env_steps_per_s")
 WALL_CLOCK_COLUMNS = ("wall_clock_s", "env_steps_per_s")
-EVAL_COLUMNS = ("episode", "success_rate", *(f"{o}_rate" for o in OUTCOMES), "mean_return", "mean_steps")
+EVAL_COLUMNS = ("episode", "success_rate", *(f"{o}_rate" for o in OUTCOMES), "mean_return", "mean_steps",
+                "jerk_rms_mps3", "peak_decel_p95_mps2")
+"""eval.csv; the comfort figures are abts-eval's (mean per-episode RMS jerk, 95th percentile of the peak
+deceleration), so a run's curves compare with its evaluations."""
 RECENT = 100
 """Episodes the progress bar's outcome rates are taken over."""
 
@@ -117,6 +121,11 @@ class CsvLog:
         self.path, self.columns = path, columns
         if not path.exists():
             atomic.write_bytes(path, (",".join(columns) + "\n").encode())
+        with path.open(encoding="utf-8") as handle:
+            header = tuple(handle.readline().strip().split(","))
+        if header != columns:
+            raise TrainError(f"{path}: its columns {','.join(header)} are not this abts's {','.join(columns)};"
+                             " resume the run with the abts version that started it")
         self._handle = open(path, "a", encoding="utf-8", newline="")
 
     def truncate(self, keep) -> list[dict]:
@@ -430,19 +439,21 @@ class Trainer:
         """Greedy (noise-free) episodes on the fixed case set; the training generators are not touched."""
         if self.vector:
             return self._evaluate_vector()
-        counts, returns, lengths = Counter(), [], []
+        counts, returns, lengths, accels = Counter(), [], [], []
         for case in self.eval_cases:
             obs, info = self.env.reset(options={"case": case})
-            total, steps, done = 0.0, 0, False
+            total, steps, done, accel = 0.0, 0, False, [info["acceleration_mps2"]]
             while not done:
                 obs, reward, terminated, truncated, info = self.env.step(self.agent.act(obs / self.obs_scale))
                 total += reward
                 steps += 1
+                accel.append(info["acceleration_mps2"])
                 done = terminated or truncated
             counts[info["outcome"]] += 1
             returns.append(total)
             lengths.append(steps)
-        return self._eval_result(counts, returns, lengths)
+            accels.append(accel)
+        return self._eval_result(counts, returns, lengths, accels)
 
     def _evaluate_vector(self) -> dict:
         """The case set in chunks of K copies; copies past the set's end repeat its last case (not counted).
@@ -450,33 +461,39 @@ class Trainer:
         Copies that finish before the chunk's slowest are autoreset by the vector env, which samples
         from the training generators: their states are put back afterwards.
         """
-        k, counts, returns, lengths = self.config.envs, Counter(), [], []
+        k, counts, returns, lengths, accels = self.config.envs, Counter(), [], [], []
         saved = [rng.bit_generator.state for rng in self.env.case_rngs]
         self._vector_fresh = True
         for start in range(0, len(self.eval_cases), k):
             chunk = self.eval_cases[start:start + k]
-            obs, _ = self.env.reset(options={"cases": chunk + [chunk[-1]] * (k - len(chunk))})
+            obs, info = self.env.reset(options={"cases": chunk + [chunk[-1]] * (k - len(chunk))})
             total, steps = np.zeros(k), np.zeros(k, np.int64)
             done = np.zeros(k, bool)
+            accel = [[a] for a in info["acceleration_mps2"]]
             while not done[: len(chunk)].all():
                 obs, reward, terminated, truncated, info = self.env.step(self.agent.act(obs / self.obs_scale))
                 total[~done] += reward[~done]
                 steps[~done] += 1
+                for i in np.flatnonzero(~done):
+                    accel[i].append(info["acceleration_mps2"][i])
                 for i in np.flatnonzero((terminated | truncated) & ~done):
                     done[i] = True
                     if i < len(chunk):
                         counts[str(info["outcome"][i])] += 1
             returns += total[: len(chunk)].tolist()
             lengths += steps[: len(chunk)].tolist()
+            accels += accel[: len(chunk)]
         for rng, state in zip(self.env.case_rngs, saved):
             rng.bit_generator.state = state
-        return self._eval_result(counts, returns, lengths)
+        return self._eval_result(counts, returns, lengths, accels)
 
-    def _eval_result(self, counts: Counter, returns: list, lengths: list) -> dict:
-        n = len(self.eval_cases)
+    def _eval_result(self, counts: Counter, returns: list, lengths: list, accels: list) -> dict:
+        n, step_s = len(self.eval_cases), self.scenario.episode.step_s
         return {"episode": self.episodes_done, "success_rate": counts["safe"] / n,
                 **{f"{o}_rate": counts[o] / n for o in OUTCOMES},
-                "mean_return": float(np.mean(returns)), "mean_steps": float(np.mean(lengths))}
+                "mean_return": float(np.mean(returns)), "mean_steps": float(np.mean(lengths)),
+                "jerk_rms_mps3": float(np.mean([jerk_rms_mps3(a, step_s) for a in accels])),
+                "peak_decel_p95_mps2": float(np.percentile([peak_decel_mps2(a) for a in accels], 95))}
 
     # -- the loop --
 

@@ -205,6 +205,21 @@ def test_smoke_run_folder_contents(tmp_path):
     best_episode = torch.load(run / "best.pt", weights_only=False)["best"]["episode"]
     kept = load(run / "evals" / f"ep{best_episode:05d}.pt", scenario)
     assert (kept(obs) == actions).all()
+    assert_eval_matches_abts_eval(run, evals[-1], 5, tmp_path)
+
+
+def assert_eval_matches_abts_eval(run: Path, row: dict, cases: int, tmp_path: Path):
+    """A training-time evaluation equals abts-eval's of the policy kept for it, on the same cases."""
+    from abts.evaluate.cli import main as abts_eval
+
+    out = tmp_path / f"check_{row['episode']}"
+    policy = run / "evals" / f"ep{int(row['episode']):05d}.pt"
+    assert abts_eval(["--policy", str(policy), "--net", str(NET), "--episodes", str(cases), "--seed", "12345",
+                      "--workers", "1", "--plots", "0", "--out", str(out)]) == 0
+    (summary,) = json.loads((out / "summary.json").read_text())["policies"].values()
+    assert float(row["success_rate"]) == pytest.approx(summary["success_rate"])
+    assert float(row["jerk_rms_mps3"]) == pytest.approx(summary["jerk_rms"], rel=1e-6)
+    assert float(row["peak_decel_p95_mps2"]) == pytest.approx(summary["max_decel_p95"], rel=1e-6)
 
 
 def test_same_seed_same_run(reference, tmp_path):
@@ -277,6 +292,7 @@ def test_several_copies_in_one_simulation(tmp_path):
     evals = rows(run, "eval.csv")
     assert [int(r["episode"]) for r in evals] == [5, 10]
     assert all(float(r["safe_rate"]) * 4 == round(float(r["safe_rate"]) * 4) for r in evals)  # 4 cases counted, not 6
+    assert_eval_matches_abts_eval(run, evals[-1], 4, tmp_path)
     state = torch.load(run / "last.pt", weights_only=False)
     assert state["env_steps"] >= sum(int(r["steps"]) for r in table)
     assert state["updates"] == state["env_steps"] - 15  # one update per env step once a minibatch is stored
@@ -357,3 +373,14 @@ def test_best_checkpoint_rule_puts_collisions_first_only_when_asked():
     assert best_key({**speeds, "mean_return": 41.0}, "collisions") > best_key(speeds, "collisions")
     with pytest.raises(ConfigError, match="--best-by"):
         TrainConfig(best_by="return")
+
+
+def test_a_log_with_other_columns_is_refused_not_overwritten(tmp_path):
+    from abts.train import EVAL_COLUMNS, CsvLog, TrainError
+
+    older = tmp_path / "eval.csv"
+    text = "episode,success_rate,mean_return\n100,0.5,1.0\n"
+    older.write_text(text)
+    with pytest.raises(TrainError, match="eval.csv: its columns episode,success_rate,mean_return are not this abts's"):
+        CsvLog(older, EVAL_COLUMNS)
+    assert older.read_text() == text

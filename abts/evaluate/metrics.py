@@ -46,12 +46,28 @@ METRIC_COLUMNS = ("return", "min_gap_m", "final_gap_m", "peak_decel_mps2", "jerk
                   "min_ttc_s", "time_to_clear_s", "steps", "final_speed_mps")
 
 
+def jerk_mps3(acceleration_mps2, step_s: float) -> np.ndarray:
+    """Jerk per step from the accelerations of an episode's states, the reset state's 0 first.
+
+    The ego cruises at constant speed before the episode, so the first command's change counts as jerk.
+    """
+    return np.diff(np.asarray(acceleration_mps2, dtype=float)) / step_s
+
+
+def jerk_rms_mps3(acceleration_mps2, step_s: float) -> float:
+    jerk = jerk_mps3(acceleration_mps2, step_s)
+    return float(np.sqrt(np.mean(jerk**2))) if jerk.size else 0.0
+
+
+def peak_decel_mps2(acceleration_mps2) -> float:
+    return float(max(0.0, -np.min(acceleration_mps2)))
+
+
 def episode_metrics(scenario: Scenario, trace: Trace, outcome: str) -> dict:
     """``outcome`` plus :data:`METRIC_COLUMNS`; ``None`` where a metric does not apply."""
     step = scenario.episode.step_s
     accel = np.asarray(trace.acceleration_mps2)
-    # The ego cruises at constant speed before the episode, so the first command's change counts as jerk.
-    jerk = np.diff(accel) / step
+    jerk = jerk_mps3(accel, step)
     gaps = np.asarray(trace.gap_m)
     cleared = [t for t, far in zip(trace.time_s, trace.ego_rear_to_clear_m) if far <= 0.0]
     return {
@@ -59,8 +75,8 @@ def episode_metrics(scenario: Scenario, trace: Trace, outcome: str) -> dict:
         "return": float(np.sum(trace.reward)),
         "min_gap_m": float(gaps.min()),
         "final_gap_m": float(gaps[-1]) if scenario.is_static else None,
-        "peak_decel_mps2": float(max(0.0, -accel.min())),
-        "jerk_rms_mps3": float(np.sqrt(np.mean(jerk**2))) if jerk.size else 0.0,
+        "peak_decel_mps2": peak_decel_mps2(accel),
+        "jerk_rms_mps3": jerk_rms_mps3(accel, step),
         "peak_jerk_mps3": float(np.abs(jerk).max()) if jerk.size else 0.0,
         "min_ttc_s": float(np.min(trace.ttc_s)),
         "time_to_clear_s": (cleared[0] if cleared else None) if not scenario.is_static else None,
