@@ -121,6 +121,12 @@ def sample_case(scenario: Scenario, rng: np.random.Generator, max_tries: int = 1
 FAST_SPEED_SHARE = 0.25
 
 
+def check_fast_share(share: float) -> float:
+    if not 0.0 <= share <= 1.0:
+        raise ValueError(f"fast_case_share must lie in [0, 1], got {share!r}")
+    return share
+
+
 def sample_training_case(scenario: Scenario, rng: np.random.Generator, fast_share: float = 0.0) -> Case:
     """A training case: with probability ``fast_share`` the ego's speed is drawn from the top quarter of its range.
 

@@ -14,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 
 from abts import rules
-from abts.cases import Case, case_from_mapping, sample_training_case
+from abts.cases import Case, case_from_mapping, check_fast_share, sample_training_case
 from abts.network import read_network, scenario_path_for
 from abts.scenario import Scenario, load_scenario, with_reward
 from abts.sumo_stepper import SumoStepper
@@ -226,9 +226,7 @@ class AbtsEnv(gym.Env):
 
     def __init__(self, net: str | Path | None = None, scenario: str | Path | None = None, default_name: str | None = None,
                  sumo_seed: int = 0, reward: dict | None = None, fast_case_share: float = 0.0):
-        if not 0.0 <= fast_case_share <= 1.0:
-            raise ValueError(f"fast_case_share must lie in [0, 1], got {fast_case_share!r}")
-        self.fast_case_share = fast_case_share
+        self.fast_case_share = check_fast_share(fast_case_share)
         if net is None:
             if default_name is None:
                 raise ValueError("AbtsEnv needs net= (a network made by tools/make_nets.py)")

@@ -5,11 +5,12 @@
     abts-train --resume runs/try                               # after a kill or Ctrl-C
 
 The run folder holds ``config.json`` (the resolved configuration), ``metrics.csv``
-(one row per training episode), ``eval.csv`` (greedy evaluation on a fixed,
-seeded case set: outcome rates, return, and abts-eval's comfort figures), ``tb/`` (TensorBoard), ``last.pt`` and ``best.pt``
-(checkpoints; ``abts.policy.load`` reads their ``"policy"`` entry), ``evals/`` (the
-policy at every evaluation, ``ep<episode>.pt``, 0.9 MB each, for choosing a checkpoint
-on cases of one's own with ``abts-eval``) and ``reward_curve.png`` (the paper's Figure 3).
+(one row per training episode), ``eval.csv`` (greedy evaluation on a fixed, seeded
+case set: outcome rates, return, and abts-eval's comfort figures), ``tb/``
+(TensorBoard), ``last.pt`` and ``best.pt`` (checkpoints; ``abts.policy.load`` reads
+their ``"policy"`` entry), ``evals/`` (the policy at every evaluation,
+``ep<episode>.pt``, 0.9 MB each, for choosing a checkpoint on cases of one's own with
+``abts-eval``) and ``reward_curve.png`` (the paper's Figure 3).
 
 Resume is exact.  A checkpoint is taken at an episode boundary and restores the
 networks, targets, optimisers, replay buffer, noise and every generator (the

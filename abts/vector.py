@@ -25,7 +25,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from abts import rules
-from abts.cases import Case, case_from_mapping, sample_training_case
+from abts.cases import Case, case_from_mapping, check_fast_share, sample_training_case
 from abts.env import ACTION_SPACE, ScenarioCore, StepResult, default_net, load_world, observation_space
 from abts.netgen import generate
 from abts.vehicle import split_action
@@ -68,9 +68,7 @@ class AbtsVectorEnv(VectorEnv):
                  fast_case_share: float = 0.0):
         if num_envs < 1:
             raise ValueError(f"num_envs must be ≥ 1, got {num_envs}")
-        if not 0.0 <= fast_case_share <= 1.0:
-            raise ValueError(f"fast_case_share must lie in [0, 1], got {fast_case_share!r}")
-        self.fast_case_share = fast_case_share
+        self.fast_case_share = check_fast_share(fast_case_share)
         if net is None:
             if default_name is None:
                 raise ValueError("AbtsVectorEnv needs net= (a network made by tools/make_nets.py)")
