@@ -121,9 +121,22 @@ def sample_case(scenario: Scenario, rng: np.random.Generator, max_tries: int = 1
 FAST_SPEED_SHARE = 0.25
 
 
-def check_fast_share(share: float) -> float:
+def fast_speeds_mps(scenario: Scenario) -> tuple[float, float]:
+    lo, hi = scenario.cases.ego_speed_mps
+    return hi - FAST_SPEED_SHARE * (hi - lo), hi
+
+
+def check_fast_share(scenario: Scenario, share: float) -> float:
+    """``share`` if it is a share and, when above 0, the scenario has fast cases inside its TTC window."""
     if not 0.0 <= share <= 1.0:
         raise ValueError(f"fast_case_share must lie in [0, 1], got {share!r}")
+    if share > 0.0:
+        try:
+            sample_case(scenario, np.random.default_rng(0), ego_speed_mps=fast_speeds_mps(scenario))
+        except CaseError:
+            lo, hi = fast_speeds_mps(scenario)
+            raise CaseError(f"fast_case_share={share}: {scenario.name} has no case with the ego at {lo:.2f}–{hi:.2f} m/s"
+                            f" inside its TTC window {list(scenario.cases.ttc_s)} s") from None
     return share
 
 
@@ -138,8 +151,7 @@ def sample_training_case(scenario: Scenario, rng: np.random.Generator, fast_shar
     """
     if fast_share <= 0.0 or rng.uniform() >= fast_share:
         return sample_case(scenario, rng)
-    lo, hi = scenario.cases.ego_speed_mps
-    return sample_case(scenario, rng, ego_speed_mps=(hi - FAST_SPEED_SHARE * (hi - lo), hi))
+    return sample_case(scenario, rng, ego_speed_mps=fast_speeds_mps(scenario))
 
 
 def sample_cases(scenario: Scenario, count: int, seed: int) -> list[Case]:

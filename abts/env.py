@@ -226,13 +226,13 @@ class AbtsEnv(gym.Env):
 
     def __init__(self, net: str | Path | None = None, scenario: str | Path | None = None, default_name: str | None = None,
                  sumo_seed: int = 0, reward: dict | None = None, fast_case_share: float = 0.0):
-        self.fast_case_share = check_fast_share(fast_case_share)
         if net is None:
             if default_name is None:
                 raise ValueError("AbtsEnv needs net= (a network made by tools/make_nets.py)")
             net = default_net(default_name)
         self.core = ScenarioCore(net, scenario, seed=sumo_seed, vectorised=False, reward=reward)
         self.scenario = self.core.scenario
+        self.fast_case_share = check_fast_share(self.scenario, fast_case_share)
         self.observation_space = observation_space(self.scenario)
         self.action_space = ACTION_SPACE
         self.case: Case | None = None

@@ -44,7 +44,7 @@ import numpy as np
 import torch
 
 from abts import __version__, atomic
-from abts.cases import CaseError, sample_cases
+from abts.cases import CaseError, check_fast_share, sample_cases
 from abts.config import PRESETS, ConfigError, TrainConfig, field_docs, field_types, flag, parse_field, preset
 from abts.ddpg import DDPG
 from abts.evaluate.metrics import jerk_rms_mps3, peak_decel_mps2
@@ -115,6 +115,15 @@ def _format(value) -> str:
     return repr(value) if isinstance(value, float) else str(value)
 
 
+def check_columns(path: Path, columns: tuple[str, ...]) -> None:
+    """A log abts-train appends to must have this abts's columns (a run from an older abts has others)."""
+    with path.open(encoding="utf-8") as handle:
+        header = tuple(handle.readline().strip().split(","))
+    if header != columns:
+        raise TrainError(f"{path}: its columns {','.join(header)} are not this abts's {','.join(columns)};"
+                         " continue the run with the abts version that started it")
+
+
 class CsvLog:
     """An append-only CSV; on resume it is cut back to the rows the checkpoint knows about."""
 
@@ -122,11 +131,7 @@ class CsvLog:
         self.path, self.columns = path, columns
         if not path.exists():
             atomic.write_bytes(path, (",".join(columns) + "\n").encode())
-        with path.open(encoding="utf-8") as handle:
-            header = tuple(handle.readline().strip().split(","))
-        if header != columns:
-            raise TrainError(f"{path}: its columns {','.join(header)} are not this abts's {','.join(columns)};"
-                             " resume the run with the abts version that started it")
+        check_columns(path, columns)
         self._handle = open(path, "a", encoding="utf-8", newline="")
 
     def truncate(self, keep) -> list[dict]:
@@ -261,9 +266,9 @@ class Trainer:
         self._vector_fresh = True  # the copies need a reset before the next training step
         if checkpoint is not None:
             self._restore(checkpoint)
-        (out / "evals").mkdir(exist_ok=True)
         self.metrics = CsvLog(out / "metrics.csv", METRICS_COLUMNS)
         self.eval_log = CsvLog(out / "eval.csv", EVAL_COLUMNS)
+        (out / "evals").mkdir(exist_ok=True)
         done = self.episodes_done
         rows = self.metrics.truncate(lambda row, i: i < done)
         if len(rows) != done:
@@ -624,12 +629,16 @@ def prepare(args: argparse.Namespace) -> tuple[TrainConfig, dict, Path, dict | N
             config = replace(config, episodes=overrides["episodes"])
         run = dict(state["run"])
         load_world(run["net"], run["scenario"])  # the files may have moved or changed since
+        for name, columns in (("metrics.csv", METRICS_COLUMNS), ("eval.csv", EVAL_COLUMNS)):
+            if (out / name).exists():
+                check_columns(out / name, columns)
         return config, run, out, state
     if not args.net:
         raise TrainError("--net is required (e.g. --net sumo_nets/intersection.net.xml), or --resume RUN")
     config = preset(args.preset, **overrides)
     scenario_path = Path(args.scenario) if args.scenario else scenario_path_for(args.net)
     scenario, _ = load_world(args.net, scenario_path)
+    check_fast_share(scenario, config.fast_case_share)
     if config.envs > 1 and importlib.util.find_spec("abts.vector") is None:
         raise TrainError(f"--envs {config.envs}: several scenario copies need abts.vector, which is not installed")
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")

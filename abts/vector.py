@@ -68,7 +68,6 @@ class AbtsVectorEnv(VectorEnv):
                  fast_case_share: float = 0.0):
         if num_envs < 1:
             raise ValueError(f"num_envs must be ≥ 1, got {num_envs}")
-        self.fast_case_share = check_fast_share(fast_case_share)
         if net is None:
             if default_name is None:
                 raise ValueError("AbtsVectorEnv needs net= (a network made by tools/make_nets.py)")
@@ -76,6 +75,7 @@ class AbtsVectorEnv(VectorEnv):
         net_path, scenario_path = copies_network(net, scenario, num_envs)
         self.core = ScenarioCore(net_path, scenario_path, seed=sumo_seed, reward=reward)
         self.scenario = self.core.scenario
+        self.fast_case_share = check_fast_share(self.scenario, fast_case_share)
         self.num_envs = num_envs
         self.single_observation_space = observation_space(self.scenario)
         self.single_action_space = ACTION_SPACE

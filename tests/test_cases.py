@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from abts.cases import (CaseError, case_from_mapping, case_ttc_s, read_cases_csv, sample_case, sample_cases,
-                        sample_training_case)
+                        check_fast_share, sample_training_case)
 from abts.scenario import load_scenario
 from conftest import SCENARIOS
 
@@ -53,6 +53,17 @@ def test_fast_share_draws_that_share_from_the_top_quarter_of_the_speed_range(sce
     uniform_fast = np.mean([sample_case(scenario, rng).ego_speed >= fast_from for _ in range(2000)])
     # half of the draws are fast by construction, the other half as often as the uniform draws
     assert np.mean(np.array(half) >= fast_from) == pytest.approx(0.5 + 0.5 * uniform_fast, abs=0.04)
+
+
+def test_a_fast_share_the_ttc_window_cannot_serve_is_refused(scenario):
+    import dataclasses
+
+    slow_only = dataclasses.replace(scenario, cases=dataclasses.replace(scenario.cases, ttc_s=(4.5, 5.0)))
+    assert check_fast_share(slow_only, 0.0) == 0.0
+    with pytest.raises(CaseError, match=r"fast_case_share=0.5: .* has no case with the ego at 22.91–27.77 m/s"):
+        check_fast_share(slow_only, 0.5)
+    with pytest.raises(ValueError, match="must lie in"):
+        check_fast_share(scenario, -0.1)
 
 
 def test_explicit_case_errors():

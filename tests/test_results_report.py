@@ -85,8 +85,10 @@ def fake_run(folder, evals, best_by=None, keep_evals=True):
     (folder / "eval.csv").write_text("\n".join(rows) + "\n")
     best = max(evals, key=lambda e: (e[1], e[3]))  # the default rule; the first such among ties
     torch.save({"best": {"episode": best[0]}}, folder / "best.pt")
+    (folder / "evals").mkdir()
     if keep_evals:
-        (folder / "evals").mkdir()
+        for episode, *_ in evals:
+            (folder / "evals" / f"ep{episode:05d}.pt").write_bytes(b"")
     return folder
 
 
@@ -105,6 +107,8 @@ def test_candidates_are_a_runs_best_evaluations_by_its_own_rule(tmp_path):
 def test_a_run_without_kept_evaluations_offers_best_pt_alone(tmp_path):
     run = fake_run(tmp_path / "old", EVALS, keep_evals=False)
     assert results.run_candidates(run, 3) == [(200, run / "best.pt")]
+    (run / "evals" / "ep00300.pt").write_bytes(b"")  # only the kept ones count
+    assert results.run_candidates(run, 3) == [(300, run / "evals" / "ep00300.pt")]
 
 
 def test_ship_candidates_must_be_positive(capsys):

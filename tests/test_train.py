@@ -375,6 +375,22 @@ def test_best_checkpoint_rule_puts_collisions_first_only_when_asked():
         TrainConfig(best_by="return")
 
 
+def test_resuming_a_run_from_an_older_abts_is_refused_before_anything_is_written(reference, tmp_path, capsys):
+    import shutil
+
+    old = tmp_path / "old"
+    shutil.copytree(reference, old)
+    shutil.rmtree(old / "evals")
+    lines = (old / "eval.csv").read_text().splitlines()
+    older = [",".join(line.split(",")[:8]) for line in lines]  # eval.csv before the comfort columns
+    (old / "eval.csv").write_text("\n".join(older) + "\n")
+    before = {p.name: p.read_bytes() for p in old.iterdir() if p.is_file()}
+    assert main(["--resume", str(old), "--episodes", str(EPISODES + 4)]) == 2
+    assert "eval.csv: its columns episode,success_rate" in _error_line(capsys)
+    assert {p.name: p.read_bytes() for p in old.iterdir() if p.is_file()} == before
+    assert not (old / "evals").exists()
+
+
 def test_a_log_with_other_columns_is_refused_not_overwritten(tmp_path):
     from abts.train import EVAL_COLUMNS, CsvLog, TrainError
 

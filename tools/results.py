@@ -173,18 +173,20 @@ def run_candidates(run: Path, count: int) -> list[tuple[int, Path]]:
     """A finished run's ``count`` best training-time evaluations, best first: (episode, policy file).
 
     Ranked by the run's own rule for best.pt (TrainConfig.best_by; ties go to the earlier
-    evaluation, as for best.pt), so the first is always best.pt's.  A run without the
-    ``evals/`` folder (trained before abts-train kept it) offers best.pt alone.
+    evaluation, as for best.pt), so the first is best.pt's.  Only evaluations whose policy
+    the run kept count; a run that kept none (trained before abts-train kept ``evals/``,
+    or with ``--eval-every 0``) offers best.pt alone.
     """
     from abts.train import best_key, eval_policy_path
 
-    best_episode = torch_load(run / "best.pt")["best"]["episode"]
-    if count == 1 or not (run / "evals").is_dir():
-        return [(best_episode, run / "best.pt")]
+    best = [(torch_load(run / "best.pt")["best"]["episode"], run / "best.pt")]
+    if count == 1:
+        return best
     best_by = json.loads((run / "config.json").read_text()).get("best_by", "success")  # runs before --best-by: success
     rows = [{k: float(v) for k, v in r.items()} for r in read_csv(run / "eval.csv")]
-    ranked = sorted(rows, key=lambda r: best_key(r, best_by), reverse=True)  # stable: earlier first among ties
-    return [(int(r["episode"]), eval_policy_path(run, int(r["episode"]))) for r in ranked[:count]]
+    kept = [r for r in rows if eval_policy_path(run, int(r["episode"])).exists()]
+    ranked = sorted(kept, key=lambda r: best_key(r, best_by), reverse=True)  # stable: earlier first among ties
+    return [(int(r["episode"]), eval_policy_path(run, int(r["episode"]))) for r in ranked[:count]] or best
 
 
 def ship_policies(options, scenario: str, presets: list[str]) -> dict[tuple[Path, int], Path]:
@@ -240,7 +242,7 @@ def ship(options) -> None:
         (run, episode) = chosen
         shipped = policy.load(files[chosen])
         shipped.config = {**shipped.config, "shipped_from": run.name, "shipped_episode": episode,
-                          "shipped_label": files[chosen].stem,
+                          "shipped_label": files[chosen].stem, "shipped_candidates": options.ship_candidates,
                           "selection": f"validation: {options.validation_episodes} cases, seed {options.validation_seed}; "
                                        + SELECTION}
         policy.save(shipped, options.policies_dir / f"{scenario}.pt")
@@ -526,9 +528,17 @@ def feasibility_table(options, scenario: str) -> list[str]:
 
 
 def candidates_text(options) -> str:
-    if options.ship_candidates == 1:
+    """Which of each run's policies the ship stage chose among, as recorded in the shipped files."""
+    from abts import policy
+
+    counts = {policy.load(path).config.get("shipped_candidates", 1)
+              for path in (options.policies_dir / f"{scenario}.pt" for scenario in options.scenarios) if path.exists()}
+    if len(counts) > 1:
+        return "the candidates in each scenario's validation table"
+    count = counts.pop() if counts else options.ship_candidates
+    if count == 1:
         return "the `best.pt`"
-    return f"the {options.ship_candidates} best training-time evaluations (policies in `evals/`; `best.pt` is the first)"
+    return f"the {count} best training-time evaluations (policies in `evals/`; `best.pt` is the first)"
 
 
 def report(options) -> None:
