@@ -178,8 +178,8 @@ def reward_terms(scenario: Scenario, outcome, sit: Situation, action, previous_a
         threshold = xp.maximum(threshold, w.hard_brake_need_share * need)
     excess = xp.maximum(brake - threshold / scenario.vehicle.max_brake_mps2, 0.0)
     change = action - previous_action
-    if scenario.is_static:
-        progress = 0.0 * ego_speed  # scenario 1's task is to stop: no progress term
+    if scenario.is_static or not w.progress:  # scenario 1's task is to stop: no progress term
+        progress = 0.0 * ego_speed
     else:  # paid once the crossing car has left the box, so it never urges the ego to cross first
         limit = scenario.episode.intersection_speed_limit_mps
         progress = xp.where(sit.other_to_clear_m <= 0.0, w.progress * xp.minimum(ego_speed, limit) / limit, 0.0)

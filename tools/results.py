@@ -189,18 +189,20 @@ def run_candidates(run: Path, count: int) -> list[tuple[int, Path]]:
     return [(int(r["episode"]), eval_policy_path(run, int(r["episode"]))) for r in ranked[:count]] or best
 
 
-def ship_policies(options, scenario: str, presets: list[str]) -> dict[tuple[Path, int], Path]:
-    """The ship stage's candidates under distinct names: {(run folder, episode): policy file}.
+def ship_policies(options, scenario: str, presets=None, count: int | None = None) -> dict[tuple[Path, int], Path]:
+    """Each finished run's ``count`` (default ``--ship-candidates``) candidates under distinct names, as abts-eval
+    labels policies by file name: {(run folder, episode): policy file}.
 
-    With one candidate per run it is the run's best.pt, named as in :func:`seed_policies`;
+    With one candidate per run it is the run's best.pt, ``<preset>-s<seed>.<scenario>.pt``;
     more are named ``<preset>-s<seed>-ep<episode>.<scenario>.pt``.
     """
     from abts import policy
 
+    count = options.ship_candidates if count is None else count
     files = {}
     for preset, seed, run in finished_runs(options, scenario, presets):
-        for episode, source in run_candidates(run, options.ship_candidates):
-            tag = "" if options.ship_candidates == 1 else f"-ep{episode}"
+        for episode, source in run_candidates(run, count):
+            tag = "" if count == 1 else f"-ep{episode}"
             files[run, episode] = policy_folder(options) / f"{preset}-s{seed}{tag}.{scenario}.pt"
             policy.save(policy.load(source), files[run, episode])
     return files
@@ -289,15 +291,8 @@ def policy_folder(options) -> Path:
 
 
 def seed_policies(options, scenario: str, presets=None) -> dict[Path, Path]:
-    """Every finished run's best.pt under a distinct name, ``<preset>-s<seed>.<scenario>.pt`` (abts-eval labels
-    policies by file name): {run folder: policy file}."""
-    from abts import policy
-
-    files = {}
-    for preset, seed, run in finished_runs(options, scenario, presets):
-        files[run] = policy_folder(options) / f"{preset}-s{seed}.{scenario}.pt"
-        policy.save(policy.load(run / "best.pt"), files[run])
-    return files
+    """Every finished run's best.pt, ``<preset>-s<seed>.<scenario>.pt``: {run folder: policy file}."""
+    return {run: path for (run, _), path in ship_policies(options, scenario, presets, count=1).items()}
 
 
 def abts_eval(scenario: str, policies: list[str], out: Path, extra: list[str]) -> None:
