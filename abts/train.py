@@ -125,11 +125,15 @@ def check_columns(path: Path, columns: tuple[str, ...]) -> None:
 
 
 class CsvLog:
-    """An append-only CSV; on resume it is cut back to the rows the checkpoint knows about."""
+    """An append-only CSV; on resume it is cut back to the rows the checkpoint knows about.
 
-    def __init__(self, path: Path, columns: tuple[str, ...]):
+    ``fresh``: a run starting at episode 0 writes a new header, whatever a run killed before
+    its first checkpoint (possibly by an older abts, with other columns) left in the file.
+    """
+
+    def __init__(self, path: Path, columns: tuple[str, ...], fresh: bool = False):
         self.path, self.columns = path, columns
-        if not path.exists():
+        if fresh or not path.exists():
             atomic.write_bytes(path, (",".join(columns) + "\n").encode())
         check_columns(path, columns)
         self._handle = open(path, "a", encoding="utf-8", newline="")
@@ -266,8 +270,9 @@ class Trainer:
         self._vector_fresh = True  # the copies need a reset before the next training step
         if checkpoint is not None:
             self._restore(checkpoint)
-        self.metrics = CsvLog(out / "metrics.csv", METRICS_COLUMNS)
-        self.eval_log = CsvLog(out / "eval.csv", EVAL_COLUMNS)
+        fresh = checkpoint is None  # prepare() let a fresh start into a folder only if nothing was trained there
+        self.metrics = CsvLog(out / "metrics.csv", METRICS_COLUMNS, fresh)
+        self.eval_log = CsvLog(out / "eval.csv", EVAL_COLUMNS, fresh)
         (out / "evals").mkdir(exist_ok=True)
         done = self.episodes_done
         rows = self.metrics.truncate(lambda row, i: i < done)
@@ -543,16 +548,19 @@ class Trainer:
                 self._log_episode(row)
                 n = self.episodes_done
                 evaluated = c.eval_every > 0 and (n % c.eval_every == 0 or n == c.episodes)
+                improved = False
                 if evaluated:
                     result = self.evaluate()
                     self._log_eval(result)
                     save_policy(self.policy(), eval_policy_path(self.out, n))
                     if self.best["episode"] == 0 or best_key(result, c.best_by) > best_key(self.best, c.best_by):
                         self.best = {**{k: result[k] for k in ("success_rate", "collision_rate", "mean_return")}, "episode": n}
-                        self.save("best.pt")
+                        improved = True
                     plot_reward_curve(self.out / "reward_curve.png", self.returns, self._plot_title())
                 if evaluated or n % c.checkpoint_every == 0 or n == c.episodes or self.stop_requested:
                     self.save()
+                if improved:
+                    self.save("best.pt")  # after last.pt: a kill between the two is mended on resume (repair_best)
                 bar.update(1)
                 bar.set_postfix_str(self._postfix(), refresh=False)
         finally:
@@ -589,6 +597,21 @@ def _load_checkpoint(run_dir: Path) -> dict:
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise TrainError(f"{path}: not an abts-train checkpoint (expected format {CHECKPOINT_FORMAT!r})")
     return state
+
+
+def repair_best(out: Path, state: dict) -> None:
+    """Finish an improving evaluation's checkpoint that a kill cut short.
+
+    There ``last.pt`` is written first, then ``best.pt``, from the same state.  A kill between
+    the two leaves a ``last.pt`` that names its own episode as the best and an older
+    ``best.pt``: copy ``last.pt`` over it.
+    """
+    done = state["episodes_done"]
+    if done == 0 or state["best"]["episode"] != done:
+        return
+    best = out / "best.pt"
+    if not best.exists() or torch.load(best, map_location="cpu", weights_only=False)["episodes_done"] != done:
+        atomic.write_bytes(best, (out / "last.pt").read_bytes())
 
 
 def _check_out(out: Path) -> None:
@@ -689,6 +712,8 @@ def main(argv: list[str] | None = None) -> int:
     except (TrainError, ConfigError, NetworkError, ScenarioError, CaseError, PolicyError) as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return 2
+    if state is not None:
+        repair_best(out, state)
     if state is not None and state["episodes_done"] >= config.episodes:
         print(f"{PROG}: {out} already has {state['episodes_done']} of {config.episodes} episodes; nothing to do")
         return 0

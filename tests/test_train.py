@@ -19,7 +19,7 @@ import pytest
 import torch
 
 from abts.config import PRESETS, ConfigError, TrainConfig, preset
-from abts.train import METRICS_COLUMNS, WALL_CLOCK_COLUMNS, build_parser, main
+from abts.train import EVAL_COLUMNS, METRICS_COLUMNS, WALL_CLOCK_COLUMNS, build_parser, main
 
 ROOT = Path(__file__).resolve().parent.parent
 NET = ROOT / "sumo_nets" / "intersection.net.xml"
@@ -154,6 +154,24 @@ def test_out_holding_another_run_is_refused(reference, capsys):
     assert main(["--net", str(NET), "--out", str(reference), "--episodes", "2"]) == 2
     assert "holds another run" in _error_line(capsys)
     assert {p.name: p.stat().st_mtime_ns for p in reference.iterdir()} == before
+
+
+def test_resume_mends_a_best_pt_a_kill_left_behind_last_pt(reference, tmp_path):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(reference, run)
+    state = torch.load(run / "last.pt", weights_only=False)
+    older = {**state, "episodes_done": 8, "best": {**state["best"], "episode": 8}}
+    torch.save(older, run / "best.pt")
+    torch.save({**state, "best": older["best"]}, run / "last.pt")
+    untouched = (run / "best.pt").read_bytes()
+    assert main(["--resume", str(run)]) == 0  # last.pt names an older best: best.pt is consistent, left alone
+    assert (run / "best.pt").read_bytes() == untouched
+    # Killed after last.pt, before best.pt, at an evaluation that improved the best:
+    torch.save({**state, "best": {**state["best"], "episode": state["episodes_done"]}}, run / "last.pt")
+    assert main(["--resume", str(run)]) == 0
+    assert (run / "best.pt").read_bytes() == (run / "last.pt").read_bytes()
 
 
 def test_resume_refuses_changed_hyperparameters(reference, capsys):
@@ -314,6 +332,19 @@ def test_out_of_a_run_killed_before_its_first_checkpoint_can_be_reused(tmp_path)
     (other / "notes.txt").write_text("mine")
     with pytest.raises(TrainError, match="is not empty"):
         _check_out(other)
+
+
+def test_fresh_start_over_an_older_abts_run_killed_before_its_first_checkpoint(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text("{}")
+    old_header = "episode,return,outcome\n"  # an older abts's columns: nothing was trained, nothing to keep
+    (run / "metrics.csv").write_text(old_header)
+    (run / "eval.csv").write_text(old_header)
+    done = train([*SMALL, "--episodes", 3, "--out", run])
+    assert done.returncode == 0, done.stderr
+    assert [int(r["episode"]) for r in rows(run)] == [1, 2, 3]
+    assert (run / "eval.csv").read_text().splitlines()[0] == ",".join(EVAL_COLUMNS)
 
 
 def test_tuned_preset_warms_up_at_random_and_trains_on_the_comfort_reward(tmp_path):
