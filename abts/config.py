@@ -98,6 +98,9 @@ class TrainConfig:
     reward_hard_brake_need_share: float = 0.0
     """With reward_hard_brake: braking up to this share of the deceleration the situation needs, v²/(2·room), costs
     nothing, so emergency stops are not made costly for comfort (abts.scenario.RewardWeights); 0: off (the paper's)."""
+    reward_comfort_speed_power: float = 0.0
+    """Charge brake_effort and hard_brake per step times (v / 20 m/s)^power, so a stop's braking is spread over its
+    distance rather than its duration (abts.scenario.RewardWeights.comfort_speed_power); 0: per step (as the td3 preset)."""
     reward_progress: float = 0.0
     """Weight of scenario 2's term +w·min(v_ego, limit)/limit per step once the crossing car has left the safety box
     (limit: the intersection's speed limit); 0 keeps the scenario file's (the paper's 0)."""
@@ -120,6 +123,15 @@ class TrainConfig:
     envs: int = 1
     """Scenario copies stepped in one libsumo simulation (abts.vector); 1 is the paper's single environment."""
 
+    def reward_overrides(self) -> dict[str, float]:
+        """The reward weights this configuration sets, by abts.scenario.RewardWeights name (for abts.scenario.with_reward).
+
+        Only weights that are set override the scenario file's (whose comfort weights are the paper's 0).
+        """
+        prefix = "reward_"
+        return {f.name[len(prefix):]: getattr(self, f.name) for f in dataclasses.fields(self)
+                if f.name.startswith(prefix) and getattr(self, f.name)}
+
     def __post_init__(self) -> None:
         def need(ok: bool, name: str, what: str) -> None:
             if not ok:
@@ -134,7 +146,7 @@ class TrainConfig:
             need(math.isfinite(getattr(self, name)) and getattr(self, name) > 0, name, "must be a positive number")
         for name in ("ou_theta", "ou_sigma", "noise_scale", "target_noise", "target_noise_clip",
                      "pre_activation_weight", "noise_scale_min", "reward_brake_effort", "reward_jerk",
-                     "reward_hard_brake", "reward_hard_brake_need_share", "reward_progress"):
+                     "reward_hard_brake", "reward_hard_brake_need_share", "reward_comfort_speed_power", "reward_progress"):
             need(math.isfinite(getattr(self, name)) and getattr(self, name) >= 0, name, "must be 0 or more")
         need(0 <= self.fast_case_share <= 1, "fast_case_share", "must lie in [0, 1]")
         need(self.critics in (1, 2), "critics", "must be 1 (DDPG) or 2 (TD3)")

@@ -37,7 +37,7 @@ v_ego − v_obj), ``early_stop`` −(α·d² + γ), ``high_speed`` −(α·v_ego
 ``safe`` +δ; d is the Euclidean distance from the ego's front bumper to the object,
 except for scenario 2's early stop, where it is the gap to the safety box.
 Three comfort terms that are not the paper's, ``brake_effort``, ``jerk`` and
-``hard_brake``, and scenario 2's ``progress`` term (not the paper's either) are 0 unless
+``hard_brake`` (the first and the last optionally weighted by the ego's speed), and scenario 2's ``progress`` term (not the paper's either) are 0 unless
 their weights are set (see :class:`abts.scenario.RewardWeights`).
 """
 
@@ -178,6 +178,7 @@ def reward_terms(scenario: Scenario, outcome, sit: Situation, action, previous_a
         threshold = xp.maximum(threshold, w.hard_brake_need_share * need)
     excess = xp.maximum(brake - threshold / scenario.vehicle.max_brake_mps2, 0.0)
     change = action - previous_action
+    charge = (ego_speed / w.comfort_ref_speed_mps) ** w.comfort_speed_power if w.comfort_speed_power else 1.0
     if scenario.is_static or not w.progress:  # scenario 1's task is to stop: no progress term
         progress = 0.0 * ego_speed
     else:  # paid once the crossing car has left the box, so it never urges the ego to cross first
@@ -188,8 +189,8 @@ def reward_terms(scenario: Scenario, outcome, sit: Situation, action, previous_a
         xp.where(outcome == _EARLY, -(w.alpha * early_d2 + w.gamma), 0.0),
         xp.where(outcome == _HIGH, -(w.alpha * ego_speed * ego_speed + w.mu), 0.0),
         xp.where(outcome == _SAFE, w.delta, 0.0),
-        -w.brake_effort * brake * brake,
+        -w.brake_effort * charge * brake * brake,
         -w.jerk * change * change,
-        -w.hard_brake * excess * excess,
+        -w.hard_brake * charge * excess * excess,
         progress,
     )

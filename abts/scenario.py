@@ -121,6 +121,16 @@ class RewardWeights:
     The need is v²/(2·room), the constant deceleration that stops in the room left (scenario 1: to the safety
     distance; scenario 2: to the safety box).  So an emergency stop is not made costly for comfort, while braking
     harder than both comfort and the situation ask still is.  0 (the default): the comfortable deceleration alone."""
+    comfort_speed_power: float = 0.0
+    """brake_effort and hard_brake are charged per step times (v / comfort_ref_speed_mps)^power, v the ego speed.
+    0 (the default): per step.  Charged per unit of time, the cheapest stop in a given distance is front-loaded:
+    brake hard while fast, where each second covers the most ground, then a long gentle tail (for ∫a²dt the best
+    profile is a linear ramp down, peaking at up to 1.5 times the constant deceleration).  Charged per metre
+    (power 1) constant deceleration is the cheapest, but the discount γ = 0.99 then favours braking late; about
+    0.5–0.75 makes the cheapest stop near constant: the lowest peak for the distance.  At rest nothing is charged."""
+    comfort_ref_speed_mps: float = 20.0
+    """The speed at which comfort_speed_power leaves the charge as it is: about the middle of the paper's speed range,
+    so the comfort weights keep their size."""
     progress: float = 0.0
     """Scenario 2 only, per step +progress·min(v_ego, limit)/limit once the crossing car has left the safety box
     (limit: the intersection's speed limit): after the crossing car has passed, driving on pays, so the ego resumes

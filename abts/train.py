@@ -240,11 +240,7 @@ class Trainer:
         torch.manual_seed(config.seed)
         replay_seed, noise_seed = np.random.SeedSequence(config.seed).spawn(2)
         self.vector = config.envs > 1
-        # Only weights that are set override the scenario file's (whose comfort weights are the paper's 0).
-        reward = {k: v for k, v in (("brake_effort", config.reward_brake_effort), ("jerk", config.reward_jerk),
-                                    ("hard_brake", config.reward_hard_brake),
-                                    ("hard_brake_need_share", config.reward_hard_brake_need_share),
-                                    ("progress", config.reward_progress)) if v}
+        reward = config.reward_overrides()
         if self.vector:
             from abts.vector import AbtsVectorEnv
 

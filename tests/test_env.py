@@ -271,6 +271,27 @@ def test_hard_brake_spares_the_braking_the_situation_needs_when_asked(make_env):
     env.close()
 
 
+def test_comfort_speed_power_charges_braking_by_speed_and_nothing_at_rest(make_env):
+    weights = {"brake_effort": 0.5, "jerk": 0.5, "hard_brake": 2.0}
+
+    def braking_steps(reward):  # one simulation per process (libsumo): one episode after the other
+        env = make_env("static_obstacle", reward=reward)
+        env.reset(options={"case": {"ego_speed": 27.0, "obstacle_distance": 60.0}})
+        infos = [env.step(np.array([-0.9], np.float32))[4] for _ in range(45)]
+        env.close()
+        return infos
+
+    plain, charged = braking_steps(weights), braking_steps({**weights, "comfort_speed_power": 0.5})
+    assert plain[-1]["ego_speed_mps"] == 0.0  # the car came to rest
+    for a, b in zip(plain, charged):
+        assert b["ego_speed_mps"] == a["ego_speed_mps"]
+        factor = (b["ego_speed_mps"] / 20.0) ** 0.5  # the reference speed, 20 m/s
+        for term in ("brake_effort", "hard_brake"):
+            assert b["reward_terms"][term] == pytest.approx(factor * a["reward_terms"][term], rel=1e-5, abs=1e-9)
+        assert b["reward_terms"]["jerk"] == a["reward_terms"]["jerk"]  # jerk stays per step
+    assert charged[-1]["reward_terms"]["brake_effort"] == 0.0 and plain[-1]["reward_terms"]["brake_effort"] < 0.0
+
+
 def test_progress_pays_for_speed_once_the_crossing_car_has_passed_and_nothing_in_scenario_1(make_env):
     env = make_env("intersection", reward={"progress": 0.5})
     limit = env.scenario.episode.intersection_speed_limit_mps
