@@ -37,8 +37,9 @@ v_ego − v_obj), ``early_stop`` −(α·d² + γ), ``high_speed`` −(α·v_ego
 ``safe`` +δ; d is the Euclidean distance from the ego's front bumper to the object,
 except for scenario 2's early stop, where it is the gap to the safety box.
 Three comfort terms that are not the paper's, ``brake_effort``, ``jerk`` and
-``hard_brake`` (the first and the last optionally weighted by the ego's speed), and scenario 2's ``progress`` term (not the paper's either) are 0 unless
-their weights are set (see :class:`abts.scenario.RewardWeights`).
+``hard_brake`` (the first and the last optionally weighted by the ego's speed), and
+scenario 2's ``progress`` term (not the paper's either) are 0 unless their weights are set
+(see :class:`abts.scenario.RewardWeights`).
 """
 
 from __future__ import annotations

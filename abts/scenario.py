@@ -124,10 +124,11 @@ class RewardWeights:
     comfort_speed_power: float = 0.0
     """brake_effort and hard_brake are charged per step times (v / comfort_ref_speed_mps)^power, v the ego speed.
     0 (the default): per step.  Charged per unit of time, the cheapest stop in a given distance is front-loaded:
-    brake hard while fast, where each second covers the most ground, then a long gentle tail (for ∫a²dt the best
-    profile is a linear ramp down, peaking at up to 1.5 times the constant deceleration).  Charged per metre
+    brake hard while fast, where each second covers the most ground, then a long gentle tail (for ∫a²dt alone the
+    best stop is a linear ramp down to zero, peaking at 4/3 of the constant deceleration).  Charged per metre
     (power 1) constant deceleration is the cheapest, but the discount γ = 0.99 then favours braking late; about
-    0.5–0.75 makes the cheapest stop near constant: the lowest peak for the distance.  At rest nothing is charged."""
+    0.5–0.75 makes the cheapest stop near constant, the lowest peak for the distance (tools/stop_profile.py
+    computes it).  At rest nothing is charged."""
     comfort_ref_speed_mps: float = 20.0
     """The speed at which comfort_speed_power leaves the charge as it is: about the middle of the paper's speed range,
     so the comfort weights keep their size."""
@@ -279,6 +280,7 @@ def _validate(s: Scenario, where: str) -> None:
     positive("episode", s.episode, "step_s", "time_limit_s", "stopped_speed_mps", "early_stop_gap_m", "intersection_speed_limit_mps")
     positive("episode", s.episode, "safety_distance_m", "restart_grace_s", allow_zero=True)
     positive("reward", s.reward, *[f.name for f in dataclasses.fields(RewardWeights)], allow_zero=True)
+    positive("reward", s.reward, "comfort_ref_speed_mps")  # comfort_speed_power divides by it
     if s.episode.history_steps < 1:
         fail("episode", "history_steps", f"must be ≥ 1, got {s.episode.history_steps}")
     for key in ("time_limit_s", "restart_grace_s"):

@@ -44,6 +44,7 @@ def raw(name="static_obstacle"):
         (lambda d: d.update(colour="red"), "unknown key 'colour'"),
         (lambda d: d["episode"].update(time_limit_s="long"), "[episode] time_limit_s: expected a finite number"),
         (lambda d: d["cases"].update(ego_speed_mps=[-3.0, 10.0]), "[cases] ego_speed_mps: must be > 0"),
+        (lambda d: d["reward"].update(comfort_ref_speed_mps=0.0), "[reward] comfort_ref_speed_mps: must be > 0"),
         (lambda d: d["cases"].update(ego_speed_mps=[20.0, 10.0]), "[cases] ego_speed_mps: low 20.0 is above high 10.0"),
         (lambda d: d["episode"].update(safety_distance_m=70.0), "[cases] obstacle_distance_m: low end 60.0 m is inside the safety distance"),
         (lambda d: d["cases"].update(ttc_s=[8.0, 9.0]), "[cases] ttc_s: window [8.0, 9.0] s admits no case"),
