@@ -99,8 +99,9 @@ class TrainConfig:
     """With reward_hard_brake: braking up to this share of the deceleration the situation needs, v²/(2·room), costs
     nothing, so emergency stops are not made costly for comfort (abts.scenario.RewardWeights); 0: off (the paper's)."""
     reward_comfort_speed_power: float = 0.0
-    """Charge brake_effort and hard_brake per step times (v / 20 m/s)^power, so a stop's braking is spread over its
-    distance rather than its duration (abts.scenario.RewardWeights.comfort_speed_power); 0: per step (as the td3 preset)."""
+    """Charge brake_effort and hard_brake per step times (v / comfort_ref_speed_mps)^power (the scenario's, 20 m/s),
+    so that fast braking costs more than slow; about 0.75 makes the cheapest stop one of constant deceleration
+    (abts.scenario.RewardWeights.comfort_speed_power); 0: per step (as the td3 preset)."""
     reward_progress: float = 0.0
     """Weight of scenario 2's term +w·min(v_ego, limit)/limit per step once the crossing car has left the safety box
     (limit: the intersection's speed limit); 0 keeps the scenario file's (the paper's 0)."""

@@ -126,7 +126,7 @@ class RewardWeights:
     0 (the default): per step.  Charged per unit of time, the cheapest stop in a given distance is front-loaded:
     brake hard while fast, where each second covers the most ground, then a long gentle tail (for ∫a²dt alone the
     best stop is a linear ramp down to zero, peaking at 4/3 of the constant deceleration).  Charged per metre
-    (power 1) constant deceleration is the cheapest, but the discount γ = 0.99 then favours braking late; about
+    (power 1) constant deceleration is the cheapest, but the training discount 0.99 then favours braking late; about
     0.5–0.75 makes the cheapest stop near constant, the lowest peak for the distance (tools/stop_profile.py
     computes it).  At rest nothing is charged."""
     comfort_ref_speed_mps: float = 20.0

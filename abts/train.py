@@ -606,8 +606,13 @@ def repair_best(out: Path, state: dict) -> None:
     if done == 0 or state["best"]["episode"] != done:
         return
     best = out / "best.pt"
-    if not best.exists() or torch.load(best, map_location="cpu", weights_only=False)["episodes_done"] != done:
+    try:
+        held = torch.load(best, map_location="cpu", weights_only=False, mmap=True).get("episodes_done")
+    except Exception:  # missing, damaged or foreign: last.pt holds the state it should hold
+        held = None
+    if held != done:
         atomic.write_bytes(best, (out / "last.pt").read_bytes())
+        print(f"{PROG}: {best} was cut short by a kill; it now holds episode {done}, as last.pt says")
 
 
 def _check_out(out: Path) -> None:

@@ -11,8 +11,10 @@ from gymnasium.utils.env_checker import check_env
 
 import abts
 from abts.cases import CaseError
+from abts.scenario import load_scenario
 from abts.vehicle import hold_speed_action, resistance_mps2
 from abts.xp import scalar
+from conftest import ROOT
 
 STATIC = {"ego_speed": 20.0, "obstacle_distance": 60.0}
 
@@ -282,10 +284,11 @@ def test_comfort_speed_power_charges_braking_by_speed_and_nothing_at_rest(make_e
         return infos
 
     plain, charged = braking_steps(weights), braking_steps({**weights, "comfort_speed_power": 0.5})
+    reference_mps = load_scenario(ROOT / "scenarios" / "static_obstacle.toml").reward.comfort_ref_speed_mps  # 20 m/s
     assert plain[-1]["ego_speed_mps"] == 0.0  # the car came to rest
     for a, b in zip(plain, charged):
         assert b["ego_speed_mps"] == a["ego_speed_mps"]
-        factor = (b["ego_speed_mps"] / 20.0) ** 0.5  # the reference speed, 20 m/s
+        factor = (b["ego_speed_mps"] / reference_mps) ** 0.5
         for term in ("brake_effort", "hard_brake"):
             assert b["reward_terms"][term] == pytest.approx(factor * a["reward_terms"][term], rel=1e-5, abs=1e-9)
         assert b["reward_terms"]["jerk"] == a["reward_terms"]["jerk"]  # jerk stays per step

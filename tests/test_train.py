@@ -68,6 +68,19 @@ def reference(tmp_path_factory) -> Path:
 # -- configuration ------------------------------------------------------------------------------------
 
 
+def test_every_reward_setting_names_a_reward_weight():
+    import dataclasses
+
+    from abts.scenario import RewardWeights
+
+    weights = {f.name for f in dataclasses.fields(RewardWeights)}
+    settings = [f.name for f in dataclasses.fields(TrainConfig) if f.name.startswith("reward_")]
+    assert settings and {name.removeprefix("reward_") for name in settings} <= weights
+    every = TrainConfig(**{name: 0.5 for name in settings})
+    assert every.reward_overrides() == {name.removeprefix("reward_"): 0.5 for name in settings}
+    assert TrainConfig().reward_overrides() == {}  # the paper's: the scenario file's weights stay
+
+
 def test_paper_preset_is_designs_table():
     c = preset("paper")
     assert c == TrainConfig() and PRESETS["paper"] == {}
@@ -170,6 +183,14 @@ def test_resume_mends_a_best_pt_a_kill_left_behind_last_pt(reference, tmp_path):
     assert (run / "best.pt").read_bytes() == untouched
     # Killed after last.pt, before best.pt, at an evaluation that improved the best:
     torch.save({**state, "best": {**state["best"], "episode": state["episodes_done"]}}, run / "last.pt")
+    assert main(["--resume", str(run)]) == 0
+    assert (run / "best.pt").read_bytes() == (run / "last.pt").read_bytes()
+    # Both written: best.pt already holds that episode and is left alone (here: a copy saved apart from last.pt).
+    torch.save(torch.load(run / "last.pt", weights_only=False), run / "best.pt")
+    untouched = (run / "best.pt").read_bytes()
+    assert main(["--resume", str(run)]) == 0
+    assert (run / "best.pt").read_bytes() == untouched
+    (run / "best.pt").write_text("damaged")  # unreadable: mended from last.pt, not a traceback
     assert main(["--resume", str(run)]) == 0
     assert (run / "best.pt").read_bytes() == (run / "last.pt").read_bytes()
 

@@ -21,6 +21,7 @@ learned policies and ``ttc-aeb`` drive the full vehicle model in SUMO, so their 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 from types import SimpleNamespace
@@ -32,11 +33,14 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from abts import rules  # noqa: E402
-from abts.config import PRESETS, ConfigError, preset  # noqa: E402
+from abts.config import PRESETS, ConfigError, TrainConfig, flag, preset  # noqa: E402
 from abts.scenario import ScenarioError, load_scenario, with_reward  # noqa: E402
 
 MOVING_MPS = 0.05
-"""Below this speed the car has stopped: later steps are not counted."""
+"""Below this speed the car has stopped: later steps are not counted (a safe stop's episode goes on at rest,
+where a policy may release the brake; that costs the same whatever the stop before it)."""
+STOP_REWARD_FIELDS = tuple(f.name for f in dataclasses.fields(TrainConfig)
+                           if f.name.startswith("reward_") and f.name != "reward_progress")  # progress: scenario 2
 PENALTY = 200.0
 """Weight of the squared constraint violations (metres inside the safety distance, speed left at the horizon)."""
 
@@ -127,8 +131,8 @@ def get_options(argv=None):
     p.add_argument("--preset", default="td3", help=f"training preset whose reward weights and γ count ({', '.join(PRESETS)})")
     p.add_argument("--speed", type=float, default=27.5, help="initial speed (m/s)")
     p.add_argument("--distance", type=float, default=60.0, help="initial gap to the obstacle (m)")
-    for name in ("brake_effort", "jerk", "hard_brake", "hard_brake_need_share", "comfort_speed_power"):
-        p.add_argument(f"--reward-{name.replace('_', '-')}", type=float, help=f"override the preset's reward_{name}")
+    for name in STOP_REWARD_FIELDS:
+        p.add_argument(flag(name), type=float, help=f"override the preset's {name}")
     p.add_argument("--steps", type=int, default=80, help="horizon (steps of the scenario's step_s)")
     p.add_argument("--iterations", type=int, default=1500, help="Adam steps")
     return p.parse_args(argv)
@@ -137,7 +141,7 @@ def get_options(argv=None):
 def main(argv=None) -> int:
     o = get_options(argv)
     try:
-        overrides = {k: v for k, v in vars(o).items() if k.startswith("reward_") and v is not None}
+        overrides = {name: getattr(o, name) for name in STOP_REWARD_FIELDS if getattr(o, name) is not None}
         config = preset(o.preset, **overrides)
         scenario = with_reward(load_scenario(o.scenario), config.reward_overrides())
         if not scenario.is_static:
