@@ -14,8 +14,9 @@ convex, and prints each optimum with the constant deceleration that stops in the
 
 The car is the scenario's vehicle reduced to its brake: v' = max(v − brake·max_brake·dt, 0),
 no rolling resistance, drag or actuator lag; the gap is the distance to the obstacle.  The
-learned policies and ``ttc-aeb`` drive the full vehicle model in SUMO, so their peaks (from
-``abts-eval``) compare with the profiles here to about 0.1 m/s².
+learned policies and ``ttc-aeb`` drive the full vehicle model in SUMO, where the resistances
+add 0.3 m/s² to the deceleration at 27.5 m/s (0.14 at 10 m/s): compare shapes with their
+FCD traces, and peaks to within that.
 """
 
 from __future__ import annotations
