@@ -38,8 +38,9 @@ from abts.config import PRESETS, ConfigError, TrainConfig, flag, preset  # noqa:
 from abts.scenario import ScenarioError, load_scenario, with_reward  # noqa: E402
 
 MOVING_MPS = 0.05
-"""Below this speed the car has stopped: later steps are not counted (a safe stop's episode goes on at rest,
-where a policy may release the brake; that costs the same whatever the stop before it)."""
+"""Below this speed the car has stopped: later steps are not counted.  A safe stop's episode goes on at rest,
+where a policy releases the brake; that release costs jerk·brake², at most 0.5 with the td3 weights, against
+about 20 for the stop itself."""
 STOP_REWARD_FIELDS = tuple(f.name for f in dataclasses.fields(TrainConfig)
                            if f.name.startswith("reward_") and f.name != "reward_progress")  # progress: scenario 2
 PENALTY = 200.0
@@ -71,7 +72,7 @@ def comfort_return(scenario, brake: torch.Tensor, speed_mps: float, distance_m: 
         moving = (v > MOVING_MPS).float()
         v_next = torch.clamp(v - brake[:, t] * max_brake * step_s, min=0.0)
         gap = gap - v_next * step_s
-        sit = SimpleNamespace(distance_m=gap, gap_m=gap, other_to_clear_m=gap)
+        sit = SimpleNamespace(distance_m=gap, gap_m=gap)  # all scenario 1's terms read
         speed = v_next.clamp(min=1e-6)  # (v/ref)^power has no finite slope at rest
         terms = rules.reward_terms(scenario, safe, sit, -brake[:, t], previous, speed, 0.0, TORCH)
         comfort = sum(term for name, term in zip(rules.REWARD_TERMS, terms) if name not in rules.OUTCOMES)
