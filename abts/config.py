@@ -98,6 +98,10 @@ class TrainConfig:
     reward_hard_brake_need_share: float = 0.0
     """With reward_hard_brake: braking up to this share of the deceleration the situation needs, v²/(2·room), costs
     nothing, so emergency stops are not made costly for comfort (abts.scenario.RewardWeights); 0: off (the paper's)."""
+    reward_peak_decel: float = 0.0
+    """Weight of the comfort term −w·rise/max_brake per step, rise = how far the deceleration exceeds the episode's
+    largest so far: over an episode −w·peak/max_brake, which alone makes a stop of constant deceleration the cheapest
+    (abts.scenario.RewardWeights.peak_decel); 0 keeps the scenario file's (the paper's 0)."""
     reward_comfort_speed_power: float = 0.0
     """Charge brake_effort and hard_brake per step times (v / comfort_ref_speed_mps)^power (the scenario's, 20 m/s),
     so that fast braking costs more than slow; about 0.75 makes the cheapest stop one of constant deceleration
@@ -147,7 +151,8 @@ class TrainConfig:
             need(math.isfinite(getattr(self, name)) and getattr(self, name) > 0, name, "must be a positive number")
         for name in ("ou_theta", "ou_sigma", "noise_scale", "target_noise", "target_noise_clip",
                      "pre_activation_weight", "noise_scale_min", "reward_brake_effort", "reward_jerk",
-                     "reward_hard_brake", "reward_hard_brake_need_share", "reward_comfort_speed_power", "reward_progress"):
+                     "reward_hard_brake", "reward_hard_brake_need_share", "reward_peak_decel", "reward_comfort_speed_power",
+                     "reward_progress"):
             need(math.isfinite(getattr(self, name)) and getattr(self, name) >= 0, name, "must be 0 or more")
         need(0 <= self.fast_case_share <= 1, "fast_case_share", "must lie in [0, 1]")
         need(self.critics in (1, 2), "critics", "must be 1 (DDPG) or 2 (TD3)")

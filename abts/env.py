@@ -60,6 +60,8 @@ class ScenarioCore:
         self.steps = np.zeros(k, np.int64) if vectorised else 0
         self.cleared_steps = np.zeros(k, np.int64) if vectorised else 0
         self.ego_speed = self.last_accel = self.last_action = zero
+        self.peak_decel_mps2 = zero
+        """The episode's largest deceleration so far, per copy (for the peak_decel reward term)."""
         box = None if self.scenario.is_static else np.array([g.junction_box for g in self.network.geometry]).T
         self.box = box if vectorised or box is None else tuple(box[:, 0].tolist())
 
@@ -79,12 +81,16 @@ class ScenarioCore:
         r = self.readings = self.stepper.advance(accel if self.vectorised else (accel,), place)
         sit = rules.situation(self.scenario, r, self.box, xp)
         previous_action = self.last_action
+        decel = xp.maximum(-accel, 0.0)
+        decel_rise = xp.maximum(decel - self.peak_decel_mps2, 0.0)
+        self.peak_decel_mps2 = xp.maximum(self.peak_decel_mps2, decel)
         self.ego_speed, self.last_action, self.last_accel = r.ego_speed, actions, accel
         self.steps = self.steps + 1
         self.cleared_steps = xp.where(sit.other_to_clear_m > 0, 0, self.cleared_steps + 1)
         at_limit = self.steps >= self.scenario.max_steps
         outcome = rules.outcomes(self.scenario, sit, r.ego_speed, r.sumo_collision, at_limit, self.cleared_steps, xp)
-        terms = rules.reward_terms(self.scenario, outcome, sit, actions, previous_action, r.ego_speed, r.other_speed, xp)
+        terms = rules.reward_terms(self.scenario, outcome, sit, actions, previous_action, r.ego_speed, r.other_speed,
+                                   decel_rise, xp)
         fresh = False
         if place:
             fresh = np.isin(np.arange(self.copies), list(place)) if self.vectorised else True
@@ -102,6 +108,7 @@ class ScenarioCore:
         self.steps = xp.where(fresh, 0, self.steps)
         self.cleared_steps = xp.where(fresh, 0, self.cleared_steps)
         self.last_action, self.last_accel = xp.where(fresh, 0.0, self.last_action), xp.where(fresh, 0.0, self.last_accel)
+        self.peak_decel_mps2 = xp.where(fresh, 0.0, self.peak_decel_mps2)
         return (xp.where(fresh, _SAFE, outcome), at_limit & xp.logical_not(fresh),
                 tuple(xp.where(fresh, 0.0, term) for term in terms))
 

@@ -36,8 +36,8 @@ Reward (paper, Sec. 4.2/4.3; terms named as in ``info["reward_terms"]``):
 v_ego − v_obj), ``early_stop`` −(α·d² + γ), ``high_speed`` −(α·v_ego² + μ), else
 ``safe`` +δ; d is the Euclidean distance from the ego's front bumper to the object,
 except for scenario 2's early stop, where it is the gap to the safety box.
-Three comfort terms that are not the paper's, ``brake_effort``, ``jerk`` and
-``hard_brake`` (the first and the last optionally weighted by the ego's speed), and
+Four comfort terms that are not the paper's, ``brake_effort``, ``jerk``, ``hard_brake``
+(the first and the third optionally weighted by the ego's speed) and ``peak_decel``, and
 scenario 2's ``progress`` term (not the paper's either) are 0 unless their weights are set
 (see :class:`abts.scenario.RewardWeights`).
 """
@@ -52,7 +52,7 @@ OBS_FEATURES = 4
 """Per step: relative x, y (m) and vx, vy (m/s) of the object in the ego's frame."""
 OUTCOMES = ("collision", "early_stop", "high_speed", "safe")
 #: The paper's four terms (one per outcome), then the optional ones: comfort, progress (0 in the paper's reward).
-REWARD_TERMS = (*OUTCOMES, "brake_effort", "jerk", "hard_brake", "progress")
+REWARD_TERMS = (*OUTCOMES, "brake_effort", "jerk", "hard_brake", "peak_decel", "progress")
 _COLLISION, _EARLY, _HIGH, _SAFE = range(4)
 
 
@@ -162,8 +162,12 @@ def outcomes(scenario: Scenario, sit: Situation, ego_speed, sumo_collision, at_t
     return xp.where(collision, _COLLISION, xp.where(early, _EARLY, xp.where(high, _HIGH, _SAFE)))
 
 
-def reward_terms(scenario: Scenario, outcome, sit: Situation, action, previous_action, ego_speed, other_speed, xp) -> tuple:
-    """The reward terms in the order of :data:`REWARD_TERMS`; the reward is their sum."""
+def reward_terms(scenario: Scenario, outcome, sit: Situation, action, previous_action, ego_speed, other_speed,
+                 decel_rise_mps2, xp) -> tuple:
+    """The reward terms in the order of :data:`REWARD_TERMS`; the reward is their sum.
+
+    ``decel_rise_mps2``: how far this step's deceleration exceeds the episode's largest before it (≥ 0).
+    """
     w = scenario.reward
     d2 = sit.distance_m * sit.distance_m
     # Scenario 2's early stop is measured to where the ego should have gone on to, the safety
@@ -193,5 +197,6 @@ def reward_terms(scenario: Scenario, outcome, sit: Situation, action, previous_a
         -w.brake_effort * charge * brake * brake,
         -w.jerk * change * change,
         -w.hard_brake * charge * excess * excess,
+        -w.peak_decel * decel_rise_mps2 / scenario.vehicle.max_brake_mps2,
         progress,
     )

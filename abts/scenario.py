@@ -95,7 +95,7 @@ class Episode:
 class RewardWeights:
     """The paper's weights (Section 4); ``lambda`` is spelled ``lambda_`` in Python.
 
-    ``brake_effort``, ``jerk`` and ``hard_brake`` are not the paper's: comfort terms for
+    ``brake_effort``, ``jerk``, ``hard_brake`` and ``peak_decel`` are not the paper's: comfort terms for
     its stated aim that the car "apply control smoothly instead of sudden brake/throttle".
     ``progress`` is not the paper's either: a term for its scenario-2 aim that the ego go on
     through the intersection instead of waiting.  All are 0 in the scenario files (the
@@ -121,6 +121,13 @@ class RewardWeights:
     The need is v²/(2·room), the constant deceleration that stops in the room left (scenario 1: to the safety
     distance; scenario 2: to the safety box).  So an emergency stop is not made costly for comfort, while braking
     harder than both comfort and the situation ask still is.  0 (the default): the comfortable deceleration alone."""
+    peak_decel: float = 0.0
+    """Per step −peak_decel·rise/max_brake_mps2, rise = how far this step's deceleration (m/s², the one the car
+    gets: resistances included, as the evaluation's ``peak_decel_mps2`` measures it) exceeds the episode's largest
+    so far.  Over an episode the charges sum to −peak_decel·(the episode's peak deceleration)/max_brake_mps2: alone,
+    the term makes a stop of constant deceleration the cheapest in a given room, and beside the per-step terms it
+    flattens their front-loaded optimum (tools/stop_profile.py).  Paid once, where the peak rises: the same peak
+    held for longer costs nothing more (brake_effort charges that)."""
     comfort_speed_power: float = 0.0
     """brake_effort and hard_brake are charged per step times (v / comfort_ref_speed_mps)^power, v the ego speed.
     0 (the default): per step.  Charged per unit of time, the cheapest stop in a given distance is front-loaded:

@@ -295,6 +295,23 @@ def test_comfort_speed_power_charges_braking_by_speed_and_nothing_at_rest(make_e
     assert charged[-1]["reward_terms"]["brake_effort"] == 0.0 and plain[-1]["reward_terms"]["brake_effort"] < 0.0
 
 
+def test_peak_decel_charges_each_rise_of_the_episode_peak_once_and_sums_to_the_peak(make_env):
+    env = make_env("static_obstacle", reward={"peak_decel": 10.0})
+    max_brake = env.scenario.vehicle.max_brake_mps2
+    for episode in range(2):  # the second episode's peak starts from zero again
+        env.reset(options={"case": {"ego_speed": 27.0, "obstacle_distance": 60.0}})
+        peak, total = 0.0, 0.0
+        for brake in (0.3, 0.6, 0.6, 0.4, 0.8, 0.5, 0.8):
+            info = env.step(np.array([-brake], np.float32))[4]
+            decel = -info["acceleration_mps2"]
+            expected = -10.0 * max(decel - peak, 0.0) / max_brake
+            assert info["reward_terms"]["peak_decel"] == pytest.approx(expected, rel=1e-5, abs=1e-9)
+            peak, total = max(peak, decel), total + info["reward_terms"]["peak_decel"]
+        assert peak > 0.8 * max_brake  # resistances included: the car's deceleration, as the metric measures it
+        assert total == pytest.approx(-10.0 * peak / max_brake, rel=1e-5)
+        assert info["reward_terms"]["peak_decel"] == 0.0  # holding the same brake again: the peak did not rise
+
+
 def test_progress_pays_for_speed_once_the_crossing_car_has_passed_and_nothing_in_scenario_1(make_env):
     env = make_env("intersection", reward={"progress": 0.5})
     limit = env.scenario.episode.intersection_speed_limit_mps

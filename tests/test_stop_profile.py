@@ -45,6 +45,15 @@ def test_charged_by_speed_to_the_power_075_the_constant_stop_is_cheaper():
     assert comfort[0] > comfort[1]
 
 
+def test_charged_for_its_peak_the_constant_stop_is_cheaper():
+    scenario, gamma = world(reward_peak_decel=20.0)
+    comfort, _, _ = stop_profile.comfort_return(scenario, profiles(scenario), SPEED_MPS, DISTANCE_M, gamma)
+    plain, _, _ = stop_profile.comfort_return(world()[0], profiles(scenario), SPEED_MPS, DISTANCE_M, gamma)
+    peaks = profiles(scenario).max(dim=1).values  # brake shares: 6.9 / 8 and 8 / 8
+    assert torch.allclose(plain - comfort, 20.0 * peaks, rtol=1e-4)  # the peak, charged once
+    assert comfort[0] > comfort[1]
+
+
 def test_optimise_improves_on_its_starts_and_stops_outside_the_safety_distance():
     scenario, gamma = world()
     start = torch.stack(list(stop_profile.starts(scenario, SPEED_MPS, DISTANCE_M, 60).values()))

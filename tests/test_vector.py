@@ -35,9 +35,9 @@ def run_vector(env_id: str, copies: int, seed: int, actions: np.ndarray, reward:
         venv.close()
 
 
-#: Every optional term switched on (the td3 preset's comfort weights, the need share and a progress term).
+#: Every optional term switched on (the td3 preset's comfort weights, the need share, the peak and a progress term).
 ALL_TERMS = {"brake_effort": 0.5, "jerk": 0.5, "hard_brake": 2.0, "hard_brake_need_share": 1.0, "comfort_speed_power": 0.5,
-             "progress": 0.5}
+             "peak_decel": 10.0, "progress": 0.5}
 
 
 @pytest.mark.parametrize("reward", [None, ALL_TERMS], ids=["paper", "all-terms"])

@@ -67,6 +67,7 @@ def comfort_return(scenario, brake: torch.Tensor, speed_mps: float, distance_m: 
     gap = torch.full((copies,), distance_m)
     total = torch.zeros(copies)
     previous = torch.zeros(copies)
+    peak = torch.zeros(copies)
     safe = torch.full((copies,), rules.OUTCOMES.index("safe"))
     for t in range(brake.shape[1]):
         moving = (v > MOVING_MPS).float()
@@ -74,7 +75,10 @@ def comfort_return(scenario, brake: torch.Tensor, speed_mps: float, distance_m: 
         gap = gap - v_next * step_s
         sit = SimpleNamespace(distance_m=gap, gap_m=gap)  # all scenario 1's terms read
         speed = v_next.clamp(min=1e-6)  # (v/ref)^power has no finite slope at rest
-        terms = rules.reward_terms(scenario, safe, sit, -brake[:, t], previous, speed, 0.0, TORCH)
+        decel = (v - v_next) / step_s
+        rise = torch.relu(decel - peak)
+        peak = torch.maximum(peak, decel)
+        terms = rules.reward_terms(scenario, safe, sit, -brake[:, t], previous, speed, 0.0, rise, TORCH)
         comfort = sum(term for name, term in zip(rules.REWARD_TERMS, terms) if name not in rules.OUTCOMES)
         total = total + gamma**t * comfort * moving
         previous = -brake[:, t] * moving
