@@ -100,8 +100,8 @@ class TrainConfig:
     nothing, so emergency stops are not made costly for comfort (abts.scenario.RewardWeights); 0: off (the paper's)."""
     reward_peak_decel: float = 0.0
     """Weight of the comfort term −w·rise/max_brake per step, rise = how far the deceleration exceeds the episode's
-    largest so far: over an episode −w·peak/max_brake, which alone makes a stop of constant deceleration the cheapest
-    (abts.scenario.RewardWeights.peak_decel); 0 keeps the scenario file's (the paper's 0)."""
+    largest so far: over an episode −w·peak/max_brake, which alone (undiscounted) makes a stop of constant deceleration
+    the cheapest (abts.scenario.RewardWeights.peak_decel); 0 keeps the scenario file's (the paper's 0)."""
     reward_comfort_speed_power: float = 0.0
     """Charge brake_effort and hard_brake per step times (v / comfort_ref_speed_mps)^power (the scenario's, 20 m/s),
     so that fast braking costs more than slow; about 0.75 makes the cheapest stop one of constant deceleration

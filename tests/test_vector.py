@@ -84,6 +84,27 @@ def test_next_step_autoreset_starts_a_new_episode():
         venv.close()
 
 
+def test_a_new_episode_charges_its_own_peak_deceleration_not_the_last_episodes():
+    venv = gym.make_vec("abts/StaticObstacle-v0", num_envs=2, reward={"peak_decel": 10.0})
+    try:
+        venv.reset(options={"cases": [{"ego_speed": 20.0, "obstacle_distance": 30.0},
+                                      {"ego_speed": 12.0, "obstacle_distance": 60.0}]})
+        for _ in range(3):  # a hard brake sets copy 0's peak near the full 8 m/s², then throttle into the car
+            venv.step(np.array([[-1.0], [0.0]]))
+        for _ in range(200):
+            terminated = venv.step(np.array([[1.0], [0.0]]))[2]
+            if terminated[0]:
+                break
+        assert terminated[0]
+        venv.step(np.zeros((2, 1)))  # copy 0's reset step
+        info = venv.step(np.array([[-0.3], [0.0]]))[4]
+        decel = -info["acceleration_mps2"][0]
+        assert 2.0 < decel < 4.0  # a light brake, far below the last episode's peak
+        assert info["reward_terms"]["peak_decel"][0] == pytest.approx(-10.0 * decel / 8.0, rel=1e-6)
+    finally:
+        venv.close()
+
+
 def test_fast_case_share_samples_the_same_cases_in_copies_and_single_environments():
     share, seed = 0.5, 3
     venv = gym.make_vec("abts/StaticObstacle-v0", num_envs=3, fast_case_share=share)
