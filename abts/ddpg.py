@@ -169,6 +169,15 @@ class DDPG:
             "updates_done": self.updates_done,
         }
 
+    def load_networks(self, state: dict) -> None:
+        """Take the actor, the critics and their targets from another agent's :meth:`state_dict`; the
+        optimisers and the update count stay this agent's (a fine-tune starts them afresh).
+
+        Raises ``KeyError`` or ``RuntimeError`` (torch's) where the networks do not fit.
+        """
+        for name in self._network_names():
+            getattr(self, name).load_state_dict(state[name])
+
     def load_state_dict(self, state: dict) -> None:
         for name in self._network_names():
             getattr(self, name).load_state_dict(state[name])

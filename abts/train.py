@@ -3,6 +3,8 @@
     abts-train --net sumo_nets/intersection.net.xml            # paper preset, 2000 episodes
     abts-train --net sumo_nets/stop_sign.net.xml --episodes 300 --seed 3 --out runs/try
     abts-train --resume runs/try                               # after a kill or Ctrl-C
+    abts-train --net sumo_nets/stop_sign.net.xml --init-from runs/try --reward-jerk 1 --out runs/fine
+                                                               # a new run that starts from runs/try's networks
 
 The run folder holds ``config.json`` (the resolved configuration), ``metrics.csv``
 (one row per training episode), ``eval.csv`` (greedy evaluation on a fixed, seeded
@@ -24,11 +26,19 @@ With ``--envs K`` (K > 1) the copies are mid-episode at a checkpoint; a resumed
 run restarts every copy's episode (networks, buffer, noise and case generators
 are restored), so it continues correctly but is not bit-identical to an
 uninterrupted one.
+
+``--init-from RUN`` starts a new run whose actor, critics and targets are those of
+another run's checkpoint (its ``last.pt``, or a ``.pt`` checkpoint such as ``best.pt``):
+a fine-tune, e.g. with changed reward weights.  Everything else starts afresh (replay
+buffer, optimisers, noise, counters, ``best.pt``); the networks' shape and the
+observation scaling must be the source's.  ``config.json`` and the checkpoints record
+the source's path, episode count and SHA-256.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import importlib.util
 import json
 import math
@@ -86,6 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--preset", default="paper", choices=sorted(PRESETS), help="starting configuration")
     run.add_argument("--out", help="run folder (default: runs/<scenario>__<seed>__<time>)")
     run.add_argument("--resume", metavar="RUN", help="continue the run in this folder from its last.pt")
+    run.add_argument("--init-from", metavar="RUN", help="start a new run from the networks of this run's last.pt "
+                     "(or of this .pt checkpoint); replay, optimisers and counters start afresh")
     hyper = parser.add_argument_group("configuration (defaults: the paper preset)")
     docs, types = field_docs(), field_types()
     defaults = TrainConfig()
@@ -232,7 +244,9 @@ def make_agent(obs_dim: int, config: TrainConfig) -> DDPG:
 class Trainer:
     """One training run in one folder; :meth:`run` trains until the episode count or a stop request."""
 
-    def __init__(self, config: TrainConfig, run: dict, out: Path, checkpoint: dict | None = None, progress: bool = True):
+    def __init__(self, config: TrainConfig, run: dict, out: Path, checkpoint: dict | None = None, progress: bool = True,
+                 init_agent: dict | None = None):
+        """``init_agent``: for a new run (no ``checkpoint``), an agent state whose networks it starts from."""
         from abts.env import AbtsEnv
 
         self.config, self.run_info, self.out, self.progress = config, run, out, progress
@@ -253,6 +267,8 @@ class Trainer:
         self.obs_scale = observation_scale(self.scenario, config)
         obs_dim = self.obs_scale.size
         self.agent = make_agent(obs_dim, config)
+        if checkpoint is None and init_agent is not None:
+            self.agent.load_networks(init_agent)  # prepare() checked that they fit
         self.replay = ReplayBuffer(config.buffer_size, obs_dim, 1, config.batch_size, np.random.default_rng(replay_seed))
         self.noise = OrnsteinUhlenbeckNoise(config.envs, config.ou_theta, config.ou_sigma, config.ou_dt, np.random.default_rng(noise_seed))
         self.eval_cases = sample_cases(self.scenario, config.eval_cases, config.eval_seed)
@@ -580,17 +596,25 @@ class Trainer:
 # -- main -------------------------------------------------------------------------------------------
 
 
+def _read_checkpoint(path: Path):
+    try:
+        return torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # a foreign or damaged file; torch raises many kinds
+        raise TrainError(f"{path}: cannot read checkpoint ({type(err).__name__}: {err})") from None
+
+
+def _is_checkpoint(state) -> bool:
+    return isinstance(state, dict) and state.get("format") == CHECKPOINT_FORMAT
+
+
 def _load_checkpoint(run_dir: Path) -> dict:
     path = run_dir / "last.pt"
     if not run_dir.is_dir():
         raise TrainError(f"--resume {run_dir}: no such run folder")
     if not path.is_file():
         raise TrainError(f"--resume {run_dir}: no checkpoint last.pt in it (not an abts-train run folder?)")
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:  # a foreign or damaged file; torch raises many kinds
-        raise TrainError(f"{path}: cannot read checkpoint ({type(err).__name__}: {err})") from None
-    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+    state = _read_checkpoint(path)
+    if not _is_checkpoint(state):
         raise TrainError(f"{path}: not an abts-train checkpoint (expected format {CHECKPOINT_FORMAT!r})")
     return state
 
@@ -628,11 +652,41 @@ def _check_out(out: Path) -> None:
         raise TrainError(f"--out {out}: {what}; choose a new folder, or continue it with --resume {out}")
 
 
-def prepare(args: argparse.Namespace) -> tuple[TrainConfig, dict, Path, dict | None]:
-    """Validate everything before a file is written: (config, run info, run folder, checkpoint or None)."""
+#: What a fine-tune must share with its source: the networks' shape and what their inputs mean.
+INIT_MATCH = ("hidden", "critics", "obs_scale_position_m", "obs_scale_velocity_mps")
+
+
+def load_init(source: Path, config: TrainConfig, scenario: Scenario) -> tuple[dict, dict]:
+    """(agent state, what the run records of it) of ``--init-from SOURCE``: a run folder or a checkpoint file."""
+    path = source / "last.pt" if source.is_dir() else source
+    if not path.is_file():
+        raise TrainError(f"--init-from {source}: no such checkpoint (give a run folder or its last.pt / best.pt)")
+    state = _read_checkpoint(path)
+    if not _is_checkpoint(state):
+        raise TrainError(f"--init-from {path}: not an abts-train checkpoint (a policy file such as evals/ or "
+                         "policies/ holds no critics: give a run's last.pt or best.pt)")
+    source_config = TrainConfig.from_dict(state["config"], where=str(path))
+    for name in INIT_MATCH:
+        if getattr(source_config, name) != getattr(config, name):
+            raise TrainError(f"--init-from {path}: it has {flag(name)} {getattr(source_config, name)!r}, "
+                             f"this run {getattr(config, name)!r}; they must match")
+    try:  # e.g. another observation history length
+        make_agent(observation_scale(scenario, config).size, config).load_networks(state["agent"])
+    except (KeyError, RuntimeError) as err:
+        raise TrainError(f"--init-from {path}: its networks do not fit this run's ({str(err).splitlines()[0]})") from None
+    record = {"path": str(path.resolve()), "episodes_done": state["episodes_done"],
+              "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
+    return state["agent"], record
+
+
+def prepare(args: argparse.Namespace) -> tuple[TrainConfig, dict, Path, dict | None, dict | None]:
+    """Validate everything before a file is written: (config, run info, run folder, checkpoint or None,
+    the agent state of ``--init-from`` or None)."""
     from abts.env import load_world
 
     overrides = _overrides(args)
+    if args.resume and args.init_from:
+        raise TrainError("--init-from starts a new run and --resume continues one: give one of them")
     if args.resume:
         out = Path(args.resume)
         state = _load_checkpoint(out)
@@ -656,7 +710,7 @@ def prepare(args: argparse.Namespace) -> tuple[TrainConfig, dict, Path, dict | N
         for name, columns in (("metrics.csv", METRICS_COLUMNS), ("eval.csv", EVAL_COLUMNS)):
             if (out / name).exists():
                 check_columns(out / name, columns)
-        return config, run, out, state
+        return config, run, out, state, None
     if not args.net:
         raise TrainError("--net is required (e.g. --net sumo_nets/intersection.net.xml), or --resume RUN")
     config = preset(args.preset, **overrides)
@@ -670,7 +724,10 @@ def prepare(args: argparse.Namespace) -> tuple[TrainConfig, dict, Path, dict | N
     _check_out(out)
     run = {"net": str(Path(args.net).resolve()), "scenario": str(scenario_path.resolve()), "preset": args.preset,
            "scenario_name": scenario.name}
-    return config, run, out, None
+    init_agent = None
+    if args.init_from:
+        init_agent, run["init_from"] = load_init(Path(args.init_from), config, scenario)
+    return config, run, out, None, init_agent
 
 
 def describe(config: TrainConfig, run: dict) -> dict:
@@ -709,7 +766,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        config, run, out, state = prepare(args)
+        config, run, out, state, init_agent = prepare(args)
     except (TrainError, ConfigError, NetworkError, ScenarioError, CaseError, PolicyError) as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return 2
@@ -724,7 +781,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         out.mkdir(parents=True, exist_ok=True)
         atomic.write_bytes(out / "config.json", (json.dumps(resolved, indent=2) + "\n").encode())
-        trainer = Trainer(config, run, out, state, progress=True)
+        trainer = Trainer(config, run, out, state, progress=True, init_agent=init_agent)
     except OSError as err:
         print(f"{PROG}: error: {out}: cannot write the run folder ({err.strerror or err})", file=sys.stderr)
         return 2

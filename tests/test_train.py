@@ -202,6 +202,40 @@ def test_resume_refuses_changed_hyperparameters(reference, capsys):
     assert "already has 20 episodes" in _error_line(capsys)
 
 
+def test_init_from_bad_sources_is_one_line_and_writes_nothing(reference, tmp_path, capsys):
+    out = tmp_path / "fine"
+    policy_only = sorted((reference / "evals").glob("ep*.pt"))[0]
+    for args, words in (
+        ([*SMALL, "--init-from", str(tmp_path / "missing")], "no such checkpoint"),
+        ([*SMALL, "--init-from", str(policy_only)], "holds no critics"),
+        (["--net", str(NET), "--init-from", str(reference)], "it has --hidden (32, 32)"),  # the paper's networks
+        ([*SMALL, "--obs-scale-position-m", "20", "--init-from", str(reference)], "--obs-scale-position-m 50.0"),
+        (["--resume", str(reference), "--init-from", str(reference)], "give one of them"),
+    ):
+        assert main([*args, "--out", str(out)]) == 2
+        assert words in _error_line(capsys)
+        assert not out.exists()
+
+
+def test_init_from_starts_a_new_run_from_the_sources_networks_and_resumes_as_its_own(reference, tmp_path):
+    out = tmp_path / "fine"
+    # No update in 2 episodes (learning starts later): the networks saved are the source's, unchanged.
+    done = train([*SMALL, "--episodes", 2, "--learning-starts", 100_000, "--reward-jerk", 1.0,
+                  "--init-from", reference, "--out", out])
+    assert done.returncode == 0, done.stderr
+    source, fine = weights(reference / "last.pt"), weights(out / "last.pt")
+    assert source.keys() == fine.keys() and all(torch.equal(source[k], fine[k]) for k in source)
+    state = torch.load(out / "last.pt", map_location="cpu", weights_only=False)
+    assert (state["episodes_done"], state["updates"], len(rows(out))) == (2, 0, 2)  # its own counters
+    assert state["agent"]["actor_optimizer"]["state"] == {}  # fresh optimisers
+    record = json.loads((out / "config.json").read_text())["init_from"]
+    assert record["path"] == str((reference / "last.pt").resolve()) and record["episodes_done"] == EPISODES
+    assert len(record["sha256"]) == 64 and state["run"]["init_from"] == record
+    resumed = train(["--resume", out, "--episodes", 4])
+    assert resumed.returncode == 0, resumed.stderr
+    assert len(rows(out)) == 4
+
+
 # -- real runs ----------------------------------------------------------------------------------------
 
 
