@@ -179,8 +179,7 @@ class DDPG:
             getattr(self, name).load_state_dict(state[name])
 
     def load_state_dict(self, state: dict) -> None:
-        for name in self._network_names():
-            getattr(self, name).load_state_dict(state[name])
+        self.load_networks(state)
         self.updates_done = int(state.get("updates_done", 0))
         # Optimizer.load_state_dict keeps the given tensors (no copy when dtype and device match):
         # copy them so that this agent never shares Adam moments with the state's owner.

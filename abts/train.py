@@ -31,8 +31,9 @@ uninterrupted one.
 another run's checkpoint (its ``last.pt``, or a ``.pt`` checkpoint such as ``best.pt``):
 a fine-tune, e.g. with changed reward weights.  Everything else starts afresh (replay
 buffer, optimisers, noise, counters, ``best.pt``); the networks' shape and the
-observation scaling must be the source's.  ``config.json`` and the checkpoints record
-the source's path, episode count and SHA-256.
+observation scaling must be the source's, the scenario need not be (only the size of its
+observation).  ``config.json`` and the checkpoints record the source's path, episode
+count, scenario and SHA-256.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import importlib.util
+import io
 import json
 import math
 import signal
@@ -267,7 +269,7 @@ class Trainer:
         self.obs_scale = observation_scale(self.scenario, config)
         obs_dim = self.obs_scale.size
         self.agent = make_agent(obs_dim, config)
-        if checkpoint is None and init_agent is not None:
+        if init_agent is not None:  # a new run's start (a resumed run's checkpoint replaces it below)
             self.agent.load_networks(init_agent)  # prepare() checked that they fit
         self.replay = ReplayBuffer(config.buffer_size, obs_dim, 1, config.batch_size, np.random.default_rng(replay_seed))
         self.noise = OrnsteinUhlenbeckNoise(config.envs, config.ou_theta, config.ou_sigma, config.ou_dt, np.random.default_rng(noise_seed))
@@ -596,9 +598,10 @@ class Trainer:
 # -- main -------------------------------------------------------------------------------------------
 
 
-def _read_checkpoint(path: Path):
+def _read_checkpoint(path: Path, data: bytes | None = None):
+    """The object in a checkpoint file (``data``: its bytes, if already read)."""
     try:
-        return torch.load(path, map_location="cpu", weights_only=False)
+        return torch.load(io.BytesIO(data) if data is not None else path, map_location="cpu", weights_only=False)
     except Exception as err:  # a foreign or damaged file; torch raises many kinds
         raise TrainError(f"{path}: cannot read checkpoint ({type(err).__name__}: {err})") from None
 
@@ -652,7 +655,8 @@ def _check_out(out: Path) -> None:
         raise TrainError(f"--out {out}: {what}; choose a new folder, or continue it with --resume {out}")
 
 
-#: What a fine-tune must share with its source: the networks' shape and what their inputs mean.
+#: What a fine-tune must share with its source: the networks' shape and the scaling of their inputs.
+#: The scenario may differ (e.g. static obstacle → stop sign) where the observation has the same size.
 INIT_MATCH = ("hidden", "critics", "obs_scale_position_m", "obs_scale_velocity_mps")
 
 
@@ -661,7 +665,11 @@ def load_init(source: Path, config: TrainConfig, scenario: Scenario) -> tuple[di
     path = source / "last.pt" if source.is_dir() else source
     if not path.is_file():
         raise TrainError(f"--init-from {source}: no such checkpoint (give a run folder or its last.pt / best.pt)")
-    state = _read_checkpoint(path)
+    data = path.read_bytes()  # once: the hash recorded is that of the networks loaded
+    try:
+        state = _read_checkpoint(path, data)
+    except TrainError as err:
+        raise TrainError(f"--init-from {err}") from None
     if not _is_checkpoint(state):
         raise TrainError(f"--init-from {path}: not an abts-train checkpoint (a policy file such as evals/ or "
                          "policies/ holds no critics: give a run's last.pt or best.pt)")
@@ -670,12 +678,16 @@ def load_init(source: Path, config: TrainConfig, scenario: Scenario) -> tuple[di
         if getattr(source_config, name) != getattr(config, name):
             raise TrainError(f"--init-from {path}: it has {flag(name)} {getattr(source_config, name)!r}, "
                              f"this run {getattr(config, name)!r}; they must match")
-    try:  # e.g. another observation history length
-        make_agent(observation_scale(scenario, config).size, config).load_networks(state["agent"])
+    inputs, wanted = state["agent"]["actor"]["net.0.weight"].shape[1], observation_scale(scenario, config).size
+    if inputs != wanted:
+        raise TrainError(f"--init-from {path}: its networks read {inputs // OBS_FEATURES} steps of history, "
+                         f"{scenario.name}'s observation {wanted // OBS_FEATURES}")
+    try:  # the shapes fit now; a damaged file still may not
+        make_agent(wanted, config).load_networks(state["agent"])
     except (KeyError, RuntimeError) as err:
-        raise TrainError(f"--init-from {path}: its networks do not fit this run's ({str(err).splitlines()[0]})") from None
+        raise TrainError(f"--init-from {path}: its networks do not load ({str(err).splitlines()[0]})") from None
     record = {"path": str(path.resolve()), "episodes_done": state["episodes_done"],
-              "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
+              "scenario_name": state["run"].get("scenario_name"), "sha256": hashlib.sha256(data).hexdigest()}
     return state["agent"], record
 
 

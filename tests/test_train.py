@@ -205,11 +205,17 @@ def test_resume_refuses_changed_hyperparameters(reference, capsys):
 def test_init_from_bad_sources_is_one_line_and_writes_nothing(reference, tmp_path, capsys):
     out = tmp_path / "fine"
     policy_only = sorted((reference / "evals").glob("ep*.pt"))[0]
+    shorter = tmp_path / "intersection_5_steps.toml"  # the same task, observed over 5 steps instead of 10
+    shorter.write_text((ROOT / "scenarios" / "intersection.toml").read_text().replace("history_steps = 10", "history_steps = 5"))
     for args, words in (
+        ([*SMALL, "--scenario", str(shorter), "--init-from", str(reference)], "read 10 steps of history, intersection's observation 5"),
         ([*SMALL, "--init-from", str(tmp_path / "missing")], "no such checkpoint"),
         ([*SMALL, "--init-from", str(policy_only)], "holds no critics"),
         (["--net", str(NET), "--init-from", str(reference)], "it has --hidden (32, 32)"),  # the paper's networks
         ([*SMALL, "--obs-scale-position-m", "20", "--init-from", str(reference)], "--obs-scale-position-m 50.0"),
+        ([*SMALL, "--obs-scale-velocity-mps", "20", "--init-from", str(reference)], "--obs-scale-velocity-mps 30.0"),
+        ([*SMALL, "--critics", "2", "--init-from", str(reference)], "it has --critics 1"),
+        ([*SMALL, "--init-from", str(reference / "config.json")], "--init-from " + str(reference / "config.json")),
         (["--resume", str(reference), "--init-from", str(reference)], "give one of them"),
     ):
         assert main([*args, "--out", str(out)]) == 2
@@ -227,9 +233,12 @@ def test_init_from_starts_a_new_run_from_the_sources_networks_and_resumes_as_its
     assert source.keys() == fine.keys() and all(torch.equal(source[k], fine[k]) for k in source)
     state = torch.load(out / "last.pt", map_location="cpu", weights_only=False)
     assert (state["episodes_done"], state["updates"], len(rows(out))) == (2, 0, 2)  # its own counters
-    assert state["agent"]["actor_optimizer"]["state"] == {}  # fresh optimisers
+    agent = state["agent"]
+    assert agent["actor_optimizer"]["state"] == agent["critic_optimizer"]["state"] == {}  # fresh optimisers
+    assert agent["updates_done"] == 0
     record = json.loads((out / "config.json").read_text())["init_from"]
     assert record["path"] == str((reference / "last.pt").resolve()) and record["episodes_done"] == EPISODES
+    assert record["scenario_name"] == "intersection"
     assert len(record["sha256"]) == 64 and state["run"]["init_from"] == record
     resumed = train(["--resume", out, "--episodes", 4])
     assert resumed.returncode == 0, resumed.stderr
