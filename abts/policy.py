@@ -70,6 +70,11 @@ class Policy:
                 f"{label}: trained for {self.scenario.get('name')} (kind {self.scenario.get('kind')}), "
                 f"not for {scenario.name} (kind {scenario.kind})"
             )
+        self.check_layout(scenario, label)
+
+    def check_layout(self, scenario: Scenario, label: str) -> None:
+        """Refuse a scenario whose observation is laid out otherwise (history length, features per step)."""
+        expected = describe_scenario(scenario)
         for key in ("history_steps", "features"):
             if self.scenario.get(key) != expected[key]:
                 raise PolicyError(f"{label}: observation layout {key}={self.scenario.get(key)} does not match {scenario.name}'s {expected[key]}")

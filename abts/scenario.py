@@ -127,8 +127,8 @@ class RewardWeights:
     so far.  Over an episode the charges sum to −peak_decel·(the episode's peak deceleration)/max_brake_mps2: alone
     and undiscounted, the term makes a stop of constant deceleration the cheapest in a given room (the discount
     charges a later rise a little less); beside the per-step terms it flattens their front-loaded optimum
-    (tools/stop_profile.py).  Paid once, where the peak rises: the same peak
-    held for longer costs nothing more (brake_effort charges that)."""
+    (tools/stop_profile.py).  Paid once, where the peak rises: the same peak held for longer costs nothing more
+    (brake_effort charges that)."""
     comfort_speed_power: float = 0.0
     """brake_effort and hard_brake are charged per step times (v / comfort_ref_speed_mps)^power, v the ego speed.
     0 (the default): per step.  Charged per unit of time, the cheapest stop in a given distance is front-loaded:

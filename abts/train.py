@@ -63,6 +63,7 @@ from abts.evaluate.metrics import jerk_rms_mps3, peak_decel_mps2
 from abts.network import NetworkError, scenario_path_for
 from abts.noise import OrnsteinUhlenbeckNoise
 from abts.policy import Policy, PolicyError, describe_scenario
+from abts.policy import from_dict as policy_from_dict
 from abts.policy import save as save_policy
 from abts.replay import ReplayBuffer
 from abts.rules import OBS_FEATURES, OUTCOMES
@@ -678,12 +679,9 @@ def load_init(source: Path, config: TrainConfig, scenario: Scenario) -> tuple[di
         if getattr(source_config, name) != getattr(config, name):
             raise TrainError(f"--init-from {path}: it has {flag(name)} {getattr(source_config, name)!r}, "
                              f"this run {getattr(config, name)!r}; they must match")
-    inputs, wanted = state["agent"]["actor"]["net.0.weight"].shape[1], observation_scale(scenario, config).size
-    if inputs != wanted:
-        raise TrainError(f"--init-from {path}: its networks read {inputs // OBS_FEATURES} steps of history, "
-                         f"{scenario.name}'s observation {wanted // OBS_FEATURES}")
+    policy_from_dict(state["policy"]).check_layout(scenario, f"--init-from {path}")  # the kind may differ
     try:  # the shapes fit now; a damaged file still may not
-        make_agent(wanted, config).load_networks(state["agent"])
+        make_agent(observation_scale(scenario, config).size, config).load_networks(state["agent"])
     except (KeyError, RuntimeError) as err:
         raise TrainError(f"--init-from {path}: its networks do not load ({str(err).splitlines()[0]})") from None
     record = {"path": str(path.resolve()), "episodes_done": state["episodes_done"],

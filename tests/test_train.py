@@ -208,7 +208,7 @@ def test_init_from_bad_sources_is_one_line_and_writes_nothing(reference, tmp_pat
     shorter = tmp_path / "intersection_5_steps.toml"  # the same task, observed over 5 steps instead of 10
     shorter.write_text((ROOT / "scenarios" / "intersection.toml").read_text().replace("history_steps = 10", "history_steps = 5"))
     for args, words in (
-        ([*SMALL, "--scenario", str(shorter), "--init-from", str(reference)], "read 10 steps of history, intersection's observation 5"),
+        ([*SMALL, "--scenario", str(shorter), "--init-from", str(reference)], "observation layout history_steps=10 does not match intersection's 5"),
         ([*SMALL, "--init-from", str(tmp_path / "missing")], "no such checkpoint"),
         ([*SMALL, "--init-from", str(policy_only)], "holds no critics"),
         (["--net", str(NET), "--init-from", str(reference)], "it has --hidden (32, 32)"),  # the paper's networks
