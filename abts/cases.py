@@ -96,19 +96,19 @@ def case_ttc_s(scenario: Scenario, case: Case) -> tuple[float, ...]:
 
 
 def sample_case(scenario: Scenario, rng: np.random.Generator, max_tries: int = 100_000,
-                ego_speed_mps: tuple[float, float] | None = None) -> Case:
+                ego_speed: tuple[float, float] | None = None) -> Case:
     """Draw uniformly from the scenario's ranges, keeping only cases inside the TTC window.
 
     Rejection sampling keeps the ranges' uniform shape inside the window; the
     scenario loader has already checked that the window admits some case.
-    ``ego_speed_mps`` narrows the ego's speed range (a part of the scenario's).
+    ``ego_speed`` narrows the ego's speed range (a part of the scenario's).
     """
     ranges = scenario.cases
-    spec = {"ego_speed": ego_speed_mps or ranges.ego_speed_mps}
+    spec = {"ego_speed": ego_speed or ranges.ego_speed}
     if scenario.is_static:
-        spec["obstacle_distance"] = ranges.obstacle_distance_m
+        spec["obstacle_distance"] = ranges.obstacle_distance
     else:
-        spec |= {"foe_speed": ranges.foe_speed_mps, "ego_distance": ranges.ego_distance_m, "foe_distance": ranges.foe_distance_m}
+        spec |= {"foe_speed": ranges.foe_speed, "ego_distance": ranges.ego_distance, "foe_distance": ranges.foe_distance}
     lo, hi = ranges.ttc_s
     for _ in range(max_tries):
         case = Case(**{k: float(rng.uniform(a, b)) if b > a else float(a) for k, (a, b) in spec.items()})
@@ -122,7 +122,7 @@ FAST_SPEED_SHARE = 0.25
 
 
 def fast_speeds_mps(scenario: Scenario) -> tuple[float, float]:
-    lo, hi = scenario.cases.ego_speed_mps
+    lo, hi = scenario.cases.ego_speed
     return hi - FAST_SPEED_SHARE * (hi - lo), hi
 
 
@@ -132,7 +132,7 @@ def check_fast_share(scenario: Scenario, share: float) -> float:
         raise ValueError(f"fast_case_share must lie in [0, 1], got {share!r}")
     if share > 0.0:
         try:
-            sample_case(scenario, np.random.default_rng(0), ego_speed_mps=fast_speeds_mps(scenario))
+            sample_case(scenario, np.random.default_rng(0), ego_speed=fast_speeds_mps(scenario))
         except CaseError:
             lo, hi = fast_speeds_mps(scenario)
             raise CaseError(f"fast_case_share={share}: {scenario.name} has no case with the ego at {lo:.2f}–{hi:.2f} m/s"
@@ -151,7 +151,7 @@ def sample_training_case(scenario: Scenario, rng: np.random.Generator, fast_shar
     """
     if fast_share <= 0.0 or rng.uniform() >= fast_share:
         return sample_case(scenario, rng)
-    return sample_case(scenario, rng, ego_speed_mps=fast_speeds_mps(scenario))
+    return sample_case(scenario, rng, ego_speed=fast_speeds_mps(scenario))
 
 
 def sample_cases(scenario: Scenario, count: int, seed: int) -> list[Case]:

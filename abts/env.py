@@ -210,12 +210,12 @@ class AbtsEnv(gym.Env):
 
     ## Info
     ``outcome``, ``reward_terms``, ``time_s``, ``gap_m`` (scenario 1: to the obstacle
-    along the heading; scenario 2: to the safety box), ``distance_m``, ``ego_speed_mps``,
+    along the heading; scenario 2: to the safety box), ``distance_m``, ``ego_speed``,
     ``acceleration_mps2``, ``throttle``, ``brake``, ``ttc_s`` (constant-speed time to
     collision: scenario 1 until the gap falls below the safety distance, scenario 2 until
     both cars are in the safety box), ``sumo_collision`` (SUMO's own report) and ``case``; scenario 2 adds
     ``ego_to_clear_m``, ``foe_to_box_m``, ``foe_to_clear_m`` (along each car's heading,
-    to entering / its rear leaving the safety box) and ``foe_speed_mps``.
+    to entering / its rear leaving the safety box) and ``foe_speed``.
 
     ## Arguments
     ``net``: a network made by ``tools/make_nets.py`` (default: the scenario's
@@ -288,7 +288,7 @@ class AbtsEnv(gym.Env):
             "time_s": core.steps * self.scenario.episode.step_s,
             "gap_m": sit.gap_m,
             "distance_m": sit.distance_m,
-            "ego_speed_mps": core.ego_speed,
+            "ego_speed": core.ego_speed,
             "acceleration_mps2": core.last_accel,
             "throttle": throttle,
             "brake": brake,
@@ -298,7 +298,7 @@ class AbtsEnv(gym.Env):
         }
         if not self.scenario.is_static:
             info |= {"ego_to_clear_m": sit.ego_to_clear_m, "foe_to_box_m": sit.other_to_box_m,
-                     "foe_to_clear_m": sit.other_to_clear_m, "foe_speed_mps": core.readings.other_speed}
+                     "foe_to_clear_m": sit.other_to_clear_m, "foe_speed": core.readings.other_speed}
         return info
 
     def close(self):

@@ -45,16 +45,16 @@ class Road:
 class CaseRanges:
     """Where sampled initial conditions come from (paper Table 1), SI units."""
 
-    ego_speed_mps: Range
+    ego_speed: Range
     ttc_s: Range
     """Every sampled case keeps its time to collision in this window (paper: 1.5–5 s)."""
-    obstacle_distance_m: Range | None = None
+    obstacle_distance: Range | None = None
     """Scenario 1: gap from the ego's front bumper to the obstacle."""
-    ego_distance_m: Range | None = None
+    ego_distance: Range | None = None
     """Scenario 2: ego's front bumper to its stop line."""
-    foe_distance_m: Range | None = None
+    foe_distance: Range | None = None
     """Scenario 2: the crossing car's front bumper to its stop line."""
-    foe_speed_mps: Range | None = None
+    foe_speed: Range | None = None
 
 
 @dataclass(frozen=True)
@@ -282,7 +282,7 @@ def _validate(s: Scenario, where: str) -> None:
                 fail(section, _TOML_NAME.get(key, key), f"must be {'≥ 0' if allow_zero else '> 0'}, got {value}")
 
     positive("road", s.road, "approach_length_m", "exit_length_m", "lane_width_m", "speed_limit_mps")
-    positive("cases", s.cases, "ego_speed_mps", "ttc_s", "obstacle_distance_m", "ego_distance_m", "foe_distance_m", "foe_speed_mps")
+    positive("cases", s.cases, "ego_speed", "ttc_s", "obstacle_distance", "ego_distance", "foe_distance", "foe_speed")
     positive("vehicle", s.vehicle, "length_m", "width_m", "mass_kg", "max_brake_mps2", "max_drive_mps2", "drive_power_w")
     positive("vehicle", s.vehicle, "rolling_resistance", "drag_area_m2", "air_density_kgpm3", "actuator_lag_s", allow_zero=True)
     positive("episode", s.episode, "step_s", "time_limit_s", "stopped_speed_mps", "early_stop_gap_m", "intersection_speed_limit_mps")
@@ -296,8 +296,8 @@ def _validate(s: Scenario, where: str) -> None:
         if value is not None and abs(value / s.episode.step_s - round(value / s.episode.step_s)) > 1e-6:
             fail("episode", key, f"{value} is not a whole number of {s.episode.step_s} s steps")
 
-    need = ("obstacle_distance_m",) if s.is_static else ("ego_distance_m", "foe_distance_m", "foe_speed_mps")
-    unused = ("ego_distance_m", "foe_distance_m", "foe_speed_mps") if s.is_static else ("obstacle_distance_m",)
+    need = ("obstacle_distance",) if s.is_static else ("ego_distance", "foe_distance", "foe_speed")
+    unused = ("ego_distance", "foe_distance", "foe_speed") if s.is_static else ("obstacle_distance",)
     for key in need:
         if getattr(s.cases, key) is None:
             fail("cases", key, f"required for kind '{s.kind}'")
@@ -309,7 +309,7 @@ def _validate(s: Scenario, where: str) -> None:
             if getattr(s.episode, key) is None:
                 fail("episode", key, f"required for kind '{s.kind}'")
 
-    distances = [s.cases.obstacle_distance_m] if s.is_static else [s.cases.ego_distance_m, s.cases.foe_distance_m]
+    distances = [s.cases.obstacle_distance] if s.is_static else [s.cases.ego_distance, s.cases.foe_distance]
     for key, rng in zip(need, distances):
         if rng[0] <= s.episode.safety_distance_m and s.is_static:
             fail("cases", key, f"low end {rng[0]} m is inside the safety distance {s.episode.safety_distance_m} m")
@@ -318,7 +318,7 @@ def _validate(s: Scenario, where: str) -> None:
     if s.episode.early_stop_gap_m <= s.episode.safety_distance_m:
         fail("episode", "early_stop_gap_m", f"must exceed safety_distance_m ({s.episode.safety_distance_m} m)")
     if not s.is_static:
-        v_max = max(s.cases.ego_speed_mps[1], s.cases.foe_speed_mps[1]) + s.vehicle.max_drive_mps2 * s.episode.time_limit_s
+        v_max = max(s.cases.ego_speed[1], s.cases.foe_speed[1]) + s.vehicle.max_drive_mps2 * s.episode.time_limit_s
         needed = v_max * s.episode.time_limit_s
         if s.road.exit_length_m < needed:
             fail("road", "exit_length_m", f"{s.road.exit_length_m} m is too short: a car may cover {needed:.0f} m in the time limit")
@@ -327,9 +327,9 @@ def _validate(s: Scenario, where: str) -> None:
 
 def _check_ttc_window(s: Scenario, fail) -> None:
     """The TTC window must admit some case: distance/speed ranges must overlap it."""
-    pairs = [("obstacle_distance_m", s.cases.obstacle_distance_m, s.cases.ego_speed_mps)] if s.is_static else [
-        ("ego_distance_m", s.cases.ego_distance_m, s.cases.ego_speed_mps),
-        ("foe_distance_m", s.cases.foe_distance_m, s.cases.foe_speed_mps),
+    pairs = [("obstacle_distance", s.cases.obstacle_distance, s.cases.ego_speed)] if s.is_static else [
+        ("ego_distance", s.cases.ego_distance, s.cases.ego_speed),
+        ("foe_distance", s.cases.foe_distance, s.cases.foe_speed),
     ]
     lo, hi = s.cases.ttc_s
     for key, dist, speed in pairs:

@@ -132,7 +132,7 @@ class AbtsVectorEnv(VectorEnv):
             "time_s": core.steps * self.scenario.episode.step_s,
             "gap_m": sit.gap_m,
             "distance_m": sit.distance_m,
-            "ego_speed_mps": core.ego_speed.copy(),
+            "ego_speed": core.ego_speed.copy(),
             "acceleration_mps2": core.last_accel,
             "ttc_s": sit.ttc_s,
             "sumo_collision": core.readings.sumo_collision.copy(),
@@ -141,7 +141,7 @@ class AbtsVectorEnv(VectorEnv):
         }
         if not self.scenario.is_static:
             info |= {"ego_to_clear_m": sit.ego_to_clear_m, "foe_to_box_m": sit.other_to_box_m,
-                     "foe_to_clear_m": sit.other_to_clear_m, "foe_speed_mps": core.readings.other_speed.copy()}
+                     "foe_to_clear_m": sit.other_to_clear_m, "foe_speed": core.readings.other_speed.copy()}
         return info
 
     def close_extras(self, **kwargs):

@@ -23,7 +23,7 @@ def test_samples_respect_ranges_and_ttc_window(scenario):
     for _ in range(500):
         case = sample_case(scenario, rng)
         assert all(lo <= t <= hi for t in case_ttc_s(scenario, case))
-        assert scenario.cases.ego_speed_mps[0] <= case.ego_speed <= scenario.cases.ego_speed_mps[1]
+        assert scenario.cases.ego_speed[0] <= case.ego_speed <= scenario.cases.ego_speed[1]
         speeds.append(case.ego_speed)
     # 60 m at ≤ 5 s needs ≥ 12 m/s; 45 m at ≤ 5 s needs ≥ 9 m/s: the window, not the range, bounds it
     assert min(speeds) >= (12.0 if scenario.is_static else 9.0)
@@ -42,7 +42,7 @@ def test_training_cases_without_fast_share_are_the_uniform_ones(scenario):
 
 
 def test_fast_share_draws_that_share_from_the_top_quarter_of_the_speed_range(scenario):
-    lo, hi = scenario.cases.ego_speed_mps
+    lo, hi = scenario.cases.ego_speed
     fast_from = hi - 0.25 * (hi - lo)
     window_lo, window_hi = scenario.cases.ttc_s
     always = [sample_training_case(scenario, np.random.default_rng(i), fast_share=1.0) for i in range(200)]

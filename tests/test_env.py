@@ -33,7 +33,7 @@ def run(env, policy, case=None, seed=None):
 
 
 def hold(env):
-    return lambda info: hold_speed_action(env.scenario.vehicle, info["ego_speed_mps"], scalar)
+    return lambda info: hold_speed_action(env.scenario.vehicle, info["ego_speed"], scalar)
 
 
 @pytest.mark.parametrize("env_id", list(abts.ENV_IDS))
@@ -53,7 +53,7 @@ def test_gymnasium_env_checker(env_id):
 def test_first_observation_shows_requested_speed_and_distance(make_env, name, case):
     env = make_env(name)
     obs, info = env.reset(options={"case": case})
-    assert info["ego_speed_mps"] == pytest.approx(case["ego_speed"], abs=1e-9)
+    assert info["ego_speed"] == pytest.approx(case["ego_speed"], abs=1e-9)
     history = obs.reshape(10, 4)
     assert (history == history[-1]).all()  # filled with the first reading, not zeros
     if env.scenario.is_static:
@@ -95,7 +95,7 @@ def test_braking_hard_from_the_start_stops_in_the_safe_zone(make_env, name):
     v, b = 27.77, env.scenario.vehicle.max_brake_mps2
     r = resistance_mps2(env.scenario.vehicle, v, scalar)
     assert 60.0 - v**2 / (2 * b) <= final["gap_m"] <= 60.0 - v**2 / (2 * (b + r)) + v * 0.1
-    assert final["ego_speed_mps"] == 0.0
+    assert final["ego_speed"] == 0.0
     assert sum(rewards) == pytest.approx(env.scenario.max_steps * env.scenario.reward.delta)
 
 
@@ -113,7 +113,7 @@ def test_stopping_40_m_short_is_an_early_stop(make_env):
 def test_crawling_far_from_the_obstacle_is_an_early_stop_at_the_time_limit(make_env):
     env = make_env("static_obstacle")
     # brake to a crawl above the stopped threshold, then hold it: never "stopped", never arrives
-    policy = lambda info: -1.0 if info["ego_speed_mps"] > 2.0 else hold_speed_action(env.scenario.vehicle, info["ego_speed_mps"], scalar)  # noqa: E731
+    policy = lambda info: -1.0 if info["ego_speed"] > 2.0 else hold_speed_action(env.scenario.vehicle, info["ego_speed"], scalar)  # noqa: E731
     infos, _, _ = run(env, policy, {"ego_speed": 14.0, "obstacle_distance": 60.0})
     assert infos[-1]["outcome"] == "early_stop"
     assert infos[-1]["time_s"] == pytest.approx(env.scenario.episode.time_limit_s)
@@ -139,7 +139,7 @@ def test_crossing_fast_is_high_speed(make_env):
     final = infos[-1]
     assert final["outcome"] == "high_speed"
     w = env.scenario.reward
-    assert rewards[-1] == pytest.approx(-(w.alpha * final["ego_speed_mps"] ** 2 + w.mu))
+    assert rewards[-1] == pytest.approx(-(w.alpha * final["ego_speed"] ** 2 + w.mu))
 
 
 def test_waiting_after_the_foe_has_passed_is_an_early_stop(make_env):
@@ -172,7 +172,7 @@ def test_positions_and_speeds_match_the_models_integration(make_env):
         speed = speed + accel * 0.1
         gap -= speed * 0.1
         assert info["acceleration_mps2"] == pytest.approx(accel, abs=1e-12)
-        assert info["ego_speed_mps"] == pytest.approx(speed, abs=1e-6)
+        assert info["ego_speed"] == pytest.approx(speed, abs=1e-6)
         assert info["gap_m"] == pytest.approx(gap, abs=1e-4)
         if terminated or truncated:
             break
@@ -264,7 +264,7 @@ def test_hard_brake_spares_the_braking_the_situation_needs_when_asked(make_env):
     env.reset(options={"case": {"ego_speed": 27.0, "obstacle_distance": 60.0}})  # needs about 7 m/s²: an emergency
     for _ in range(5):
         info = env.step(np.array([-1.0], np.float32))[4]
-        need = info["ego_speed_mps"] ** 2 / (2 * (info["gap_m"] - e.safety_distance_m))
+        need = info["ego_speed"] ** 2 / (2 * (info["gap_m"] - e.safety_distance_m))
         assert need > env.scenario.reward.comfort_decel_mps2 + 2.5  # far above the comfortable 3.4 m/s²
         expected = -2.0 * max(1.0 - need / v.max_brake_mps2, 0.0) ** 2
         assert info["reward_terms"]["hard_brake"] == pytest.approx(expected, rel=1e-5)
@@ -285,10 +285,10 @@ def test_comfort_speed_power_charges_braking_by_speed_and_nothing_at_rest(make_e
 
     plain, charged = braking_steps(weights), braking_steps({**weights, "comfort_speed_power": 0.5})
     reference_mps = load_scenario(ROOT / "scenarios" / "static_obstacle.toml").reward.comfort_ref_speed_mps  # 20 m/s
-    assert plain[-1]["ego_speed_mps"] == 0.0  # the car came to rest
+    assert plain[-1]["ego_speed"] == 0.0  # the car came to rest
     for a, b in zip(plain, charged):
-        assert b["ego_speed_mps"] == a["ego_speed_mps"]
-        factor = (b["ego_speed_mps"] / reference_mps) ** 0.5
+        assert b["ego_speed"] == a["ego_speed"]
+        factor = (b["ego_speed"] / reference_mps) ** 0.5
         for term in ("brake_effort", "hard_brake"):
             assert b["reward_terms"][term] == pytest.approx(factor * a["reward_terms"][term], rel=1e-5, abs=1e-9)
         assert b["reward_terms"]["jerk"] == a["reward_terms"]["jerk"]  # jerk stays per step
@@ -320,7 +320,7 @@ def test_progress_pays_for_speed_once_the_crossing_car_has_passed_and_nothing_in
         paid = []
         for _ in range(15):
             info = env.step(np.array([0.0], np.float32))[4]
-            expected = 0.5 * min(info["ego_speed_mps"], limit) / limit if info["foe_to_clear_m"] <= 0 else 0.0
+            expected = 0.5 * min(info["ego_speed"], limit) / limit if info["foe_to_clear_m"] <= 0 else 0.0
             assert info["reward_terms"]["progress"] == pytest.approx(expected, rel=1e-6)
             paid.append(expected > 0)
         assert not paid[0] and paid[-1]  # nothing while the crossing car is still to pass, then every step

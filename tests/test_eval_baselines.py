@@ -31,10 +31,10 @@ def test_idm_uses_published_parameters_and_free_road_law():
     idm = baselines.Idm(STATIC)
     assert (idm.TIME_HEADWAY_S, idm.JAM_DISTANCE_M, idm.MAX_ACCEL_MPS2, idm.COMFORT_DECEL_MPS2, idm.EXPONENT) == (1.6, 2.0, 0.73, 1.67, 4.0)
     idm.reset(Case(ego_speed=20.0, obstacle_distance=60.0), {})
-    far = {"ego_speed_mps": 10.0, "gap_m": 1e9}
+    far = {"ego_speed": 10.0, "gap_m": 1e9}
     assert idm.acceleration_mps2(far, None) == pytest.approx(0.73 * (1 - (10 / 20) ** 4), rel=1e-6)
     # Standing at the jam distance beyond the safety distance is IDM's equilibrium at rest.
-    rest = {"ego_speed_mps": 0.0, "gap_m": STATIC.episode.safety_distance_m + 2.0}
+    rest = {"ego_speed": 0.0, "gap_m": STATIC.episode.safety_distance_m + 2.0}
     assert idm.acceleration_mps2(rest, None) == pytest.approx(0.0, abs=1e-12)
 
 
@@ -44,7 +44,7 @@ def test_hold_speed_collides_when_physics_says(make_env):
     outcome, trace = play(env, case, baselines.make_builtin("hold-speed", env.scenario))
     assert outcome == "collision"
     assert trace.time_s[-1] == pytest.approx((60 - 5) / 20, abs=0.1)
-    assert np.allclose(trace.ego_speed_mps, 20.0, atol=1e-5)
+    assert np.allclose(trace.ego_speed, 20.0, atol=1e-5)
 
 
 @pytest.mark.parametrize("speed", [20.0, 26.0, 27.5])
@@ -68,7 +68,7 @@ def test_full_throttle_hits_sooner_than_hold_speed(make_env):
     outcome, throttle = play(env, case, baselines.Constant(1.0))
     assert outcome == "collision"
     assert throttle.time_s[-1] < hold.time_s[-1]
-    assert all(b > a for a, b in zip(throttle.ego_speed_mps, throttle.ego_speed_mps[1:]))
+    assert all(b > a for a, b in zip(throttle.ego_speed, throttle.ego_speed[1:]))
 
 
 def test_ttc_aeb_stops_before_the_obstacle_on_avoidable_cases(make_env):
@@ -82,7 +82,7 @@ def test_ttc_aeb_stops_before_the_obstacle_on_avoidable_cases(make_env):
             continue
         outcome, trace = play(env, case, aeb)
         assert outcome == "safe", (case, outcome)
-        assert trace.ego_speed_mps[-1] == 0.0
+        assert trace.ego_speed[-1] == 0.0
         assert safety <= trace.gap_m[-1] <= env.scenario.episode.early_stop_gap_m
         assert min(trace.gap_m) >= safety
 
@@ -93,7 +93,7 @@ def test_ttc_aeb_stages_escalate_with_falling_ttc():
     safety = STATIC.episode.safety_distance_m
     actions = []
     for ttc in (4.0, 2.0, 1.2, 0.5):  # cruise, warning, partial, full at 10 m/s
-        info = {"ego_speed_mps": 10.0, "gap_m": safety + ttc * 10.0}
+        info = {"ego_speed": 10.0, "gap_m": safety + ttc * 10.0}
         actions.append(aeb.act(None, info, None))
         assert aeb.stage == {4.0: 0, 2.0: 1, 1.2: 2, 0.5: 3}[ttc]
     assert actions[1] == 0.0 and actions[3] == -1.0

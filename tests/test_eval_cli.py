@@ -76,7 +76,7 @@ def test_outputs_and_fcd_match_episodes(tmp_path, capsys):
 
     traces = {}
     for t in read_csv(out / "trajectories.csv"):
-        traces.setdefault((t["case"], t["policy"]), []).append(float(t["ego_speed_mps"]))
+        traces.setdefault((t["case"], t["policy"]), []).append(float(t["ego_speed"]))
     assert len(traces) == 3 * 4
     for row in rows:
         path = out / "fcd" / f"{row['case']}__{row['policy']}.fcd.xml"

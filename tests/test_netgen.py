@@ -39,7 +39,7 @@ def test_geometry_fits_the_scenario(name):
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
     network = read_network(net_path(name), scenario)
     g = network.geometry[0]
-    farthest = (scenario.cases.obstacle_distance_m or scenario.cases.ego_distance_m)[1]
+    farthest = (scenario.cases.obstacle_distance or scenario.cases.ego_distance)[1]
     assert g.obstacle_lane_pos_m >= farthest + scenario.vehicle.length_m  # the farthest start fits on the road
     if not scenario.is_static:
         xmin, ymin, xmax, ymax = g.junction_box

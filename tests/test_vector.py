@@ -118,7 +118,7 @@ def test_fast_case_share_samples_the_same_cases_in_copies_and_single_environment
         for i, case in enumerate(cases):
             env.reset(seed=seed + i)
             assert env.case == case
-        lo, hi = env.scenario.cases.ego_speed_mps
+        lo, hi = env.scenario.cases.ego_speed
         env.fast_case_share = 1.0
         assert all(env.reset(seed=s)[1]["case"]["ego_speed"] >= hi - 0.25 * (hi - lo) for s in range(20))
     finally:

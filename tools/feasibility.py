@@ -76,7 +76,7 @@ class TargetSpeedPlan:
         pass
 
     def act(self, obs, info, view) -> float:
-        v = info["ego_speed_mps"]
+        v = info["ego_speed"]
         target = self.resume_mps if view.foe_cleared else self.target_mps
         accel = float(np.clip(self.GAIN_PER_S * (target - v), -self.vehicle.max_brake_mps2, self.vehicle.max_drive_mps2))
         return action_for_acceleration(self.vehicle, accel, v)

@@ -379,7 +379,7 @@ def plot_valley(options, path: Path) -> bool:
     rows = [r for r in read_csv(source) if r["policy"] == "intersection"]
     t = np.array([float(r["time_s"]) for r in rows])
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
-    top.plot(t, [float(r["ego_speed_mps"]) for r in rows], color="tab:blue")
+    top.plot(t, [float(r["ego_speed"]) for r in rows], color="tab:blue")
     top.set_ylabel("ego speed (m/s)")
     bottom.plot(t, [float(r["throttle"]) for r in rows], label="throttle", color="tab:green")
     bottom.plot(t, [float(r["brake"]) for r in rows], label="brake", color="tab:red")

@@ -64,7 +64,7 @@ class Crawl:
     def act(self, obs, info, view):
         from abts.vehicle import action_for_acceleration
 
-        v = info["ego_speed_mps"]
+        v = info["ego_speed"]
         return action_for_acceleration(self.vehicle, -8.0 if v > self.SPEED_MPS + 0.5 else (self.SPEED_MPS - v) / 0.5, v)
 
 
@@ -84,7 +84,7 @@ def literal_return(scenario, trace: list[dict]) -> tuple[float, str]:
         if terms["collision"] or terms["high_speed"]:
             rewards.append(terms["collision"] + terms["high_speed"])
             return discounted(rewards, False, w.delta), "collision" if terms["collision"] else "high_speed"
-        if info["ego_speed_mps"] < LITERAL_STOPPED_MPS:
+        if info["ego_speed"] < LITERAL_STOPPED_MPS:
             if max(info["gap_m"], 0.0) > e.early_stop_gap_m:  # the paper's distance: to the object
                 rewards.append(-(w.alpha * info["distance_m"] ** 2 + w.gamma))
                 return discounted(rewards, False, w.delta), "early_stop"

@@ -47,7 +47,7 @@ class HoldSpeed:
         pass
 
     def act(self, obs, info: dict, view) -> float:
-        return float(hold_speed_action(self.vehicle, info["ego_speed_mps"]))
+        return float(hold_speed_action(self.vehicle, info["ego_speed"]))
 
 
 class TtcAeb:
@@ -115,7 +115,7 @@ class TtcAeb:
 
     def _threat(self, info: dict, view):
         """(ttc_s, room_m to the stop target, danger_passed) for the current step."""
-        v, gap = info["ego_speed_mps"], info["gap_m"]
+        v, gap = info["ego_speed"], info["gap_m"]
         if self.scenario.is_static:
             to_line = gap - self.safety_m
             ttc = to_line / v if v > 0 else math.inf
@@ -125,7 +125,7 @@ class TtcAeb:
         return (math.inf if passed else info["ttc_s"]), gap - self.STOP_MARGIN_M, passed
 
     def act(self, obs, info: dict, view) -> float:
-        v = info["ego_speed_mps"]
+        v = info["ego_speed"]
         ttc, room, passed = self._threat(info, view)
         needed = v * v / (2 * room) if room > 0 else (math.inf if v > 0 else 0.0)
         btn = needed / self.vehicle.max_brake_mps2
@@ -184,7 +184,7 @@ class Idm:
         self.desired_mps = max(case.ego_speed, 1.0)  # v0 must be positive; a case starting at rest creeps
 
     def _leader_gap_m(self, info: dict, view) -> float:
-        v = info["ego_speed_mps"]
+        v = info["ego_speed"]
         if self.scenario.is_static:
             return info["gap_m"] - self.scenario.episode.safety_distance_m
         if view.foe_cleared or view.ego_near_m <= 0.0 or view.ego_clears_first(v):
@@ -192,7 +192,7 @@ class Idm:
         return view.ego_near_m
 
     def acceleration_mps2(self, info: dict, view) -> float:
-        v = info["ego_speed_mps"]
+        v = info["ego_speed"]
         s = self._leader_gap_m(info, view)
         free = 1.0 - (v / self.desired_mps) ** self.EXPONENT
         if math.isinf(s):
@@ -205,7 +205,7 @@ class Idm:
         return self.MAX_ACCEL_MPS2 * (free - (s_star / s) ** 2)
 
     def act(self, obs, info: dict, view) -> float:
-        return action_for_acceleration(self.vehicle, self.acceleration_mps2(info, view), info["ego_speed_mps"])
+        return action_for_acceleration(self.vehicle, self.acceleration_mps2(info, view), info["ego_speed"])
 
 
 class Learned:

@@ -22,7 +22,7 @@ class BoxView:
     foe_near_m: float
     foe_far_m: float
     """Distance the crossing car still drives until its rear leaves the safety box (≤ 0: cleared)."""
-    foe_speed_mps: float
+    foe_speed: float
 
     @property
     def ego_cleared(self) -> bool:
@@ -32,18 +32,18 @@ class BoxView:
     def foe_cleared(self) -> bool:
         return self.foe_far_m <= 0.0
 
-    def ego_clears_first(self, ego_speed_mps: float) -> bool:
+    def ego_clears_first(self, ego_speed: float) -> bool:
         """At constant speeds, the ego's rear leaves the box before the crossing car's front enters it."""
         if self.ego_cleared:
             return True
-        if ego_speed_mps <= 0.0:
+        if ego_speed <= 0.0:
             return False
-        foe_in = math.inf if self.foe_speed_mps <= 0.0 else max(self.foe_near_m, 0.0) / self.foe_speed_mps
-        return self.ego_far_m / ego_speed_mps < foe_in
+        foe_in = math.inf if self.foe_speed <= 0.0 else max(self.foe_near_m, 0.0) / self.foe_speed
+        return self.ego_far_m / ego_speed < foe_in
 
 
 def box_view(info: dict) -> BoxView | None:
     """The box geometry of one step's ``info`` (None in scenario 1, which has no safety box)."""
     if "ego_to_clear_m" not in info:
         return None
-    return BoxView(info["gap_m"], info["ego_to_clear_m"], info["foe_to_box_m"], info["foe_to_clear_m"], info["foe_speed_mps"])
+    return BoxView(info["gap_m"], info["ego_to_clear_m"], info["foe_to_box_m"], info["foe_to_clear_m"], info["foe_speed"])

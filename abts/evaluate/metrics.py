@@ -16,7 +16,7 @@ class Trace:
     """One episode, one entry per recorded state: the reset state (t = 0) and after every step."""
 
     time_s: list = field(default_factory=list)
-    ego_speed_mps: list = field(default_factory=list)
+    ego_speed: list = field(default_factory=list)
     acceleration_mps2: list = field(default_factory=list)
     """Acceleration applied over the step that led to this state (0 at reset)."""
     throttle: list = field(default_factory=list)
@@ -29,7 +29,7 @@ class Trace:
 
     def record(self, info: dict, reward: float, view) -> None:
         self.time_s.append(info["time_s"])
-        self.ego_speed_mps.append(info["ego_speed_mps"])
+        self.ego_speed.append(info["ego_speed"])
         self.acceleration_mps2.append(info["acceleration_mps2"])
         self.throttle.append(info["throttle"])
         self.brake.append(info["brake"])
@@ -81,7 +81,7 @@ def episode_metrics(scenario: Scenario, trace: Trace, outcome: str) -> dict:
         "min_ttc_s": float(np.min(trace.ttc_s)),
         "time_to_clear_s": (cleared[0] if cleared else None) if not scenario.is_static else None,
         "steps": len(trace.time_s) - 1,
-        "final_speed_mps": float(trace.ego_speed_mps[-1]),
+        "final_speed_mps": float(trace.ego_speed[-1]),
     }
 
 

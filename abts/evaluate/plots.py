@@ -38,7 +38,7 @@ def trajectory(path: Path, case, traces: dict, rows: dict, scenario) -> None:
     for policy, trace in traces.items():
         t = trace["time_s"]
         action = [th - br for th, br in zip(trace["throttle"], trace["brake"])]
-        line, = axes[0].plot(t, trace["ego_speed_mps"], label=f"{policy} ({rows[policy]['outcome']})")
+        line, = axes[0].plot(t, trace["ego_speed"], label=f"{policy} ({rows[policy]['outcome']})")
         axes[1].step(t, action, where="pre", color=line.get_color())
         axes[2].plot(t, trace["gap_m"], color=line.get_color())
     axes[0].set_ylabel("ego speed (m/s)")
