@@ -10,8 +10,8 @@ One update, top to bottom (:meth:`DDPG.update`):
 3. actor step on ``−mean(critic(s, actor(s)))``; its gradient flows through the
    critic to the actor's parameters only (``backward(inputs=actor params)``),
    so the critic's gradients are neither touched nor computed;
-4. soft update of both targets, ``θ' ← θ' + τ·(θ − θ')``, fused into one
-   ``torch._foreach_lerp_`` per network.
+4. soft update of both targets, ``θ' ← θ' + τ·(θ − θ')`` (:func:`soft_update`, one
+   fused call per network).
 
 TD3 (Fujimoto, van Hoof & Meger 2018, "Addressing Function Approximation Error
 in Actor-Critic Methods") changes three things, each off by default (the paper's
@@ -36,27 +36,53 @@ learn where braking less would pay; the penalty keeps x where tanh still respond
 The noise draws from torch's global generator, which the trainer seeds and
 checkpoints, so a run stays reproducible and resumes bit for bit.
 
-The agent works in action units [-1, 1] and on scaled observations; turning the
-action into throttle or brake happens in :mod:`abts.vehicle`.
+The agent works in action units [-1, 1] on raw observations (the networks scale
+them, :mod:`abts.networks`); turning the action into throttle or brake happens in
+:mod:`abts.vehicle`.  :class:`DDPGConfig` holds every setting of the agent;
+``abts.config.TrainConfig.agent_config`` builds it from a training configuration.
 """
 
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import nn
 
-from abts.networks import Actor, Critic
+from abts.networks import PAPER_HIDDEN, Actor, Critic
 from abts.replay import Batch
 
 
-def _adam(module: nn.Module, lr: float) -> torch.optim.Adam:
-    return _adam_over(list(module.parameters()), lr)
+@dataclass(frozen=True)
+class DDPGConfig:
+    """What shapes the agent: networks, optimisers, the target and TD3's options (defaults: the paper's DDPG)."""
+
+    hidden: tuple[int, ...] = PAPER_HIDDEN
+    actor_lr: float = 5e-5
+    critic_lr: float = 5e-4
+    gamma: float = 0.99
+    tau: float = 0.001
+    critics: int = 1
+    target_noise: float = 0.0
+    target_noise_clip: float = 0.5
+    policy_delay: int = 1
+    pre_activation_weight: float = 0.0
+    action_dim: int = 1
+
+    def __post_init__(self) -> None:
+        if self.critics not in (1, 2):
+            raise ValueError(f"critics must be 1 (DDPG) or 2 (TD3), got {self.critics}")
 
 
-def _adam_over(params: list, lr: float) -> torch.optim.Adam:
+def soft_update(targets: list[torch.Tensor], sources: list[torch.Tensor], tau: float) -> None:
+    """Polyak averaging, θ' ← θ' + τ·(θ − θ'), over matching parameter lists (one fused foreach call)."""
+    with torch.no_grad():
+        torch._foreach_lerp_(targets, sources, tau)
+
+
+def _adam(params: list, lr: float) -> torch.optim.Adam:
     # The fused CPU kernel does the same arithmetic as the default loop in one call (measured ~25% faster here).
     try:
         return torch.optim.Adam(params, lr=lr, fused=True)
@@ -64,31 +90,33 @@ def _adam_over(params: list, lr: float) -> torch.optim.Adam:
         return torch.optim.Adam(params, lr=lr)
 
 
+def _params(*modules: nn.Module | None) -> list[nn.Parameter]:
+    return [p for m in modules if m is not None for p in m.parameters()]
+
+
 class DDPG:
-    def __init__(self, obs_dim: int, hidden: tuple[int, ...], actor_lr: float, critic_lr: float, gamma: float, tau: float,
-                 action_dim: int = 1, critics: int = 1, target_noise: float = 0.0, target_noise_clip: float = 0.5,
-                 policy_delay: int = 1, pre_activation_weight: float = 0.0):
-        if critics not in (1, 2):
-            raise ValueError(f"critics must be 1 (DDPG) or 2 (TD3), got {critics}")
-        self.gamma, self.tau = gamma, tau
-        self.target_noise, self.target_noise_clip, self.policy_delay = target_noise, target_noise_clip, policy_delay
-        self.pre_activation_weight = pre_activation_weight
-        self.actor = Actor(obs_dim, hidden, action_dim)
-        self.critic = Critic(obs_dim, hidden, action_dim)
+    """The agent: actor, one or two critics, their targets and optimisers, and :meth:`update`.
+
+    ``obs_scale``: the per-input divisor the networks apply to the raw observation (it is saved with them).
+    """
+
+    def __init__(self, obs_scale, config: DDPGConfig = DDPGConfig()):
+        self.config = c = config
+        self.actor = Actor(obs_scale, c.hidden, c.action_dim)
+        self.critic = Critic(obs_scale, c.hidden, c.action_dim)
         # The second critic is built after the first, so critics=1 initialises exactly as before.
-        self.critic2 = Critic(obs_dim, hidden, action_dim) if critics == 2 else None
+        self.critic2 = Critic(obs_scale, c.hidden, c.action_dim) if c.critics == 2 else None
         self.target_actor = copy.deepcopy(self.actor).requires_grad_(False)
         self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
         self.target_critic2 = copy.deepcopy(self.critic2).requires_grad_(False) if self.critic2 is not None else None
-        self.actor_optimizer = _adam(self.actor, actor_lr)
+        self._actor_params = _params(self.actor)
         # One Adam over both critics on the summed loss is two independent Adams: its update is elementwise.
-        self._critic_params = [p for c in (self.critic, self.critic2) if c is not None for p in c.parameters()]
-        self.critic_optimizer = _adam_over(self._critic_params, critic_lr)
-        self._actor_params = list(self.actor.parameters())
-        self._target_actor_params = list(self.target_actor.parameters())
-        self._target_critic_params = [p for c in (self.target_critic, self.target_critic2) if c is not None
-                                      for p in c.parameters()]
-        self._obs = torch.zeros(1, obs_dim)
+        self._critic_params = _params(self.critic, self.critic2)
+        self._target_actor_params = _params(self.target_actor)
+        self._target_critic_params = _params(self.target_critic, self.target_critic2)
+        self.actor_optimizer = _adam(self._actor_params, c.actor_lr)
+        self.critic_optimizer = _adam(self._critic_params, c.critic_lr)
+        self._obs = torch.zeros(1, self.actor.obs_dim)
         # Losses are summed on the tensor side: reading them every update would cost a sync per step.
         self.loss_sums = torch.zeros(2)
         self.updates_since_read = 0
@@ -97,25 +125,28 @@ class DDPG:
 
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """Greedy action μ(s) for one scaled observation (shape (obs_dim,)) or a batch (N, obs_dim)."""
+        """Greedy action μ(s) for one raw observation (shape (obs_dim,)) or a batch (N, obs_dim)."""
         obs = np.asarray(obs, dtype=np.float32)
-        if obs.ndim == 1:
-            self._obs.copy_(torch.from_numpy(obs)[None])
-            return self.actor(self._obs)[0].numpy()
+        if obs.ndim == 1 or len(obs) == 1:  # one row: through the preallocated input, as a single observation
+            self._obs.copy_(torch.from_numpy(obs.reshape(1, -1)))
+            action = self.actor(self._obs).numpy()
+            return action[0] if obs.ndim == 1 else action
         return self.actor(torch.from_numpy(obs)).numpy()
 
     @torch.no_grad()
     def _next_q_value(self, batch: Batch) -> torch.Tensor:
+        c = self.config
         next_actions = self.target_actor(batch.next_obs)
-        if self.target_noise > 0:
-            noise = (torch.randn_like(next_actions) * self.target_noise).clamp_(-self.target_noise_clip, self.target_noise_clip)
+        if c.target_noise > 0:
+            noise = (torch.randn_like(next_actions) * c.target_noise).clamp_(-c.target_noise_clip, c.target_noise_clip)
             next_actions = (next_actions + noise).clamp_(-1.0, 1.0)
         next_value = self.target_critic(batch.next_obs, next_actions)
         if self.target_critic2 is not None:
             next_value = torch.minimum(next_value, self.target_critic2(batch.next_obs, next_actions))
-        return batch.rewards + self.gamma * (1.0 - batch.terminated) * next_value
+        return batch.rewards + c.gamma * (1.0 - batch.terminated) * next_value
 
     def update(self, batch: Batch) -> None:
+        c = self.config
         next_q_value = self._next_q_value(batch)
         critic_loss = nn.functional.mse_loss(self.critic(batch.obs, batch.actions), next_q_value)
         if self.critic2 is not None:
@@ -127,21 +158,21 @@ class DDPG:
         with torch.no_grad():
             self.loss_sums[1] += critic_loss.detach()
         self.updates_since_read += 1
-        if self.updates_done % self.policy_delay:
+        if self.updates_done % c.policy_delay:
             return
 
-        if self.pre_activation_weight:
-            pre = self.actor.net(batch.obs)
-            actor_loss = -self.critic(batch.obs, torch.tanh(pre)).mean() + self.pre_activation_weight * pre.square().mean()
+        if c.pre_activation_weight:
+            pre = self.actor.pre_activation(batch.obs)
+            actor_loss = -self.critic(batch.obs, torch.tanh(pre)).mean() + c.pre_activation_weight * pre.square().mean()
         else:
             actor_loss = -self.critic(batch.obs, self.actor(batch.obs)).mean()
         self.actor_optimizer.zero_grad(set_to_none=False)
         actor_loss.backward(inputs=self._actor_params)
         self.actor_optimizer.step()
 
+        soft_update(self._target_actor_params, self._actor_params, c.tau)
+        soft_update(self._target_critic_params, self._critic_params, c.tau)
         with torch.no_grad():
-            torch._foreach_lerp_(self._target_actor_params, self._actor_params, self.tau)
-            torch._foreach_lerp_(self._target_critic_params, self._critic_params, self.tau)
             self.loss_sums[0] += actor_loss.detach()
         self.actor_updates_since_read += 1
 
@@ -157,13 +188,13 @@ class DDPG:
         self.updates_since_read = self.actor_updates_since_read = 0
         return actor, critic
 
-    def _network_names(self) -> tuple[str, ...]:
+    def network_names(self) -> tuple[str, ...]:
         names = ("actor", "critic", "target_actor", "target_critic")
         return names if self.critic2 is None else (*names, "critic2", "target_critic2")
 
     def state_dict(self) -> dict:
         return {
-            **{name: getattr(self, name).state_dict() for name in self._network_names()},
+            **{name: getattr(self, name).state_dict() for name in self.network_names()},
             "actor_optimizer": self.actor_optimizer.state_dict(),
             "critic_optimizer": self.critic_optimizer.state_dict(),
             "updates_done": self.updates_done,
@@ -175,7 +206,7 @@ class DDPG:
 
         Raises ``KeyError`` or ``RuntimeError`` (torch's) where the networks do not fit.
         """
-        for name in self._network_names():
+        for name in self.network_names():
             getattr(self, name).load_state_dict(state[name])
 
     def load_state_dict(self, state: dict) -> None:

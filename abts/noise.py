@@ -29,8 +29,14 @@ class OrnsteinUhlenbeckNoise:
             self.state[index] = self.mu
 
     def __call__(self) -> np.ndarray:
-        x = self.state
+        return self.advance()
+
+    def advance(self, index=None) -> np.ndarray:
+        """One step of the process for the components ``index`` (a boolean mask; default: all); their new values."""
+        x = self.state if index is None else self.state[index]
         x += self.theta * (self.mu - x) * self.dt + self.sigma * np.sqrt(self.dt) * self.rng.standard_normal(x.shape)
+        if index is not None:
+            self.state[index] = x
         return x.copy()
 
     @property

@@ -5,9 +5,10 @@ saved with ``torch.save``:
 
 ====================  ==========================================================
 ``format``            ``"abts-policy-1"``
-``actor_state``       the actor's ``state_dict``
+``actor_state``       the actor's ``state_dict`` (its ``obs_scale`` buffer included)
 ``hidden``            hidden layer sizes
-``obs_scale``         per-feature divisor applied before the actor (list of floats)
+``obs_scale``         per-feature divisor the actor applies to the raw observation (list of floats;
+                      also in ``actor_state``, and the only copy in files older than that buffer)
 ``scenario``          ``{"name", "kind", "history_steps", "features"}``
 ``config``            the resolved training configuration (a plain dict)
 ====================  ==========================================================
@@ -35,28 +36,26 @@ class PolicyError(ValueError):
 class Policy:
     """Maps an observation (shape (40,)) or a batch (N, 40) to actions in [-1, 1]."""
 
-    def __init__(self, actor: Actor, obs_scale: np.ndarray, scenario: dict, config: dict, path: Path | None = None):
-        self.actor = actor.eval()
-        self.obs_scale = np.asarray(obs_scale, dtype=np.float32)
+    def __init__(self, actor: Actor, scenario: dict, config: dict, path: Path | None = None):
+        self.actor = actor
         self.scenario = dict(scenario)
         self.config = dict(config)
         self.path = path
-        self.obs_dim = self.obs_scale.size
+        self.obs_dim = actor.obs_dim
 
     @torch.no_grad()
     def __call__(self, obs) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
         single = obs.ndim == 1
-        batch = torch.from_numpy(np.atleast_2d(obs) / self.obs_scale)
-        action = self.actor(batch).numpy()
+        action = self.actor(torch.from_numpy(np.atleast_2d(obs))).numpy()
         return action[0] if single else action
 
     def to_dict(self) -> dict:
         return {
             "format": FORMAT,
             "actor_state": self.actor.state_dict(),
-            "hidden": [layer.out_features for layer in self.actor.net if isinstance(layer, torch.nn.Linear)][:-1],
-            "obs_scale": self.obs_scale.tolist(),
+            "hidden": self.actor.hidden,
+            "obs_scale": self.actor.obs_scale.tolist(),
             "scenario": self.scenario,
             "config": self.config,
         }
@@ -89,9 +88,9 @@ def from_dict(data: dict, path: Path | None = None) -> Policy:
     if data.get("format") != FORMAT:
         raise PolicyError(f"{path or 'policy'}: not an abts policy (format {data.get('format')!r}, expected {FORMAT!r})")
     scale = np.asarray(data["obs_scale"], dtype=np.float32)
-    actor = Actor(scale.size, tuple(data["hidden"]))
-    actor.load_state_dict(data["actor_state"])
-    return Policy(actor, scale, data["scenario"], data.get("config", {}), path)
+    actor = Actor(scale, tuple(data["hidden"]))
+    actor.load_state_dict({"obs_scale": actor.obs_scale, **data["actor_state"]})
+    return Policy(actor.eval(), data["scenario"], data.get("config", {}), path)
 
 
 def load(path: str | Path, scenario: Scenario | None = None) -> Policy:

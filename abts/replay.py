@@ -61,6 +61,8 @@ class ReplayBuffer:
     def add_batch(self, obs, actions, rewards, next_obs, terminated) -> None:
         """Add N transitions at once (one per scenario copy), wrapping around the ring."""
         n = len(rewards)
+        if n == 0:
+            return
         rows = (self.position + np.arange(n)) % self.capacity
         self.obs[rows] = obs
         self.actions[rows] = np.asarray(actions).reshape(n, -1)

@@ -172,6 +172,9 @@ class Scenario:
 
 _SECTIONS = {"road": Road, "cases": CaseRanges, "vehicle": Vehicle, "episode": Episode, "reward": RewardWeights}
 _TOML_NAME = {"lambda_": "lambda"}
+_RENAMED = {"ego_speed_mps": "ego_speed", "foe_speed_mps": "foe_speed", "obstacle_distance_m": "obstacle_distance",
+            "ego_distance_m": "ego_distance", "foe_distance_m": "foe_distance"}
+"""[cases] keys of older scenario files: the ranges now carry the names of the case keys they sample."""
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -232,7 +235,9 @@ def _build(cls, table: dict, where: str):
     by_toml = {_TOML_NAME.get(name, name): name for name in fields}
     for key in table:
         if key not in by_toml:
-            raise ScenarioError(f"{where} unknown key '{key}' (expected one of {sorted(by_toml)})")
+            renamed = _RENAMED.get(key)
+            hint = f"; it is now '{renamed}', the case key's name" if renamed in by_toml else ""
+            raise ScenarioError(f"{where} unknown key '{key}' (expected one of {sorted(by_toml)}){hint}")
     values = {}
     for toml_key, name in by_toml.items():
         field = fields[name]

@@ -11,6 +11,13 @@ case, yields the same observations, rewards and outcomes.
 Autoreset follows Gymnasium 1.x's default ``NEXT_STEP`` mode: the step after a
 copy's episode ends resets that copy (its action is ignored) and returns the
 first observation of the new episode with reward 0.
+
+Explicit cases: ``reset(options={"cases": [case_or_None, ...]})``, one entry per copy
+(``None`` samples that copy's case).  The single environment's option is ``case``
+(one mapping); the vector's is plural because it is a list of K, and a mapping given
+as ``case`` to K copies would leave open whether all copies run it.  The keys inside
+each case are the same: ``ego_speed``, ``obstacle_distance`` / ``foe_speed``,
+``ego_distance``, ``foe_distance``.
 """
 
 from __future__ import annotations

@@ -7,16 +7,17 @@ import copy
 import pytest
 import torch
 
-from abts.ddpg import DDPG
+from abts.ddpg import DDPG, DDPGConfig
 from abts.replay import Batch
 
 OBS = 6
 HIDDEN = (8, 8)
+SCALE = [1.0] * OBS  # the networks divide by it: ones keep the reference updates' inputs as they are
 
 
 def agent(seed=0, gamma=0.9, tau=0.1):
     torch.manual_seed(seed)
-    return DDPG(OBS, HIDDEN, actor_lr=1e-2, critic_lr=1e-2, gamma=gamma, tau=tau)
+    return DDPG(SCALE, DDPGConfig(hidden=HIDDEN, actor_lr=1e-2, critic_lr=1e-2, gamma=gamma, tau=tau))
 
 
 def batch(terminated: float, seed=1, n=5) -> Batch:
@@ -43,7 +44,7 @@ def reference_update(ag: DDPG, b: Batch):
     actor_opt.load_state_dict(copy.deepcopy(ag.actor_optimizer.state_dict()))
     critic_opt.load_state_dict(copy.deepcopy(ag.critic_optimizer.state_dict()))
     with torch.no_grad():
-        target = b.rewards.flatten() + ag.gamma * (1 - b.terminated.flatten()) * target_critic(b.next_obs, target_actor(b.next_obs)).flatten()
+        target = b.rewards.flatten() + ag.config.gamma * (1 - b.terminated.flatten()) * target_critic(b.next_obs, target_actor(b.next_obs)).flatten()
     loss = ((critic(b.obs, b.actions).flatten() - target) ** 2).mean()
     critic_opt.zero_grad()
     loss.backward()
@@ -54,9 +55,9 @@ def reference_update(ag: DDPG, b: Batch):
     actor_opt.step()
     with torch.no_grad():
         for t, p in zip(target_actor.parameters(), actor.parameters()):
-            t.copy_(ag.tau * p + (1 - ag.tau) * t)
+            t.copy_(ag.config.tau * p + (1 - ag.config.tau) * t)
         for t, p in zip(target_critic.parameters(), critic.parameters()):
-            t.copy_(ag.tau * p + (1 - ag.tau) * t)
+            t.copy_(ag.config.tau * p + (1 - ag.config.tau) * t)
     return actor, critic, target_actor, target_critic
 
 
@@ -160,8 +161,8 @@ def test_state_dict_round_trip():
 
 def td3_agent(seed=0, target_noise=0.2, policy_delay=2):
     torch.manual_seed(seed)
-    return DDPG(OBS, HIDDEN, actor_lr=1e-2, critic_lr=1e-2, gamma=0.9, tau=0.1, critics=2,
-                target_noise=target_noise, target_noise_clip=0.5, policy_delay=policy_delay)
+    return DDPG(SCALE, DDPGConfig(hidden=HIDDEN, actor_lr=1e-2, critic_lr=1e-2, gamma=0.9, tau=0.1, critics=2,
+                                  target_noise=target_noise, target_noise_clip=0.5, policy_delay=policy_delay))
 
 
 def reference_td3_update(ag: DDPG, b: Batch, update_actor: bool):
@@ -173,10 +174,10 @@ def reference_td3_update(ag: DDPG, b: Batch, update_actor: bool):
     actor_opt.load_state_dict(copy.deepcopy(ag.actor_optimizer.state_dict()))
     critic_opt.load_state_dict(copy.deepcopy(ag.critic_optimizer.state_dict()))
     with torch.no_grad():
-        noise = (torch.randn_like(b.actions) * ag.target_noise).clamp(-0.5, 0.5)
+        noise = (torch.randn_like(b.actions) * ag.config.target_noise).clamp(-0.5, 0.5)
         a2 = (nets["target_actor"](b.next_obs) + noise).clamp(-1, 1)
         q_next = torch.min(nets["target_critic"](b.next_obs, a2), nets["target_critic2"](b.next_obs, a2))
-        target = b.rewards + ag.gamma * (1 - b.terminated) * q_next
+        target = b.rewards + ag.config.gamma * (1 - b.terminated) * q_next
     loss = ((nets["critic"](b.obs, b.actions) - target) ** 2).mean() + ((nets["critic2"](b.obs, b.actions) - target) ** 2).mean()
     critic_opt.zero_grad()
     loss.backward()
@@ -189,7 +190,7 @@ def reference_td3_update(ag: DDPG, b: Batch, update_actor: bool):
         with torch.no_grad():
             for target_name, online in (("target_actor", "actor"), ("target_critic", "critic"), ("target_critic2", "critic2")):
                 for t, p in zip(nets[target_name].parameters(), nets[online].parameters()):
-                    t.copy_(ag.tau * p + (1 - ag.tau) * t)
+                    t.copy_(ag.config.tau * p + (1 - ag.config.tau) * t)
     return nets
 
 
@@ -246,13 +247,14 @@ def test_td3_state_dict_round_trip_continues_the_delay():
 def test_pre_activation_penalty_is_added_to_the_actor_loss():
     plain = agent()
     torch.manual_seed(0)
-    penalised = DDPG(OBS, HIDDEN, actor_lr=1e-2, critic_lr=1e-2, gamma=0.9, tau=0.1, pre_activation_weight=0.5)
+    penalised = DDPG(SCALE, DDPGConfig(hidden=HIDDEN, actor_lr=1e-2, critic_lr=1e-2, gamma=0.9, tau=0.1,
+                                        pre_activation_weight=0.5))
     b = batch(0.0)
     plain.update(b)
     penalised.update(b)
     assert_same(params(plain.critic), params(penalised.critic))  # the critic step is the same
     probe = copy.deepcopy(agent().actor)  # the actor before the update
-    pre = probe.net(b.obs)
+    pre = probe.pre_activation(b.obs)
     loss = -penalised.critic(b.obs, torch.tanh(pre)).mean() + 0.5 * (pre ** 2).mean()
     assert penalised.read_losses()[0] == pytest.approx(loss.item(), rel=1e-5)
     assert not torch.allclose(params(plain.actor)[0], params(penalised.actor)[0])

@@ -37,7 +37,7 @@ def save_policy(path, scenario_name: str):
     from abts.policy import Policy, describe_scenario, save
 
     scenario = load_scenario(SCENARIOS / f"{scenario_name}.toml")
-    policy = Policy(Actor(40), obs_scale=np.ones(40), scenario=describe_scenario(scenario), config={})
+    policy = Policy(Actor(np.ones(40)), scenario=describe_scenario(scenario), config={})
     save(policy, path)
     return path
 

@@ -8,6 +8,7 @@ from abts.evaluate.cli import main
 from conftest import net_path
 
 ray = pytest.importorskip("ray")
+pytestmark = pytest.mark.slow  # a local Ray starts in seconds
 
 
 def test_ray_matches_local_workers(tmp_path, monkeypatch):

@@ -8,8 +8,7 @@ import pytest
 
 from conftest import ROOT, net_path
 
-sys.path.insert(0, str(ROOT / "tools"))
-import feasibility  # noqa: E402
+from tools import feasibility
 
 from abts.cases import Case  # noqa: E402
 from abts.env import AbtsEnv  # noqa: E402

@@ -12,8 +12,7 @@ import pytest
 
 from conftest import ROOT, net_path
 
-sys.path.insert(0, str(ROOT / "tools"))
-import reward_readings  # noqa: E402
+from tools import reward_readings
 
 
 @pytest.mark.parametrize("name", ["static_obstacle", "intersection"])

@@ -9,8 +9,7 @@ import torch
 
 from conftest import ROOT
 
-sys.path.insert(0, str(ROOT / "tools"))
-import stop_profile  # noqa: E402
+from tools import stop_profile
 
 from abts.config import preset  # noqa: E402
 from abts.scenario import load_scenario, with_reward  # noqa: E402

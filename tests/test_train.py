@@ -19,12 +19,13 @@ import pytest
 import torch
 
 from abts.config import PRESETS, ConfigError, TrainConfig, preset
-from abts.train import EVAL_COLUMNS, METRICS_COLUMNS, WALL_CLOCK_COLUMNS, build_parser, main
+from abts.run_folder import EVAL_COLUMNS, METRICS_COLUMNS, WALL_CLOCK_COLUMNS
+from abts.train import build_parser, main
 
 ROOT = Path(__file__).resolve().parent.parent
 NET = ROOT / "sumo_nets" / "intersection.net.xml"
 STATIC_NET = ROOT / "sumo_nets" / "static_obstacle.net.xml"
-SMALL = ["--net", str(NET), "--hidden", "32,32", "--buffer-size", "2000", "--eval-every", "8", "--eval-cases", "3",
+SMALL = ["--net", str(NET), "--preset", "paper", "--hidden", "32,32", "--buffer-size", "2000", "--eval-every", "8", "--eval-cases", "3",
          "--checkpoint-every", "3", "--seed", "7"]
 EPISODES = 20
 
@@ -79,15 +80,36 @@ def test_every_reward_setting_names_a_reward_weight():
     every = TrainConfig(**{name: 0.5 for name in settings})
     assert every.reward_overrides() == {name.removeprefix("reward_"): 0.5 for name in settings}
     assert TrainConfig().reward_overrides() == {}  # the paper's: the scenario file's weights stay
+    off = TrainConfig(reward_jerk=0.0)  # 0 switches a term off; it does not mean "keep the scenario's"
+    assert off.reward_overrides() == {"jerk": 0.0}
 
 
-def test_paper_preset_is_designs_table():
+def test_paper_preset_is_the_papers_table():
     c = preset("paper")
     assert c == TrainConfig() and PRESETS["paper"] == {}
     assert c.hidden == (400, 200, 100, 200, 400)
     assert (c.actor_lr, c.critic_lr, c.buffer_size, c.batch_size, c.gamma, c.tau, c.episodes) == \
         (5e-5, 5e-4, 20_000, 16, 0.99, 0.001, 2000)
     assert c.updates_per_step == 1 and c.noise_decay == 1.0
+
+
+def test_the_default_preset_is_td3_and_help_shows_the_papers_values_as_the_papers():
+    from abts.config import DEFAULT_PRESET, GROUPS, defaults_text
+
+    assert DEFAULT_PRESET == "td3" and build_parser().parse_args(["--net", "x"]).preset == "td3"
+    assert sorted(sum(GROUPS.values(), ())) == sorted(TrainConfig.__dataclass_fields__)  # each field in one group
+    assert defaults_text("critics") == "default 2 (td3); paper 1"
+    assert defaults_text("eval_cases") == "default 200 (td3)"  # the paper gives no evaluation set: no "paper" value
+    assert defaults_text("reward_jerk") == "default 0.5 (td3); paper 0"
+    text = build_parser().format_help()
+    for group in GROUPS:
+        assert f"\n{group}:\n" in text
+
+
+def test_configuration_doc_is_current():
+    from abts.config import markdown
+
+    assert (ROOT / "docs" / "configuration.md").read_text() == markdown() + "\n", "run: python -m abts.config > docs/configuration.md"
 
 
 def test_every_field_is_a_flag_with_help():
@@ -162,6 +184,7 @@ def test_resume_without_checkpoint(tmp_path, capsys):
     assert "cannot read checkpoint" in _error_line(capsys)
 
 
+@pytest.mark.slow
 def test_out_holding_another_run_is_refused(reference, capsys):
     before = {p.name: p.stat().st_mtime_ns for p in reference.iterdir()}
     assert main(["--net", str(NET), "--out", str(reference), "--episodes", "2"]) == 2
@@ -169,6 +192,7 @@ def test_out_holding_another_run_is_refused(reference, capsys):
     assert {p.name: p.stat().st_mtime_ns for p in reference.iterdir()} == before
 
 
+@pytest.mark.slow
 def test_resume_mends_a_best_pt_a_kill_left_behind_last_pt(reference, tmp_path):
     import shutil
 
@@ -195,6 +219,7 @@ def test_resume_mends_a_best_pt_a_kill_left_behind_last_pt(reference, tmp_path):
     assert (run / "best.pt").read_bytes() == (run / "last.pt").read_bytes()
 
 
+@pytest.mark.slow
 def test_resume_refuses_changed_hyperparameters(reference, capsys):
     assert main(["--resume", str(reference), "--actor-lr", "0.1"]) == 2
     assert "cannot change --actor-lr" in _error_line(capsys)
@@ -202,6 +227,7 @@ def test_resume_refuses_changed_hyperparameters(reference, capsys):
     assert "already has 20 episodes" in _error_line(capsys)
 
 
+@pytest.mark.slow
 def test_init_from_bad_sources_is_one_line_and_writes_nothing(reference, tmp_path, capsys):
     out = tmp_path / "fine"
     policy_only = sorted((reference / "evals").glob("ep*.pt"))[0]
@@ -223,6 +249,7 @@ def test_init_from_bad_sources_is_one_line_and_writes_nothing(reference, tmp_pat
         assert not out.exists()
 
 
+@pytest.mark.slow
 def test_init_from_starts_a_new_run_from_the_sources_networks_and_resumes_as_its_own(reference, tmp_path):
     out = tmp_path / "fine"
     # No update in 2 episodes (learning starts later): the networks saved are the source's, unchanged.
@@ -248,15 +275,16 @@ def test_init_from_starts_a_new_run_from_the_sources_networks_and_resumes_as_its
 # -- real runs ----------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_smoke_run_folder_contents(tmp_path):
     """A few dozen episodes of the paper preset (its networks) on the real simulation."""
     from abts.env import load_world
     from abts.policy import load
 
-    done = train(["--net", NET, "--episodes", 24, "--eval-every", 12, "--eval-cases", 5], cwd=tmp_path)
+    done = train(["--net", NET, "--preset", "paper", "--episodes", 24, "--eval-every", 12, "--eval-cases", 5], cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     (run,) = (tmp_path / "runs").iterdir()
-    assert run.name.startswith("intersection__0__")
+    assert run.name == "intersection__paper__s0"  # named after scenario, preset and seed
     assert {"config.json", "metrics.csv", "eval.csv", "last.pt", "best.pt", "reward_curve.png", "tb"} <= {p.name for p in run.iterdir()}
     config = json.loads((run / "config.json").read_text())
     assert config["hidden"] == [400, 200, 100, 200, 400] and config["episodes"] == 24 and config["preset"] == "paper"
@@ -304,6 +332,7 @@ def assert_eval_matches_abts_eval(run: Path, row: dict, cases: int, tmp_path: Pa
     assert float(row["peak_decel_p95_mps2"]) == pytest.approx(summary["max_decel_p95"], rel=1e-6)
 
 
+@pytest.mark.slow
 def test_same_seed_same_run(reference, tmp_path):
     again = tmp_path / "again"
     done = train([*SMALL, "--episodes", EPISODES, "--out", again])
@@ -324,6 +353,7 @@ def _wait_for_rows(run: Path, count: int, process: subprocess.Popen, timeout=60.
     raise AssertionError(f"{run}: fewer than {count} rows after {timeout} s")
 
 
+@pytest.mark.slow
 def test_resume_after_sigkill_matches_an_uninterrupted_run(reference, tmp_path):
     run = tmp_path / "killed"
     cmd = [sys.executable, "-m", "abts.train", *map(str, SMALL), "--episodes", str(EPISODES), "--out", str(run)]
@@ -339,6 +369,7 @@ def test_resume_after_sigkill_matches_an_uninterrupted_run(reference, tmp_path):
     assert_same_run(reference, run)
 
 
+@pytest.mark.slow
 def test_ctrl_c_saves_and_resumes(reference, tmp_path):
     run = tmp_path / "interrupted"
     cmd = [sys.executable, "-m", "abts.train", *map(str, SMALL), "--episodes", str(EPISODES), "--out", str(run)]
@@ -356,6 +387,7 @@ def test_ctrl_c_saves_and_resumes(reference, tmp_path):
 
 
 
+@pytest.mark.slow
 def test_resume_of_a_finished_run_does_nothing(reference, capsys):
     before = {p.name: p.stat().st_mtime_ns for p in reference.iterdir()}
     assert main(["--resume", str(reference)]) == 0
@@ -363,6 +395,7 @@ def test_resume_of_a_finished_run_does_nothing(reference, capsys):
     assert {p.name: p.stat().st_mtime_ns for p in reference.iterdir()} == before
 
 
+@pytest.mark.slow
 def test_several_copies_in_one_simulation(tmp_path):
     """--envs K: K scenario copies (abts.vector) feed one agent; one row per finished episode."""
     run = tmp_path / "vector"
@@ -381,7 +414,8 @@ def test_several_copies_in_one_simulation(tmp_path):
 
 
 def test_out_of_a_run_killed_before_its_first_checkpoint_can_be_reused(tmp_path):
-    from abts.train import TrainError, _check_out
+    from abts.run_folder import TrainError
+    from abts.run_folder import check_out as _check_out
 
     run = tmp_path / "run"
     run.mkdir()
@@ -398,6 +432,7 @@ def test_out_of_a_run_killed_before_its_first_checkpoint_can_be_reused(tmp_path)
         _check_out(other)
 
 
+@pytest.mark.slow
 def test_fresh_start_over_an_older_abts_run_killed_before_its_first_checkpoint(tmp_path):
     run = tmp_path / "run"
     run.mkdir()
@@ -411,6 +446,7 @@ def test_fresh_start_over_an_older_abts_run_killed_before_its_first_checkpoint(t
     assert (run / "eval.csv").read_text().splitlines()[0] == ",".join(EVAL_COLUMNS)
 
 
+@pytest.mark.slow
 def test_tuned_preset_warms_up_at_random_and_trains_on_the_comfort_reward(tmp_path):
     from abts.train import Trainer
 
@@ -421,17 +457,19 @@ def test_tuned_preset_warms_up_at_random_and_trains_on_the_comfort_reward(tmp_pa
     trainer = Trainer(config, run, tmp_path, progress=False)
     try:
         assert trainer.scenario.reward.brake_effort == 0.2 and trainer.scenario.reward.jerk == 1.0
-        greedy = trainer.agent.act(torch.zeros(40).numpy())
-        warm = [trainer.explore(greedy, 0.0)[0] for _ in range(200)]
+        greedy = trainer.agent.act(torch.zeros(1, 40).numpy())
+        live = torch.ones(1, dtype=torch.bool).numpy()
+        warm = [trainer.rollout.explore(greedy, 0.0, live)[0, 0] for _ in range(200)]
         assert min(warm) < -0.8 and max(warm) > 0.8  # uniform over [-1, 1], not the actor's output
-        trainer.env_steps = config.random_steps
-        assert trainer.explore(greedy, 0.0)[0] == pytest.approx(float(greedy[0]))  # after it: μ(s) (no noise at scale 0)
+        trainer.rollout.env_steps = config.random_steps
+        assert trainer.rollout.explore(greedy, 0.0, live)[0, 0] == pytest.approx(float(greedy[0, 0]))  # after it: μ(s) (no noise at scale 0)
     finally:
         trainer.close()
     assert PRESETS["paper"] == {}  # the paper preset keeps the paper's reward (comfort weights 0)
-    assert TrainConfig().reward_brake_effort == 0.0 and TrainConfig().reward_jerk == 0.0
+    assert TrainConfig().reward_brake_effort is None and TrainConfig().reward_jerk is None  # the scenario file's: 0
 
 
+@pytest.mark.slow
 def test_td3_run_resumes_bit_for_bit(tmp_path):
     """TD3's second critic, policy delay and target noise (torch's generator) survive a checkpoint."""
     td3 = [*SMALL, "--critics", "2", "--target-noise", "0.2", "--policy-delay", "2"]
@@ -470,6 +508,7 @@ def test_best_checkpoint_rule_puts_collisions_first_only_when_asked():
         TrainConfig(best_by="return")
 
 
+@pytest.mark.slow
 def test_resuming_a_run_from_an_older_abts_is_refused_before_anything_is_written(reference, tmp_path, capsys):
     import shutil
 
@@ -487,7 +526,7 @@ def test_resuming_a_run_from_an_older_abts_is_refused_before_anything_is_written
 
 
 def test_a_log_with_other_columns_is_refused_not_overwritten(tmp_path):
-    from abts.train import EVAL_COLUMNS, CsvLog, TrainError
+    from abts.run_folder import EVAL_COLUMNS, CsvLog, TrainError
 
     older = tmp_path / "eval.csv"
     text = "episode,success_rate,mean_return\n100,0.5,1.0\n"
@@ -495,3 +534,16 @@ def test_a_log_with_other_columns_is_refused_not_overwritten(tmp_path):
     with pytest.raises(TrainError, match="eval.csv: its columns episode,success_rate,mean_return are not this abts's"):
         CsvLog(older, EVAL_COLUMNS)
     assert older.read_text() == text
+
+
+@pytest.mark.slow
+def test_resuming_a_checkpoint_of_the_older_format_is_refused_with_a_pointer_to_init_from(reference, tmp_path, capsys):
+    """Format 1 kept scaled observations in its replay buffer; the networks now scale raw ones themselves."""
+    import shutil
+
+    old = tmp_path / "old"
+    shutil.copytree(reference, old)
+    state = torch.load(old / "last.pt", weights_only=False)
+    torch.save({**state, "format": "abts-train-1"}, old / "last.pt")
+    assert main(["--resume", str(old), "--episodes", str(EPISODES + 4)]) == 2
+    assert "written by an older abts (format 'abts-train-1')" in _error_line(capsys)

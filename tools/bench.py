@@ -27,8 +27,6 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
 
 def get_options(args=None):
@@ -120,7 +118,7 @@ def _vector_env(net: str, steps: int, copies: int) -> float:
 
 
 def _in_subprocess(name: str, *args) -> float:
-    code = f"import sys; sys.path.insert(0, {str(ROOT)!r}); import tools.bench as b; print(b.{name}(*{args!r}))"
+    code = f"import tools.bench as b; print(b.{name}(*{args!r}))"  # run from ROOT: tools/ is a package there
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     return float(out.stdout.strip().splitlines()[-1])
 
@@ -142,12 +140,12 @@ def _update_rate(updates: int, preset_name: str = "paper") -> float:
 
     from abts.config import preset
     from abts.replay import ReplayBuffer
-    from abts.train import make_agent
+    from abts.ddpg import DDPG
 
     config = preset(preset_name)
     torch.set_num_threads(config.torch_threads)  # as the trainer does: 2 threads on 2 busy cores spin-wait badly
     torch.manual_seed(0)
-    agent = make_agent(40, config)
+    agent = DDPG(config.observation_scale(10), config.agent_config())
     buffer = ReplayBuffer(config.buffer_size, 40, 1, config.batch_size, np.random.default_rng(0))
     rng = np.random.default_rng(1)
     for _ in range(2000):

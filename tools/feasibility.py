@@ -37,14 +37,12 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
-from abts.cases import sample_cases  # noqa: E402
-from abts.env import AbtsEnv  # noqa: E402
-from abts.evaluate.baselines import ORACLE, make_builtin  # noqa: E402
-from abts.evaluate.runner import play  # noqa: E402
-from abts.vehicle import action_for_acceleration  # noqa: E402
+from abts.cases import sample_cases
+from abts.env import AbtsEnv
+from abts.evaluate.baselines import ORACLE, make_builtin
+from abts.evaluate.runner import play
+from abts.vehicle import action_for_acceleration
 
 CLASSES = ("safe", "only unsafely", "unavoidable")
 RULE_BASED = ("ttc-aeb", "idm")

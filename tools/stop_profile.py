@@ -30,12 +30,10 @@ from types import SimpleNamespace
 import torch
 
 ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
-from abts import rules  # noqa: E402
-from abts.config import PRESETS, ConfigError, TrainConfig, flag, preset  # noqa: E402
-from abts.scenario import ScenarioError, load_scenario, with_reward  # noqa: E402
+from abts import rules
+from abts.config import PRESETS, ConfigError, TrainConfig, flag, preset
+from abts.scenario import ScenarioError, load_scenario, with_reward
 
 MOVING_MPS = 0.05
 """Below this speed the car has stopped: later steps are not counted.  A safe stop's episode goes on at rest,

@@ -72,7 +72,7 @@ def episode_metrics(scenario: Scenario, trace: Trace, outcome: str) -> dict:
     cleared = [t for t, far in zip(trace.time_s, trace.ego_rear_to_clear_m) if far <= 0.0]
     return {
         "outcome": outcome,
-        "return": float(np.sum(trace.reward)),
+        "return": float(sum(trace.reward)),  # step by step, as the trainer's metrics.csv adds it up
         "min_gap_m": float(gaps.min()),
         "final_gap_m": float(gaps[-1]) if scenario.is_static else None,
         "peak_decel_mps2": peak_decel_mps2(accel),

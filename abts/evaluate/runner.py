@@ -269,3 +269,58 @@ def _run_ray(spec, chunks, workers, progress):
     finally:
         if started:
             ray.shutdown()
+
+
+# -- many cases on one environment (the trainer's evaluation) ------------------------------------------
+
+
+def play_cases(env, cases: list[Case], policy) -> list[tuple[str, Trace]]:
+    """Greedy episodes of a learned ``policy`` (a batched callable, :class:`abts.policy.Policy`) on ``cases``.
+
+    ``env``: an :class:`abts.env.AbtsEnv`, or an :class:`abts.vector.AbtsVectorEnv` whose K copies play
+    K cases at a time.  Returns (outcome, trace) per case, in order; the environment's case generators
+    are left as they were.
+    """
+    from gymnasium.vector import VectorEnv
+
+    if isinstance(env, VectorEnv):
+        return _play_copies(env, cases, policy)
+    learned = baselines.Learned(policy)
+    return [play(env, case, learned) for case in cases]
+
+
+def _copy_info(info: dict, i: int) -> dict:
+    """Copy ``i``'s entries of a vector environment's batched ``info``."""
+    return {key: ({k: v[i] for k, v in value.items()} if isinstance(value, dict) else
+                  value[i] if isinstance(value, np.ndarray) else value) for key, value in info.items()}
+
+
+def _play_copies(venv, cases: list[Case], policy) -> list[tuple[str, Trace]]:
+    """The cases in chunks of K copies; copies past the last case repeat it (not returned).
+
+    Copies that finish before the chunk's slowest are autoreset by the vector environment,
+    which samples from its case generators: their states are put back afterwards.
+    """
+    k, results = venv.num_envs, []
+    saved = [rng.bit_generator.state for rng in venv.case_rngs]
+    try:
+        for start in range(0, len(cases), k):
+            chunk = cases[start:start + k]
+            obs, info = venv.reset(options={"cases": chunk + [chunk[-1]] * (k - len(chunk))})
+            traces = [Trace() for _ in range(k)]
+            for i, trace in enumerate(traces):
+                one = _copy_info(info, i)
+                trace.record(one, 0.0, box_view(one))
+            outcomes: list[str | None] = [None] * k
+            while any(outcome is None for outcome in outcomes[:len(chunk)]):
+                obs, reward, terminated, truncated, info = venv.step(policy(obs))
+                for i in (i for i in range(k) if outcomes[i] is None):
+                    one = _copy_info(info, i)
+                    traces[i].record(one, float(reward[i]), box_view(one))
+                    if terminated[i] or truncated[i]:
+                        outcomes[i] = str(one["outcome"])
+            results += list(zip(outcomes, traces))[:len(chunk)]
+    finally:
+        for rng, state in zip(venv.case_rngs, saved):
+            rng.bit_generator.state = state
+    return results
