@@ -37,9 +37,9 @@ check-nets: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python tools/bench.py $(ARGS)
 
-# Trains every scenario × preset × seed, evaluates, ships policies/, writes docs/results.md.
+# Trains every scenario × preset × seed, evaluates, and (--publish) ships policies/ and writes docs/results.md.
 results: $(STAMP)
-	$(BIN)/python tools/results.py $(ARGS)
+	$(BIN)/python tools/results.py --publish $(ARGS)
 
 clean:
 	rm -rf $(VENV) .pytest_cache

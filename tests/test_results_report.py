@@ -1,14 +1,12 @@
-"""tools/results.py: how the shipped run is chosen and what the report says about seeds and feasibility."""
+"""The results pipeline: how the shipped run is chosen and what the report says about seeds and feasibility."""
 
 from __future__ import annotations
 
-import sys
 from types import SimpleNamespace
 
+from abts.evaluate import bar
+from abts.results import cli, report, shipping
 from conftest import ROOT
-
-sys.path.insert(0, str(ROOT / "tools"))
-import results  # noqa: E402
 
 
 def stats(safe, jerk, collisions=0.0, **more):
@@ -16,7 +14,7 @@ def stats(safe, jerk, collisions=0.0, **more):
 
 
 def shipped(runs):
-    return max(runs, key=lambda name: results.selection_key(runs[name]))
+    return bar.choose(runs)
 
 
 def test_the_safest_run_is_shipped_and_jerk_breaks_ties():
@@ -31,7 +29,7 @@ def test_fewer_avoidable_collisions_outrank_a_higher_success_rate():
 
 
 def test_spread_gives_each_presets_range_over_its_seeds():
-    row = dict.fromkeys((key for key, _, _ in results.METRICS), 0.0)
+    row = dict.fromkeys((key for key, _, _ in report.METRICS), 0.0)
     summary = {"policies": {
         "paper-s1.intersection": {**row, "success_rate": 0.90, "jerk_rms": 17.0},
         "paper-s2.intersection": {**row, "success_rate": 0.92, "jerk_rms": 11.0},
@@ -39,7 +37,7 @@ def test_spread_gives_each_presets_range_over_its_seeds():
         "ttc-aeb": {**row, "success_rate": 0.76},
     }}
     options = SimpleNamespace(presets=["paper", "td3", "tuned"], seeds=[1, 2, 3])
-    lines = results.spread(options, "intersection", summary)
+    lines = report.spread(options, "intersection", summary)
     assert len(lines) == 4  # header, rule, paper, td3 (tuned has no runs)
     assert lines[2].startswith("| paper (2) |") and "90.0% – 92.0%" in lines[2] and "11.00 – 17.00" in lines[2]
     assert lines[3].startswith("| td3 (1) |") and "93.0%" in lines[3] and "–  93" not in lines[3]
@@ -48,9 +46,9 @@ def test_spread_gives_each_presets_range_over_its_seeds():
 def test_share_counts_outcomes_within_one_feasibility_class():
     classes = {"c1": "safe", "c2": "safe", "c3": "only unsafely"}
     rows = [{"case": "c1", "outcome": "collision"}, {"case": "c2", "outcome": "safe"}, {"case": "c3", "outcome": "high_speed"}]
-    assert results.share(rows, classes, "collision", "safe") == 0.5
-    assert results.share(rows, classes, "high_speed", "only unsafely") == 1.0
-    assert results.share(rows, classes, "collision", "unavoidable") != results.share(rows, classes, "collision", "unavoidable")
+    assert report.share(rows, classes, "collision", "safe") == 0.5
+    assert report.share(rows, classes, "high_speed", "only unsafely") == 1.0
+    assert report.share(rows, classes, "collision", "unavoidable") != report.share(rows, classes, "collision", "unavoidable")
 
 
 def test_time_to_clear_is_compared_on_the_cases_both_policies_cleared():
@@ -67,9 +65,33 @@ def test_time_to_clear_is_compared_on_the_cases_both_policies_cleared():
     assert paired_time_to_clear(rows, "intersection", "ttc-aeb") == {"cases": 2, "intersection": 5.0, "ttc-aeb": 4.75}
     summary = {"policies": {name: {"avoidable_collision_rate": 0.0, "early_stop_rate": 0.0, "high_speed_rate": 0.0,
                                    "jerk_rms": 1.0, "max_decel_p95": 1.0} for name in ("intersection", "ttc-aeb")}}
-    checks = {name: (ok, value) for name, ok, value in results.quality_bar("intersection", summary, rows)}
+    checks = {name: (ok, value) for name, ok, value in bar.quality_bar("intersection", summary, rows)}
     assert checks["median time to clear no worse than ttc-aeb's, on the cases both cleared"] == (
         False, "5.00 vs 4.75 s on 2 cases")
+
+
+def test_the_bar_of_scenario_1_reads_as_the_committed_report_does():
+    # the shipped static_obstacle policy and ttc-aeb on the held-out cases, as docs/results.md reports them
+    summary = {"policies": {
+        "static_obstacle": {"avoidable_collision_rate": 0.0, "early_stop_rate": 0.0, "jerk_rms": 3.80,
+                            "max_decel_p95": 7.53, "final_gap_median": 8.07},
+        "ttc-aeb": {"jerk_rms": 6.63, "max_decel_p95": 6.84}}}
+    lines = [report.check_line(check) for check in bar.quality_bar("static_obstacle", summary, [])]
+    committed = (ROOT / "docs" / "results.md").read_text()
+    assert lines[3] == "- FAIL — p95 peak deceleration no harsher than ttc-aeb's: 7.53 vs 6.84"
+    assert all(line in committed for line in lines), lines
+
+
+def test_the_bar_allows_one_percent_of_early_stops_and_a_final_gap_within_the_window():
+    summary = {"policies": {"stop_sign": {"avoidable_collision_rate": 0.0, "early_stop_rate": 0.01, "jerk_rms": 1.0,
+                                          "max_decel_p95": 1.0, "final_gap_median": None},
+                            "ttc-aeb": {"jerk_rms": 2.0, "max_decel_p95": 1.0}}}
+    checks = {name: ok for name, ok, _ in bar.quality_bar("stop_sign", summary, [])}
+    assert checks["early stops ≤ 1 %"] and checks["p95 peak deceleration no harsher than ttc-aeb's"]
+    assert not checks["median final gap in [5, 15] m"]  # no car stopped: no gap to judge
+    summary["policies"]["stop_sign"].update(early_stop_rate=0.012, final_gap_median=15.0)
+    checks = {name: ok for name, ok, _ in bar.quality_bar("stop_sign", summary, [])}
+    assert not checks["early stops ≤ 1 %"] and checks["median final gap in [5, 15] m"]
 
 
 def fake_run(folder, evals, best_by=None, keep_evals=True):
@@ -97,23 +119,23 @@ EVALS = [(100, 0.90, 0.02, 10.0), (200, 0.95, 0.01, 12.0), (300, 0.95, 0.00, 11.
 
 def test_candidates_are_a_runs_best_evaluations_by_its_own_rule(tmp_path):
     run = fake_run(tmp_path / "a", EVALS)
-    assert results.run_candidates(run, 1) == [(200, run / "best.pt")]
-    assert results.run_candidates(run, 2) == [(200, run / "evals" / "ep00200.pt"), (300, run / "evals" / "ep00300.pt")]
-    assert [e for e, _ in results.run_candidates(run, 5)] == [200, 300, 100]
+    assert shipping.run_candidates(run, 1) == [(200, run / "best.pt")]
+    assert shipping.run_candidates(run, 2) == [(200, run / "evals" / "ep00200.pt"), (300, run / "evals" / "ep00300.pt")]
+    assert [e for e, _ in shipping.run_candidates(run, 5)] == [200, 300, 100]
     by_collisions = fake_run(tmp_path / "b", EVALS, best_by="collisions")
-    assert [e for e, _ in results.run_candidates(by_collisions, 2)] == [300, 200]
+    assert [e for e, _ in shipping.run_candidates(by_collisions, 2)] == [300, 200]
 
 
 def test_a_run_without_kept_evaluations_offers_best_pt_alone(tmp_path):
     run = fake_run(tmp_path / "old", EVALS, keep_evals=False)
-    assert results.run_candidates(run, 3) == [(200, run / "best.pt")]
+    assert shipping.run_candidates(run, 3) == [(200, run / "best.pt")]
     (run / "evals" / "ep00300.pt").write_bytes(b"")  # only the kept ones count
-    assert results.run_candidates(run, 3) == [(300, run / "evals" / "ep00300.pt")]
+    assert shipping.run_candidates(run, 3) == [(300, run / "evals" / "ep00300.pt")]
 
 
 def test_ship_candidates_must_be_positive(capsys):
     import pytest
 
     with pytest.raises(SystemExit):
-        results.get_options(["--ship-candidates", "0"])
+        cli.get_options(["--ship-candidates", "0"])
     assert "--ship-candidates must be at least 1, got 0" in capsys.readouterr().err

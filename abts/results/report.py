@@ -1,0 +1,253 @@
+"""Stage 4, report: ``results.md`` and its figures, from the run and evaluation folders.
+
+The prose lives in ``templates/*.md`` (``$placeholders``, filled with
+:class:`string.Template`), the one-line captions below; this module assembles them
+with the tables.  Everything is written to ``<work>/report/``, and with ``--publish``
+copied into ``docs/``.
+"""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+from pathlib import Path
+from string import Template
+
+from abts.evaluate.bar import (EARLY_STOP_MAX, HIGH_SPEED_MAX, SELECTION, Check, drivable_collision_check, percent,
+                               quality_bar)
+from abts.results.evaluation import SPEED_RANGE_MPS
+from abts.results.figures import plot_learning, plot_valley
+from abts.results.folders import ROOT
+from abts.results.runs import Learning, finished_runs, learning, read_csv
+
+REPORT = "results.md"
+
+NOT_TRAINED = Template("Not trained (no finished run in the work folder): $runs.")
+VALIDATION_TITLE = Template("Validation ($episodes cases, seed $seed; the shipped run is in bold):")
+EVALUATION_TITLE = Template("### $title ($cases cases, $avoidable avoidable)")
+EVALUATION_KINDS = {"test": "Held-out sampled cases", "grid": "Speed grid"}
+SPREAD_TITLE = "Spread over the seeds (lowest – highest):"
+BAR_TITLE = Template("Quality bar for the shipped policy (`$policy`):")
+CHECK = Template("- $verdict — $name: $value")
+
+#: What the shipped policy was chosen among, by the number of candidates per run.
+ONE_CANDIDATE = "the `best.pt`"
+SEVERAL_CANDIDATES = Template("the $count best training-time evaluations (policies in `evals/`; `best.pt` is the first)")
+MIXED_CANDIDATES = "the candidates in each scenario's validation table"
+
+LEARNING_HEAD = ("| run | episodes | mean return, last 100 | training time (s) |"
+                 " best training-time evaluation: safe, mean return |", "|---|---:|---:|---:|---:|")
+VALIDATION_HEAD = ("| run | collisions on avoidable cases | safe | RMS jerk (m/s³) |", "|---|---:|---:|---:|")
+FEASIBILITY_HEAD = ("| policy | collisions on safely drivable cases | high speed on safely drivable cases |"
+                    " collisions on the others | high speed on the others |", "|---|---:|---:|---:|---:|")
+
+#: The evaluation tables' columns: (summary key, header, format).
+METRICS = (("avoidable_collision_rate", "coll. (avoidable)", "{:.1%}"), ("collision_rate", "coll. (all)", "{:.1%}"),
+           ("early_stop_rate", "early stop", "{:.1%}"), ("high_speed_rate", "high speed", "{:.1%}"),
+           ("success_rate", "safe", "{:.1%}"), ("jerk_rms", "RMS jerk (m/s³)", "{:.2f}"),
+           ("max_decel_p95", "p95 peak decel (m/s²)", "{:.2f}"),
+           ("max_decel_median", "median peak decel (m/s²)", "{:.2f}"),
+           ("final_gap_median", "median final gap (m)", "{:.1f}"),
+           ("cleared_rate", "cleared the intersection", "{:.1%}"),
+           ("time_to_clear_median", "median time to clear, over cleared (s)", "{:.2f}"),
+           ("mean_return", "mean return", "{:.1f}"))
+
+
+def fragment(name: str, **values) -> list[str]:
+    """The lines of ``templates/<name>.md`` with its ``$placeholders`` filled (a missing value is an error)."""
+    text = (resources.files("abts.results") / "templates" / f"{name}.md").read_text(encoding="utf-8")
+    return Template(text).substitute(values).rstrip("\n").split("\n")
+
+
+def check_line(check: Check) -> str:
+    return CHECK.substitute(verdict="PASS" if check.passed else "FAIL", name=check.name, value=check.value)
+
+
+# -- tables --------------------------------------------------------------------------------------
+
+def scenario_metrics(summary: dict) -> tuple:
+    """The rows of :data:`METRICS` that some policy has (final gap in scenario 1, clearing in scenario 2)."""
+    return tuple(m for m in METRICS if any(stats.get(m[0]) is not None for stats in summary["policies"].values()))
+
+
+def header(first: str, columns: tuple) -> list[str]:
+    return [f"| {first} | " + " | ".join(label for _, label, _ in columns) + " |", "|---" * (len(columns) + 1) + "|"]
+
+
+def table(summary: dict) -> list[str]:
+    columns = scenario_metrics(summary)
+    lines = header("policy", columns)
+    for name, stats in summary["policies"].items():
+        cells = ["–" if stats.get(key) is None else fmt.format(stats[key]) for key, _, fmt in columns]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def value_range(values: list, fmt: str) -> str:
+    """``low – high``, or the one value if they are equal, or ``–`` if there is none."""
+    if not values:
+        return "–"
+    low, high = min(values), max(values)
+    return fmt.format(low) + (" – " + fmt.format(high) if high != low else "")
+
+
+def spread(options, scenario: str, summary: dict) -> list[str]:
+    """Per preset, the range over its seeds of each metric (the seeds' policies are labelled ``<preset>-s<seed>``)."""
+    columns = scenario_metrics(summary)
+    lines = header("preset (seeds)", columns)
+    for preset in options.presets:
+        labels = [f"{preset}-s{seed}.{scenario}" for seed in options.seeds]
+        runs = [summary["policies"][label] for label in labels if label in summary["policies"]]
+        if not runs:
+            continue
+        cells = [value_range([r[key] for r in runs if r.get(key) is not None], fmt) for key, _, fmt in columns]
+        lines.append(f"| {preset} ({len(runs)}) | " + " | ".join(cells) + " |")
+    return lines if len(lines) > 2 else []
+
+
+def share(rows: list[dict], classes: dict, outcome: str, kind: str) -> float:
+    """Share of ``outcome`` among the rows whose case is of feasibility class ``kind`` (NaN if none is)."""
+    group = [r for r in rows if classes[r["case"]] == kind]
+    return sum(r["outcome"] == outcome for r in group) / len(group) if group else float("nan")
+
+
+# -- sections ------------------------------------------------------------------------------------
+
+def learning_runs(options, scenario: str) -> dict[str, list[Learning]]:
+    """Per preset with a finished run, its finished runs' training logs, in the grid's order."""
+    runs: dict[str, list[Learning]] = {}
+    for preset, seed, run in finished_runs(options, scenario, quiet=True):
+        runs.setdefault(preset, []).append(learning(preset, seed, run))
+    return runs
+
+
+def learning_section(options, scenario: str, runs: dict[str, list[Learning]], figures: list[Path]) -> list[str]:
+    """The learning curves and table, and the runs of the grid that are missing."""
+    lines = []
+    if runs:  # no panel to draw without a finished run
+        figure = options.folders.report / f"learning_{scenario}.png"
+        plot_learning(scenario, runs, figure)
+        figures.append(figure)
+        lines += [f"![learning curves]({figure.name})", ""]
+    lines += LEARNING_HEAD
+    lines += [f"| {r.preset} seed {r.seed} | {len(r.returns)} | {r.last_100_mean:.1f} | {r.wall_clock_s:.0f} |"
+              f" {r.best_eval[0]:.0%}, {r.best_eval[1]:.1f} |" for learned in runs.values() for r in learned]
+    found = {(r.preset, r.seed) for learned in runs.values() for r in learned}
+    missing = [f"{preset} seed {seed}" for preset in options.presets for seed in options.seeds
+               if (preset, seed) not in found]
+    return [*lines, "", NOT_TRAINED.substitute(runs=", ".join(missing)) if missing else "", ""]
+
+
+def shipped_config(options, scenario: str) -> dict | None:
+    """What the shipped policy file records about its choice, or None if there is no shipped policy."""
+    from abts import policy
+
+    path = options.folders.shipped_policy(scenario)
+    return policy.load(path).config if path.exists() else None
+
+
+def validation_lines(options, scenario: str) -> list[str]:
+    """Which run was shipped, and the validation figures it was chosen on."""
+    path = options.folders.evaluation(scenario, "validation") / "summary.json"
+    config = shipped_config(options, scenario)
+    if not path.exists() or config is None:
+        return []
+    chosen = config.get("shipped_label")
+    lines = [VALIDATION_TITLE.substitute(episodes=options.validation_episodes, seed=options.validation_seed), "",
+             *VALIDATION_HEAD]
+    for name, s in json.loads(path.read_text())["policies"].items():
+        label = f"**{name}**" if name == chosen else name
+        lines.append(f"| {label} | {s['avoidable_collision_rate'] or 0.0:.1%} | {s['success_rate']:.1%} |"
+                     f" {s['jerk_rms']:.2f} |")
+    return [*lines, ""]
+
+
+def feasibility_table(options, scenario: str) -> list[str]:
+    """Scenario 2: the test outcomes split by tools/feasibility.py's classes of case."""
+    path = options.folders.feasibility_survey(scenario)
+    episodes = options.folders.evaluation(scenario, "test") / "episodes.csv"
+    if scenario != "intersection" or not path.exists() or not episodes.exists():
+        return []
+    survey = json.loads(path.read_text())
+    classes, counts = survey["classes"], survey["counts"]
+    rows = [r for r in read_csv(episodes) if r["case"] in classes]
+    lines = [*fragment("feasibility", safe=counts["safe"], only_unsafely=counts["only unsafely"],
+                       unavoidable=counts["unavoidable"], high_speed_max=percent(HIGH_SPEED_MAX),
+                       early_stop_max=percent(EARLY_STOP_MAX)), "", *FEASIBILITY_HEAD]
+    for policy in dict.fromkeys(r["policy"] for r in rows):
+        mine = [r for r in rows if r["policy"] == policy]
+        cells = [share(mine, classes, "collision", "safe"), share(mine, classes, "high_speed", "safe"),
+                 share(mine, classes, "collision", "only unsafely"), share(mine, classes, "high_speed", "only unsafely")]
+        lines.append(f"| {policy} | " + " | ".join(f"{cell:.1%}" for cell in cells) + " |")
+    shipped = [r for r in rows if r["policy"] == scenario]
+    if shipped:
+        lines += ["", check_line(drivable_collision_check(share(shipped, classes, "collision", "safe")))]
+    return [*lines, ""]
+
+
+def evaluation_section(options, scenario: str, kind: str) -> list[str]:
+    """One evaluation (``test`` or ``grid``): its table, the spread over seeds, the quality bar."""
+    path = options.folders.evaluation(scenario, kind) / "summary.json"
+    if not path.exists():
+        return []
+    summary = json.loads(path.read_text())
+    title = EVALUATION_TITLE.substitute(title=EVALUATION_KINDS[kind], cases=summary["cases"],
+                                        avoidable=summary["avoidable_cases"])
+    lines = [title, "", *table(summary), ""]
+    if kind == "test":
+        lines += [SPREAD_TITLE, "", *spread(options, scenario, summary), ""]
+    checks = quality_bar(scenario, summary, read_csv(path.with_name("episodes.csv")))
+    lines += [BAR_TITLE.substitute(policy=scenario), "", *map(check_line, checks), ""]
+    return lines + (feasibility_table(options, scenario) if kind == "test" else [])
+
+
+def candidates_text(options) -> str:
+    """Which of each run's policies the ship stage chose among, as recorded in the shipped files."""
+    configs = [shipped_config(options, scenario) for scenario in options.scenarios]
+    counts = {config.get("shipped_candidates", 1) for config in configs if config is not None}
+    if len(counts) > 1:
+        return MIXED_CANDIDATES
+    count = counts.pop() if counts else options.ship_candidates
+    return ONE_CANDIDATE if count == 1 else SEVERAL_CANDIDATES.substitute(count=count)
+
+
+def intro(options) -> list[str]:
+    work = options.folders.work
+    return fragment("intro", work=work.relative_to(ROOT) if work.is_relative_to(ROOT) else work,
+                    presets=", ".join(options.presets), seeds=", ".join(map(str, options.seeds)),
+                    candidates=candidates_text(options),
+                    of_preset=f" of preset {options.ship_preset}" if options.ship_preset else "",
+                    validation_episodes=options.validation_episodes, selection=SELECTION,
+                    validation_seed=options.validation_seed, eval_episodes=options.eval_episodes,
+                    eval_seed=options.eval_seed, speed_range="–".join(f"{v:g}" for v in SPEED_RANGE_MPS))
+
+
+# -- the stage -----------------------------------------------------------------------------------
+
+def report(options) -> Path:
+    """Stage 4: write the report and its figures under ``<work>/report/`` (with --publish, copy them into docs/)."""
+    folders = options.folders
+    runs = {scenario: learning_runs(options, scenario) for scenario in options.scenarios}
+    if not any(runs.values()):
+        raise FileNotFoundError(f"nothing to report: no finished run of {', '.join(options.scenarios)} in {folders.runs}")
+    folders.report.mkdir(parents=True, exist_ok=True)
+    figures: list[Path] = []
+    lines = [*intro(options), ""]
+    for scenario in options.scenarios:
+        lines += [f"## {scenario}", "", *learning_section(options, scenario, runs[scenario], figures)]
+        lines += validation_lines(options, scenario)
+        for kind in EVALUATION_KINDS:
+            lines += evaluation_section(options, scenario, kind)
+    valley = folders.report / "valley_intersection.png"
+    if plot_valley(folders.evaluation("intersection", "valley") / "trajectories.csv", "intersection", valley):
+        figures.append(valley)
+        lines += [*fragment("valley", figure=valley.name), ""]
+    lines += [*fragment("paper"), ""]
+    from abts.atomic import write_text
+
+    path = folders.report / REPORT
+    write_text(path, "\n".join(lines) + "\n")
+    print(f"report: {path}")
+    for written in (path, *figures):
+        folders.published(written, folders.docs)
+    return path
