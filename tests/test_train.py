@@ -84,6 +84,13 @@ def test_every_reward_setting_names_a_reward_weight():
     assert off.reward_overrides() == {"jerk": 0.0}
 
 
+def test_the_agents_defaults_are_the_paper_presets():
+    from abts.ddpg import DDPGConfig
+
+    assert TrainConfig().agent_config() == DDPGConfig()  # the two dataclasses cannot drift apart
+    assert preset("td3").agent_config().critics == 2
+
+
 def test_paper_preset_is_the_papers_table():
     c = preset("paper")
     assert c == TrainConfig() and PRESETS["paper"] == {}
