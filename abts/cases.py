@@ -1,6 +1,6 @@
 """Initial conditions of one episode: explicit, validated, sampled or read from CSV.
 
-Column names are DESIGN.md's and carry SI units: ``ego_speed`` (m/s),
+Column names are the case keys users rely on (docs/design.md) and carry SI units: ``ego_speed`` (m/s),
 ``obstacle_distance`` (m, scenario 1), ``foe_speed`` (m/s), ``ego_distance`` and
 ``foe_distance`` (m, front bumper to the stop line; scenario 2), and an optional
 ``case`` that names the row.
@@ -38,7 +38,7 @@ class Case:
     case: str | None = None
 
     def values(self) -> dict:
-        """The physical columns that are set, in DESIGN.md's names."""
+        """The physical columns that are set, by their case keys."""
         return {k: v for k, v in asdict(self).items() if v is not None and k != "case"}
 
 

@@ -4,7 +4,7 @@ Every function takes an array namespace ``xp`` (:mod:`abts.xp`): the single
 environment runs them on plain floats, the vectorised one on NumPy arrays with
 one entry per scenario copy, so both share one implementation.
 
-Episode rules (thresholds from the scenario file; DESIGN.md explains why):
+Episode rules (thresholds from the scenario file; docs/design.md explains why):
 
 * scenario 1 (``static_obstacle``, ``stop_sign``) — the gap is measured along the
   ego's heading from its front bumper to the obstacle (the stopped car's rear
@@ -17,7 +17,7 @@ Episode rules (thresholds from the scenario file; DESIGN.md explains why):
   - a stop inside [safety distance, early-stop gap] does *not* end the episode: the
     car stays stopped, collecting +δ, until the time limit (truncation).  A stop
     that ended the episode would forfeit the rest of the +δ, making creeping the
-    best strategy (DESIGN.md, "What the paper's reward does").
+    best strategy (docs/design.md, on what the paper's reward pays).
 
 * scenario 2 (``intersection``) — the safety box is the junction's area widened by
   the safety distance on every side:

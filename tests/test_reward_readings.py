@@ -1,6 +1,6 @@
 """abts's episode rules make stopping near the obstacle pay; the paper read literally pays creeping.
 
-DESIGN.md asks for this to be tested with the returns of constant and rule-based
+docs/design.md asks for this to be tested with the returns of constant and rule-based
 policies; ``tools/reward_readings.py`` prints the full table.
 """
 
@@ -21,4 +21,4 @@ def test_stopping_beats_creeping_only_under_abts_rules(name):
     ours = {policy: values[0] for policy, values in results.items()}
     literal = {policy: values[2] for policy, values in results.items()}
     assert ours["idm"] > ours["crawl"] + 20 and ours["idm"] > ours["full-brake"] + 20
-    assert literal["crawl"] > literal["idm"]  # the literal reading teaches creeping (DESIGN.md's probe, here in SUMO)
+    assert literal["crawl"] > literal["idm"]  # the literal reading teaches creeping (the kinematic probe's finding, here in SUMO)

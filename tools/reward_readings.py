@@ -13,7 +13,7 @@ of staying safe, δ/(1 − γ)):
 * **abts** — the environment's own rewards (``abts/rules.py``): a safe stop continues until
   the time limit, "stopped" is below ``stopped_speed_mps``, and scenario 1 counts a gap still
   above the early-stop gap at the time limit as an early stop;
-* **literal** — DESIGN.md's reading of the paper: "stopped" is below 0.1 m/s, a stop inside
+* **literal** — the paper read literally: "stopped" is below 0.1 m/s, a stop inside
   the early-stop gap is a *terminal* safe stop worth +δ once, a stop beyond it an early stop,
   nothing else ends the episode but a collision or high speed (the trajectory is cut at the
   first literal termination).

@@ -86,7 +86,7 @@ def episode_metrics(scenario: Scenario, trace: Trace, outcome: str) -> dict:
 
 
 def episode_columns(scenario: Scenario) -> list[str]:
-    """episodes.csv's header: the case's columns (DESIGN.md names), then the results."""
+    """episodes.csv's header: the case's columns (its case keys), then the results."""
     return [*columns_for(scenario), "case", "policy", "outcome", "avoidable", *METRIC_COLUMNS]
 
 
