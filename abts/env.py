@@ -15,6 +15,7 @@ import numpy as np
 
 from abts import rules
 from abts.cases import Case, case_from_mapping, check_fast_share, sample_training_case
+from abts.netgen import REAL_TIME_DELAY_MS
 from abts.network import read_network, scenario_path_for
 from abts.scenario import Scenario, load_scenario, with_reward
 from abts.sumo_stepper import SumoStepper
@@ -45,13 +46,14 @@ class ScenarioCore:
     """
 
     def __init__(self, net: str | Path, scenario: str | Path | None = None, seed: int = 0, vectorised: bool = True,
-                 reward: dict | None = None):
+                 reward: dict | None = None, gui: bool = False, gui_delay_ms: float = REAL_TIME_DELAY_MS):
         spec, self.network = load_world(net, scenario)
         self.scenario = with_reward(spec, reward)
         k, e = self.network.copies, self.scenario.episode
         if not vectorised and k != 1:
             raise ValueError(f"{net}: holds {k} scenario copies; use gymnasium.make_vec for several")
-        self.stepper = SumoStepper(self.network, self.scenario, seed=seed, scalar=not vectorised)
+        self.stepper = SumoStepper(self.network, self.scenario, seed=seed, scalar=not vectorised, gui=gui,
+                                   gui_delay_ms=gui_delay_ms)
         self.copies, self.vectorised = k, vectorised
         self.xp = array if vectorised else scalar
         zero = np.zeros(k) if vectorised else 0.0
@@ -192,7 +194,16 @@ class AbtsEnv(gym.Env):
     stays stopped.
 
     ## Reward
-    The paper's, term by term in ``info["reward_terms"]`` (see :mod:`abts.rules`).
+    The paper's, term by term in ``info["reward_terms"]`` (weights from the scenario
+    file's ``[reward]``; d is the distance to the object, v the ego speed, a the action):
+
+    * ``collision``: −(α·d² + β)·|a| − (η·v² + λ) on the step that ends in a collision
+      (scenario 2: v is the speed difference of the two cars);
+    * ``early_stop``: −(α·d² + γ) on the step that ends in an early stop;
+    * ``high_speed`` (scenario 2): −(α·v² + μ) on the step that crosses too fast;
+    * ``safe``: +δ on every other step, a safe stop included;
+    * ``brake_effort``, ``jerk``, ``hard_brake``, ``peak_decel``, ``progress``: comfort
+      and progress terms that are not the paper's, 0 unless weighted (``reward=``).
 
     ## Starting State
     ``reset(seed=...)`` samples a case from the scenario file's ranges inside its
@@ -223,7 +234,9 @@ class AbtsEnv(gym.Env):
     the network records); ``sumo_seed``: SUMO's ``--seed``; ``reward``: reward weights
     to override, e.g. ``{"brake_effort": 0.2, "jerk": 1.0}`` (the tuned preset's);
     ``fast_case_share``: the share of sampled cases whose ego speed comes from the top
-    quarter of its range (a training option, :func:`abts.cases.sample_training_case`; 0: uniform).
+    quarter of its range (a training option, :func:`abts.cases.sample_training_case`; 0: uniform);
+    ``gui``: run in sumo-gui, drawn live, ``gui_delay_ms`` of wall time per simulated second
+    (1000: real time; no FCD recording then).
 
     ## Version History
     * v0: initial release.
@@ -232,12 +245,14 @@ class AbtsEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, net: str | Path | None = None, scenario: str | Path | None = None, default_name: str | None = None,
-                 sumo_seed: int = 0, reward: dict | None = None, fast_case_share: float = 0.0):
+                 sumo_seed: int = 0, reward: dict | None = None, fast_case_share: float = 0.0, gui: bool = False,
+                 gui_delay_ms: float = REAL_TIME_DELAY_MS):
         if net is None:
             if default_name is None:
                 raise ValueError("AbtsEnv needs net= (a network made by tools/make_nets.py)")
             net = default_net(default_name)
-        self.core = ScenarioCore(net, scenario, seed=sumo_seed, vectorised=False, reward=reward)
+        self.core = ScenarioCore(net, scenario, seed=sumo_seed, vectorised=False, reward=reward, gui=gui,
+                                 gui_delay_ms=gui_delay_ms)
         self.scenario = self.core.scenario
         self.fast_case_share = check_fast_share(self.scenario, fast_case_share)
         self.observation_space = observation_space(self.scenario)

@@ -12,6 +12,12 @@ Layouts (x east, y north, metres; SUMO's own coordinates, not normalised):
   major; the crossing car drives east on ``foe_in`` → ``foe_out`` and ignores the
   ego's right of way.
 
+Beside the network and the route file the stepper loads, each ``.sumocfg`` also loads
+``<stem>.scene.rou.xml``, the cars of one representative case (:func:`representative_case`)
+driven by SUMO's own model, and ``<stem>.view.xml``, sumo-gui settings framing them, so
+``sumo-gui -c sumo_nets/<name>.sumocfg`` opens on the scenario.  The stepper never
+loads these two files: it places its own cars.
+
 ``copies`` > 1 lays K copies of the layout side by side, 10 km apart, for several
 scenario copies stepped by one simulation; copy i's ids end in ``.{i}`` (copy 0
 keeps the plain ids).  Every output carries a header naming what made it, and the
@@ -21,6 +27,7 @@ network records the scenario and road geometry it was built for (read back by
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import subprocess
@@ -91,6 +98,28 @@ def _write(tree_root, path: Path, header: str) -> None:
     etree.ElementTree(tree_root).write(str(path), pretty_print=True, xml_declaration=True, encoding="UTF-8")
 
 
+def write_connections(scenario: Scenario, out_dir: Path, stem: str, source: str, copies: int) -> Path | None:
+    """Intersection only: the crossing car sees the junction from its whole approach (``visibility``).
+
+    SUMO slows a car on a minor road until it is within this distance of the junction
+    (4.5 m by default), even one told to ignore its foes; with the approach's length
+    the representative crossing car in ``.sumocfg`` runs the junction at its speed, as
+    the paper's does.  The stepper's cars ignore junctions altogether (speed mode 32).
+    """
+    if scenario.kind != "intersection":
+        return None
+    root = etree.Element("connections")
+    for copy in range(copies):
+        c = lambda name: copy_id(name, copy)  # noqa: E731
+        etree.SubElement(root, "connection", attrib={"from": c("foe_in")}, to=c("foe_out"), fromLane="0", toLane="0",
+                         visibility=f"{scenario.road.approach_length_m:.2f}")
+        # Naming one connection of an edge drops the ones netconvert would guess: keep the left turn.
+        etree.SubElement(root, "connection", attrib={"from": c("foe_in")}, to=c("ego_out"), fromLane="0", toLane="0")
+    path = out_dir / f"{stem}.con.xml"
+    _write(root, path, _header(scenario, source, copies))
+    return path
+
+
 def write_plain(scenario: Scenario, out_dir: Path, stem: str, source: str, copies: int) -> tuple[Path, Path]:
     header = _header(scenario, source, copies)
     nodes_root, edges_root = etree.Element("nodes"), etree.Element("edges")
@@ -127,37 +156,189 @@ def write_routes(scenario: Scenario, path: Path, source: str, copies: int) -> No
     _write(root, path, _header(scenario, source, copies))
 
 
-def write_sumocfg(path: Path, net: Path, rou: Path, scenario: Scenario, source: str, copies: int) -> None:
-    root = etree.Element("configuration")
-    inp = etree.SubElement(root, "input")
-    etree.SubElement(inp, "net-file", value=net.name)
-    etree.SubElement(inp, "route-files", value=rou.name)
-    time = etree.SubElement(root, "time")
-    etree.SubElement(time, "step-length", value=f"{scenario.episode.step_s}")
-    proc = etree.SubElement(root, "processing")
-    etree.SubElement(proc, "collision.action", value="warn")
-    etree.SubElement(proc, "collision.check-junctions", value="true")
+def representative_case(scenario: Scenario) -> dict[str, float]:
+    """The case a ``.sumocfg`` shows (case keys, SI units).
+
+    Distances are the middle of their ranges; each speed is the middle of the speeds its
+    range and the TTC window both admit, rounded to 1 m/s where that stays inside (static
+    obstacle: 20 m/s at 60 m; intersection: both cars 18 m/s at 45 m).
+    """
+    r = scenario.cases
+    if scenario.is_static:
+        distance = _middle(r.obstacle_distance)
+        return {"ego_speed": _speed_for(r.ego_speed, distance, r.ttc_s), "obstacle_distance": distance}
+    ego_m, foe_m = _middle(r.ego_distance), _middle(r.foe_distance)
+    return {"ego_speed": _speed_for(r.ego_speed, ego_m, r.ttc_s), "foe_speed": _speed_for(r.foe_speed, foe_m, r.ttc_s),
+            "ego_distance": ego_m, "foe_distance": foe_m}
+
+
+def _middle(bounds) -> float:
+    return (bounds[0] + bounds[1]) / 2
+
+
+def _speed_for(speed_range, distance_m: float, ttc_s) -> float:
+    lo, hi = max(speed_range[0], distance_m / ttc_s[1]), min(speed_range[1], distance_m / ttc_s[0])
+    middle = _middle((lo, hi))
+    return float(round(middle)) if lo <= round(middle) <= hi else middle
+
+
+def _lanes(net: Path) -> dict[str, tuple[float, list[tuple[float, float]]]]:
+    """Lane id → (length in m, shape points), read from the network netconvert wrote."""
+    lanes = {}
+    for lane in etree.parse(str(net)).getroot().iterfind("edge/lane"):
+        shape = [tuple(float(v) for v in point.split(",")[:2]) for point in lane.get("shape").split()]
+        lanes[lane.get("id")] = (float(lane.get("length")), shape)
+    return lanes
+
+
+def _scene_vehicles(scenario: Scenario, case: dict, copy: int, lanes) -> list[dict]:
+    """One copy's cars: id, vType, edges, front-bumper lane position (m), speed (m/s), and whether it stays stopped.
+
+    The positions are the stepper's: the same case gives the same start in abts and in sumo-gui.
+    """
+    c = lambda name: copy_id(name, copy)  # noqa: E731
+    route = routes(scenario, copy)
+    if scenario.kind == "static_obstacle":
+        rear_m = copy * COPY_SPACING_M - lanes[c("road") + "_0"][1][0][0]  # the road's x = 0 of this copy
+        return [
+            dict(id=f"obstacle.{copy}", type="obstacle_scene", edges=route[c("ego_route")],
+                 pos_m=rear_m + scenario.vehicle.length_m, speed_mps=0.0, stopped=True),
+            dict(id=f"ego.{copy}", type="ego_scene", edges=route[c("ego_route")],
+                 pos_m=rear_m - case["obstacle_distance"], speed_mps=case["ego_speed"]),
+        ]
+    stop_line_m = lanes[c("ego_in") + "_0"][0]
+    distance_m = case["obstacle_distance"] if scenario.is_static else case["ego_distance"]
+    ego = dict(id=f"ego.{copy}", type="ego_scene", edges=route[c("ego_route")], pos_m=stop_line_m - distance_m,
+               speed_mps=case["ego_speed"])
+    if scenario.kind == "stop_sign":
+        return [ego]
+    foe = dict(id=f"foe.{copy}", type="foe_scene", edges=route[c("foe_route")],
+               pos_m=lanes[c("foe_in") + "_0"][0] - case["foe_distance"], speed_mps=case["foe_speed"])
+    return [foe, ego]
+
+
+def _scene_types(scenario: Scenario, case: dict) -> list[dict]:
+    """vTypes for cars no one commands: SUMO's own driver, at the case's speed, stopping at the safety distance."""
+    v, e = scenario.vehicle, scenario.episode
+    common = dict(length=f"{v.length_m:.2f}", width=f"{v.width_m:.2f}", minGap=f"{e.safety_distance_m:.2f}", sigma="0",
+                  speedDev="0", accel=f"{v.max_drive_mps2:.2f}", decel="4.50",  # SUMO's default comfortable braking
+                  emergencyDecel=f"{v.max_brake_mps2:.2f}")
+    types = [dict(id="ego_scene", color="0,0.6,1", maxSpeed=f"{case['ego_speed']:.2f}", **common)]
+    if scenario.kind == "static_obstacle":
+        types.append(dict(id="obstacle_scene", color="1,0.3,0", **common))
+    if scenario.kind == "intersection":
+        # The crossing car ignores the ego's right of way, as in the paper: SUMO's junction model told to disregard foes.
+        types.append(dict(id="foe_scene", color="1,0.3,0", maxSpeed=f"{case['foe_speed']:.2f}", jmIgnoreFoeProb="1",
+                          jmIgnoreFoeSpeed="100", jmIgnoreJunctionFoeProb="1", impatience="1", **common))
+    return types
+
+
+def write_scene(scenario: Scenario, net: Path, path: Path, source: str, copies: int) -> None:
+    """The representative case's cars for sumo-gui (every copy); loaded by the ``.sumocfg`` only, never by the stepper."""
+    case = representative_case(scenario)
+    root = etree.Element("routes")
+    root.append(etree.Comment(" representative case: " + ", ".join(f"{k}={v:g}" for k, v in case.items()) + " "))
+    for vtype in _scene_types(scenario, case):
+        etree.SubElement(root, "vType", **vtype)
+    lanes = _lanes(net)
+    for copy in range(copies):
+        for car in _scene_vehicles(scenario, case, copy, lanes):
+            # insertionChecks none: a fast car this close to an unprioritised junction is refused otherwise.
+            vehicle = etree.SubElement(root, "vehicle", id=car["id"], type=car["type"], depart="0", departLane="0",
+                                       departPos=f"{car['pos_m']:.2f}", departSpeed=f"{car['speed_mps']:.2f}",
+                                       insertionChecks="none")
+            etree.SubElement(vehicle, "route", edges=" ".join(car["edges"]))
+            if car.get("stopped"):
+                etree.SubElement(vehicle, "stop", lane=f"{car['edges'][0]}_0", endPos=f"{car['pos_m']:.2f}",
+                                 duration="3600")  # the whole run
     _write(root, path, _header(scenario, source, copies))
 
 
-def netconvert_binary() -> str:
-    """netconvert from the eclipse-sumo wheel (or $SUMO_HOME), not whatever is on PATH."""
+#: sumo-gui's --delay in SUMO 1.28 (measured: wall-clock ms per simulated second), so 1000 plays in real time.
+REAL_TIME_DELAY_MS = 1000.0
+#: sumo-gui's --window-size (pixels): its first-start window is a strip too small to watch, and the
+#: view's zoom is relative to the window.
+GUI_WINDOW_SIZE = "1000,700"
+
+
+def write_view(scenario: Scenario, net: Path, path: Path, source: str, copies: int) -> None:
+    """sumo-gui settings: real-world colours, real time, the viewport on copy 0's representative cars."""
+    lanes, case = _lanes(net), representative_case(scenario)
+    cars = _scene_vehicles(scenario, case, 0, lanes)
+    cars = [_lane_point(lanes[car["edges"][0] + "_0"][1], car["pos_m"]) for car in cars]
+    xs, ys = zip(*cars, (0.0, 0.0))  # and the obstacle's rear bumper or the junction, at the origin
+    span_m = max(max(xs) - min(xs), max(ys) - min(ys), 2 * scenario.vehicle.length_m)
+    bounds = [float(v) for v in etree.parse(str(net)).getroot().find("location").get("convBoundary").split(",")]
+    net_extent_m = max(bounds[2] - bounds[0], bounds[3] - bounds[1])
+    # sumo-gui's zoom 100 shows the whole network; show about twice the cars' span instead.
+    zoom = 100.0 * net_extent_m / (2.0 * span_m)
+    root = etree.Element("viewsettings")
+    etree.SubElement(root, "scheme", name="real world")
+    etree.SubElement(root, "viewport", zoom=f"{zoom:.1f}", x=f"{_middle((min(xs), max(xs))):.2f}",
+                     y=f"{_middle((min(ys), max(ys))):.2f}")
+    etree.SubElement(root, "delay", value=f"{REAL_TIME_DELAY_MS:g}")
+    _write(root, path, _header(scenario, source, copies))
+
+
+def _lane_point(shape, pos_m: float) -> tuple[float, float]:
+    """(x, y) at ``pos_m`` along a straight lane (abts's lanes have two shape points)."""
+    (x0, y0), (x1, y1) = shape[0], shape[-1]
+    share = pos_m / math.hypot(x1 - x0, y1 - y0)
+    return x0 + share * (x1 - x0), y0 + share * (y1 - y0)
+
+
+def write_sumocfg(path: Path, net: Path, rou: Path, scene: Path, view: Path, scenario: Scenario, source: str,
+                  copies: int) -> None:
+    """abts's SUMO options, the stepper's routes plus the representative cars, and sumo-gui's view."""
+    root = etree.Element("configuration")
+    inp = etree.SubElement(root, "input")
+    etree.SubElement(inp, "net-file", value=net.name)
+    etree.SubElement(inp, "route-files", value=f"{rou.name},{scene.name}")
+    time = etree.SubElement(root, "time")
+    etree.SubElement(time, "step-length", value=f"{scenario.episode.step_s}")
+    etree.SubElement(time, "end", value=f"{scenario.episode.time_limit_s}")  # one episode's length
+    proc = etree.SubElement(root, "processing")
+    etree.SubElement(proc, "collision.action", value="warn")
+    etree.SubElement(proc, "collision.check-junctions", value="true")
+    etree.SubElement(proc, "collision.mingap-factor", value="0")
+    etree.SubElement(proc, "time-to-teleport", value="-1")
+    gui = etree.SubElement(root, "gui_only")
+    etree.SubElement(gui, "gui-settings-file", value=view.name)
+    etree.SubElement(gui, "window-size", value=GUI_WINDOW_SIZE)
+    _write(root, path, _header(scenario, source, copies))
+
+
+def sibling(net: str | Path, suffix: str) -> Path:
+    """A file generated beside a network: ``sibling("x/a.net.xml", ".view.xml")`` is ``x/a.view.xml``."""
+    net = Path(net)
+    stem = net.name[: -len(".net.xml")] if net.name.endswith(".net.xml") else net.stem
+    return net.with_name(stem + suffix)
+
+
+def sumo_binary(name: str) -> str:
+    """A SUMO program (netconvert, sumo, sumo-gui) from the eclipse-sumo wheel (or $SUMO_HOME), not whatever is on PATH."""
     try:
         import sumo
 
         home = sumo.SUMO_HOME
     except ImportError:
         home = os.environ.get("SUMO_HOME", "")
-    candidate = Path(home) / "bin" / "netconvert"
-    return str(candidate) if candidate.exists() else "netconvert"
+    candidate = Path(home) / "bin" / name
+    return str(candidate) if candidate.exists() else name
 
 
-def run_netconvert(nod: Path, edg: Path, net: Path) -> None:
+def netconvert_binary() -> str:
+    return sumo_binary("netconvert")
+
+
+def run_netconvert(nod: Path, edg: Path, net: Path, con: Path | None = None) -> None:
     cmd = [
         netconvert_binary(), "--node-files", nod.name, "--edge-files", edg.name, "--output-file", net.name,
         "--offset.disable-normalization", "--no-turnarounds", "--junctions.corner-detail", "0",
         "--default.junctions.radius", "0", "--no-warnings",
     ]
+    if con is not None:
+        cmd += ["--connection-files", con.name]
     result = subprocess.run(cmd, cwd=net.parent, capture_output=True, text=True)
     if result.returncode != 0:
         raise RuntimeError(f"netconvert failed for {net}: {result.stderr.strip() or result.stdout.strip()}")
@@ -180,7 +361,8 @@ def finish_net(net: Path, scenario: Scenario, source: str, copies: int) -> None:
 
 
 def generate(scenario: Scenario, out_dir: Path, source: str, stem: str | None = None, copies: int = 1) -> dict[str, Path]:
-    """Write ``<stem>.{nod,edg,net,rou}.xml`` and ``<stem>.sumocfg`` into ``out_dir``.
+    """Write ``<stem>.{nod,edg,net,rou,scene.rou,view}.xml`` (and ``.con.xml`` for the intersection) and
+    ``<stem>.sumocfg`` into ``out_dir``.
 
     Files are written in a scratch folder beside ``out_dir`` and renamed into place,
     so an interrupted run leaves the previous files whole.
@@ -190,13 +372,18 @@ def generate(scenario: Scenario, out_dir: Path, source: str, stem: str | None = 
     with tempfile.TemporaryDirectory(dir=out_dir, prefix=f".{stem}-") as scratch:
         tmp = Path(scratch)
         nod, edg = write_plain(scenario, tmp, stem, source, copies)
+        con = write_connections(scenario, tmp, stem, source, copies)
         net, rou, cfg = tmp / f"{stem}.net.xml", tmp / f"{stem}.rou.xml", tmp / f"{stem}.sumocfg"
-        run_netconvert(nod, edg, net)
+        scene, view = tmp / f"{stem}.scene.rou.xml", tmp / f"{stem}.view.xml"
+        run_netconvert(nod, edg, net, con)
         finish_net(net, scenario, source, copies)
         write_routes(scenario, rou, source, copies)
-        write_sumocfg(cfg, net, rou, scenario, source, copies)
+        write_scene(scenario, net, scene, source, copies)
+        write_view(scenario, net, view, source, copies)
+        write_sumocfg(cfg, net, rou, scene, view, scenario, source, copies)
         outputs = {}
-        for path in (nod, edg, rou, cfg, net):  # the network last: its presence marks a complete set
+        plain = (nod, edg) if con is None else (nod, edg, con)
+        for path in (*plain, rou, scene, view, cfg, net):  # the network last: its presence marks a complete set
             target = out_dir / path.name
             os.replace(path, target)
             outputs[path.name[len(stem) + 1:]] = target

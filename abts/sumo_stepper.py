@@ -5,7 +5,7 @@ It runs one headless SUMO simulation holding one or more copies of a scenario
 speeds, commands every ego with an acceleration each step, and hands back plain
 NumPy arrays.  Everything else in abts sees plain Python values.
 
-SUMO facts this relies on (DESIGN.md, checked on SUMO 1.28):
+SUMO facts this relies on (checked on SUMO 1.28; docs/design.md has the set-up):
 
 * a vehicle given to ``vehicle.add`` is inserted at the next ``simulationStep``,
   at its ``departPos`` and ``departSpeed``, without moving in that step; a fast
@@ -21,6 +21,11 @@ SUMO facts this relies on (DESIGN.md, checked on SUMO 1.28):
 libsumo runs one simulation per process and is not thread-safe.  A stepper that
 starts takes the process's simulation over; a stepper whose simulation was taken
 over raises a clear error when used again.
+
+With ``gui=True`` libsumo runs ``sumo-gui`` (from the eclipse-sumo wheel) instead: the
+same simulation, stepped by the same calls, drawn live.  sumo-gui cannot reload
+(``libsumo.load`` is not implemented for it, SUMO 1.28), so such a stepper records no
+FCD; its episodes replace the cars in the one running simulation.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ import libsumo
 import numpy as np
 
 from abts.cases import Case
+from abts.netgen import GUI_WINDOW_SIZE, REAL_TIME_DELAY_MS, sibling, sumo_binary
 from abts.network import Network
 from abts.scenario import Scenario
 
@@ -95,8 +101,11 @@ def _heading_from_sumo(angle_deg):
 class SumoStepper:
     """One libsumo simulation holding ``network.copies`` independent scenario copies."""
 
-    def __init__(self, network: Network, scenario: Scenario, seed: int = 0, scalar: bool = False):
+    def __init__(self, network: Network, scenario: Scenario, seed: int = 0, scalar: bool = False, gui: bool = False,
+                 gui_delay_ms: float = REAL_TIME_DELAY_MS):
+        """``gui``: run in sumo-gui, waiting ``gui_delay_ms`` per simulated second (its ``--delay``; 1000: real time)."""
         self.network, self.scenario, self.seed = network, scenario, seed
+        self.gui, self.gui_delay_ms = gui, gui_delay_ms
         self.copies = network.copies
         if scalar and self.copies != 1:
             raise ValueError(f"{network.path}: scalar readings need a single-copy network, not {self.copies} copies")
@@ -134,6 +143,15 @@ class SumoStepper:
             args += ["--fcd-output", self._fcd_path, "--fcd-output.acceleration", "true"]
         return args
 
+    def _command(self) -> list[str]:
+        if not self.gui:
+            return ["sumo", *self._sumo_args()]
+        # --start: run without waiting for the play button; the view file frames the scenario's cars.
+        view = sibling(self.network.path, ".view.xml")
+        settings = ["--gui-settings-file", str(view)] if view.is_file() else []
+        return [sumo_binary("sumo-gui"), *self._sumo_args(), *settings, "--window-size", GUI_WINDOW_SIZE, "--start",
+                "--quit-on-end", "--delay", f"{self.gui_delay_ms:g}"]
+
     def _ensure_running(self, resetting_all: bool = False) -> None:
         """Start the simulation if needed, taking libsumo over from another stepper.
 
@@ -152,13 +170,18 @@ class SumoStepper:
             previous = _owner
             previous.close()
             previous._taken_over = True
-        libsumo.start(["sumo", *self._sumo_args()])
+        libsumo.start(self._command())
         _owner, self._running, self._taken_over = self, True, False
         self._forget_vehicles()
 
     def restart(self, fcd_path: str | None = None) -> None:
         """Reload the simulation from scratch (time 0, no vehicles), optionally writing FCD."""
         was_running = self._running and not self._taken_over
+        if self.gui and fcd_path is not None:
+            raise ValueError("FCD output needs a headless simulation (sumo-gui cannot reload one); "
+                             "record without the GUI and replay the file with abts-view")
+        if self.gui and was_running:
+            return  # the next episode's cars replace this one's in the running simulation
         self._fcd_path = fcd_path
         self._ensure_running(resetting_all=True)  # a fresh start already uses the new FCD path
         if was_running:

@@ -6,6 +6,7 @@
     <input>
         <node-files value="intersection.nod.xml"/>
         <edge-files value="intersection.edg.xml"/>
+        <connection-files value="intersection.con.xml"/>
     </input>
 
     <output>
@@ -75,7 +76,7 @@
 
     <connection from="ego_in" to="foe_out" fromLane="0" toLane="0" via=":center_0_0" dir="r" state="M"/>
     <connection from="ego_in" to="ego_out" fromLane="0" toLane="0" via=":center_1_0" dir="s" state="M"/>
-    <connection from="foe_in" to="foe_out" fromLane="0" toLane="0" via=":center_2_0" dir="s" state="m"/>
+    <connection from="foe_in" to="foe_out" fromLane="0" toLane="0" via=":center_2_0" dir="s" state="m" visibility="100.00"/>
     <connection from="foe_in" to="ego_out" fromLane="0" toLane="0" via=":center_3_0" dir="l" state="m"/>
 
     <connection from=":center_0" to="foe_out" fromLane="0" toLane="0" dir="r" state="M"/>

@@ -143,6 +143,11 @@ BAD_INPUTS = {
     "bad network": (lambda t: ["--net", str(t / "missing.net.xml")], "network file not found"),
     "zero workers": (lambda t: ["--workers", "0"], "--workers must be ≥ 1"),
     "unknown flag": (lambda t: ["--speed", "3"], "unrecognized arguments: --speed 3"),
+    "no FCD cases": (lambda t: ["--fcd-cases", "0"], "--fcd-cases must be ≥ 1, got 0"),
+    "GUI delay without the GUI": (lambda t: ["--gui-delay", "100"], "--gui-delay needs --gui"),
+    "negative GUI delay": (lambda t: ["--gui", "--gui-delay", "-1"], "--gui-delay must be ≥ 0 ms"),
+    "GUI and FCD": (lambda t: ["--gui", "--fcd-cases", "1"], "--gui records no FCD"),
+    "GUI on Ray": (lambda t: ["--gui", "--ray"], "--gui plays in this process"),
 }
 
 
@@ -184,3 +189,30 @@ def test_console_script_error_has_no_traceback(tmp_path):
                            "--cases", cases, "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=60)
     assert done.returncode == 2
     assert done.stderr.strip().splitlines() == [f"abts-eval: error: {cases}: missing column 'ego_distance'"]
+
+
+def test_fcd_cases_records_only_the_first_cases(tmp_path):
+    common = ["--policy", "ttc-aeb", "--policy", "idm", "--net", STATIC_NET, "--episodes", "5", "--seed", "2",
+              "--workers", "2", "--plots", "0"]
+    run_ok([*common, "--fcd-cases", "2", "--out", str(tmp_path / "some")])
+    run_ok([*common, "--out", str(tmp_path / "none")])
+    written = sorted(p.name for p in (tmp_path / "some" / "fcd").iterdir())
+    assert written == [f"s2_{i}__{label}.fcd.xml" for i in range(2) for label in ("idm", "ttc-aeb")]
+    assert (tmp_path / "some" / "episodes.csv").read_text() == (tmp_path / "none" / "episodes.csv").read_text()
+    assert json.loads((tmp_path / "some" / "summary.json").read_text())["fcd"] is True  # --fcd-cases implies --fcd
+
+
+@pytest.mark.parametrize("extra, expected", [
+    ([], "--gui: sumo-gui needs a display and DISPLAY is not set"),
+    (["--episodes", "11"], "--gui shows at most 10 cases, got 11"),
+    (["--cases", "eleven"], "--gui shows at most 10 cases, got 11"),
+])
+def test_gui_limits_are_one_line_errors(tmp_path, capsys, monkeypatch, extra, expected):
+    monkeypatch.setattr(sys, "platform", "linux")
+    monkeypatch.delenv("DISPLAY", raising=False)  # the case count is checked first
+    if "eleven" in extra:
+        extra = ["--cases", _cases_file(tmp_path, "ego_speed,obstacle_distance\n" + "20,60\n" * 11)]
+    code = main(["--policy", "hold-speed", "--net", STATIC_NET, "--gui", *extra, "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and expected in err, err
+    assert not (tmp_path / "out" / "episodes.csv").exists()

@@ -23,7 +23,8 @@ def test_outputs_record_what_made_them():
     text = (NETS / "intersection.net.xml").read_text()
     assert 'abts scenario="scenarios/intersection.toml" kind="intersection"' in text
     assert "generated on" not in text  # netconvert's time stamp is dropped: builds are deterministic
-    assert "tools/make_nets.py" in (NETS / "intersection.rou.xml").read_text()
+    for generated in ("rou.xml", "scene.rou.xml", "view.xml", "con.xml", "sumocfg"):
+        assert "tools/make_nets.py" in (NETS / f"intersection.{generated}").read_text()
     assert scenario_path_for(NETS / "intersection.net.xml") == SCENARIOS / "intersection.toml"
 
 
@@ -88,3 +89,81 @@ def test_cars_of_another_size_are_refused(tmp_path):
     (tmp_path / "static_obstacle.rou.xml").write_text(rou)
     with pytest.raises(NetworkError, match="vType 'ego_type' is 4.5 × 1.8 m, but .* has 5.0 × 1.8 m"):
         read_network(tmp_path / "static_obstacle.net.xml", scenario)
+
+
+# Opens a .sumocfg as a user would (no command line but -c), in a separate process: libsumo
+# holds one simulation per process, and this one must not take over the test process's.
+_OPEN_SUMOCFG = """
+import json, sys, libsumo
+libsumo.start(["sumo", "-c", sys.argv[1], "--no-step-log", "true", "--no-warnings", "true"])
+libsumo.simulationStep()
+first = {v: [*libsumo.vehicle.getPosition(v), libsumo.vehicle.getSpeed(v)] for v in libsumo.vehicle.getIDList()}
+min_speed, collisions = {v: s for v, (_, _, s) in first.items()}, set()
+while libsumo.simulation.getMinExpectedNumber() > 0 and libsumo.simulation.getTime() < libsumo.simulation.getEndTime():
+    libsumo.simulationStep()
+    collisions |= {(c.collider, c.victim, c.type) for c in libsumo.simulation.getCollisions()}
+    for v in libsumo.vehicle.getIDList():
+        min_speed[v] = min(min_speed[v], libsumo.vehicle.getSpeed(v))
+last = {v: list(libsumo.vehicle.getPosition(v)) for v in libsumo.vehicle.getIDList()}
+print(json.dumps({"step_s": libsumo.simulation.getDeltaT(), "end_s": libsumo.simulation.getTime(), "first": first,
+                  "last": last, "min_speed": min_speed, "collisions": sorted(collisions)}))
+libsumo.close()
+"""
+
+
+def open_sumocfg(name: str) -> dict:
+    import json
+
+    done = subprocess.run([sys.executable, "-c", _OPEN_SUMOCFG, str(NETS / f"{name}.sumocfg")], capture_output=True,
+                          text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_sumocfg_opens_with_the_representative_case(name):
+    from abts.netgen import representative_case
+
+    scenario = load_scenario(SCENARIOS / f"{name}.toml")
+    g = read_network(net_path(name), scenario).geometry[0]
+    case, run = representative_case(scenario), open_sumocfg(name)
+    assert run["step_s"] == scenario.episode.step_s and run["end_s"] == pytest.approx(scenario.episode.time_limit_s)
+    first = run["first"]
+    # The cars stand where abts's stepper would put them for this case (front bumpers, SUMO coordinates).
+    if name == "static_obstacle":
+        assert set(first) == {"ego.0", "obstacle.0"}
+        assert first["obstacle.0"] == pytest.approx([g.obstacle_xy[0] + scenario.vehicle.length_m, 0.0, 0.0], abs=0.01)
+        assert first["ego.0"] == pytest.approx([g.obstacle_xy[0] - case["obstacle_distance"], 0.0, case["ego_speed"]],
+                                               abs=0.01)
+    elif name == "stop_sign":
+        assert set(first) == {"ego.0"}
+        assert first["ego.0"] == pytest.approx([0.0, g.obstacle_xy[1] - case["obstacle_distance"], case["ego_speed"]],
+                                               abs=0.01)
+    else:
+        assert set(first) == {"ego.0", "foe.0"}
+        xmin = g.junction_box[0]
+        assert first["ego.0"] == pytest.approx([0.0, g.obstacle_xy[1] - case["ego_distance"], case["ego_speed"]], abs=0.01)
+        assert first["foe.0"] == pytest.approx([xmin - case["foe_distance"], 0.0, case["foe_speed"]], abs=0.01)
+
+
+def test_sumocfg_cars_behave_as_in_the_scenario():
+    from abts.netgen import representative_case
+
+    scenario = load_scenario(SCENARIOS / "static_obstacle.toml")
+    static = open_sumocfg("static_obstacle")  # SUMO's driver stops behind the stopped car, at the safety distance
+    gap_m = static["last"]["obstacle.0"][0] - scenario.vehicle.length_m - static["last"]["ego.0"][0]
+    assert not static["collisions"] and static["min_speed"]["ego.0"] < scenario.episode.stopped_speed_mps
+    assert gap_m == pytest.approx(scenario.episode.safety_distance_m, abs=0.5)
+    stop = open_sumocfg("stop_sign")  # it stops at the stop sign, then goes on
+    assert stop["min_speed"]["ego.0"] < 0.1 and stop["last"]["ego.0"][1] > 0
+    cross = open_sumocfg("intersection")  # the crossing car ignores the ego's right of way and runs into it
+    foe_speed = representative_case(load_scenario(SCENARIOS / "intersection.toml"))["foe_speed"]
+    assert cross["min_speed"]["foe.0"] == pytest.approx(foe_speed)  # it never slowed for the junction
+    assert [kind for *_, kind in cross["collisions"]] == ["junction"]
+
+
+def test_the_stepper_loads_no_representative_cars(make_env):
+    env = make_env("intersection")
+    env.reset(options={"case": {"ego_speed": 15.0, "foe_speed": 15.0, "ego_distance": 45.0, "foe_distance": 45.0}})
+    assert env.core.stepper.vehicle_count() == 2
+    assert {"intersection.scene.rou.xml", "intersection.view.xml"} <= {p.name for p in NETS.iterdir()}

@@ -5,9 +5,13 @@
     python tools/make_nets.py --scenario scenarios/intersection.toml --copies 8 --out-dir /tmp/nets
     python tools/make_nets.py --check               # exit 1 if sumo_nets/ differs from a fresh build
 
-For each scenario it writes plain-XML nodes and edges (lxml), runs SUMO's
-netconvert, and writes ``<name>.net.xml``, ``<name>.rou.xml`` and
-``<name>.sumocfg`` (``sumo-gui -c sumo_nets/<name>.sumocfg`` opens it).
+For each scenario it writes plain-XML nodes and edges (and, for the intersection,
+connections) with lxml, runs SUMO's netconvert, and writes ``<name>.net.xml``,
+``<name>.rou.xml`` (the vehicle types and routes abts's stepper uses), and
+``<name>.sumocfg`` with the two files only it loads: ``<name>.scene.rou.xml``, the
+cars of a representative case driven by SUMO's own model, and ``<name>.view.xml``,
+sumo-gui's view of them.  ``sumo-gui -c sumo_nets/<name>.sumocfg`` opens on the
+scenario and plays one episode's length in real time.
 """
 
 from __future__ import annotations
@@ -18,12 +22,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:  # run from a checkout without installing
-    sys.path.insert(0, str(ROOT))
+from abts.netgen import generate
+from abts.scenario import ScenarioError, load_scenario
 
-from abts.netgen import generate  # noqa: E402
-from abts.scenario import ScenarioError, load_scenario  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def get_options(args=None) -> argparse.Namespace:

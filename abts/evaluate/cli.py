@@ -1,7 +1,8 @@
 """``abts-eval``: evaluate policies on the same cases, headless, and write tables, traces and plots.
 
     abts-eval --policy ttc-aeb --policy idm --policy runs/x/policy.pt \\
-        --net sumo_nets/static_obstacle.net.xml --episodes 1000 --seed 7 --fcd --out eval/
+        --net sumo_nets/static_obstacle.net.xml --episodes 1000 --seed 7 --fcd --fcd-cases 5 --out eval/
+    abts-eval --policy pretrained --net sumo_nets/intersection.net.xml --gui --episodes 3 --out watch/
 
 Every input is checked before any simulation starts; a bad one is a single line
 ``abts-eval: error: ...`` on stderr and exit status 2.
@@ -14,6 +15,7 @@ import csv
 import io
 import json
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -24,6 +26,8 @@ from abts import atomic
 from abts.evaluate import baselines
 
 PRETRAINED = "pretrained"
+GUI_MAX_CASES = 10
+"""--gui plays every episode in real time: more cases than this is a batch job, not something to watch."""
 
 
 class InputError(ValueError):
@@ -44,9 +48,16 @@ def get_options(argv=None) -> argparse.Namespace:
     p.add_argument("--scenario", help="scenario file (default: the one the network records)")
     p.add_argument("--episodes", type=int, help="number of cases sampled from the scenario's ranges (default 100)")
     p.add_argument("--seed", type=int, help="seed of the sampled cases (default 0)")
-    p.add_argument("--cases", help="CSV of explicit cases (DESIGN.md columns, SI units, optional 'case' name column)")
+    p.add_argument("--cases", help="CSV of explicit cases (columns: the case keys, SI units; optional 'case' name column)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: CPU count)")
     p.add_argument("--fcd", action="store_true", help="write SUMO FCD output per episode to OUT/fcd/<case>__<policy>.fcd.xml")
+    p.add_argument("--fcd-cases", type=int, metavar="N", help="FCD for the first N cases only (implies --fcd; default: every case)")
+    p.add_argument("--gui", action="store_true",
+                   help=f"play the episodes live in sumo-gui, in this process: 1 case unless --episodes or --cases say "
+                        f"otherwise, at most {GUI_MAX_CASES}; the oracle's constant-policy episodes show too "
+                        "(to replay an FCD file: abts-view)")
+    p.add_argument("--gui-delay", type=float, metavar="MS",
+                   help="with --gui: sumo-gui's --delay, wall-clock ms per simulated second (default 1000: real time)")
     p.add_argument("--ray", action="store_true", help="run batches as Ray tasks (RAY_ADDRESS, else a local Ray); needs abts[ray]")
     p.add_argument("--sumo-seed", type=int, default=0, help="SUMO's --seed (default 0)")
     p.add_argument("--plots", type=int, default=3, help="trajectory plots for this many representative cases (0–3, default 3)")
@@ -61,7 +72,52 @@ def get_options(argv=None) -> argparse.Namespace:
         raise InputError(f"--workers must be ≥ 1, got {options.workers}")
     if not 0 <= options.plots <= 3:
         raise InputError(f"--plots must be in [0, 3], got {options.plots}")
+    if options.fcd_cases is not None:
+        if options.fcd_cases < 1:
+            raise InputError(f"--fcd-cases must be ≥ 1, got {options.fcd_cases}")
+        options.fcd = True
+    check_gui_options(options)
     return options
+
+
+def check_gui_options(options) -> None:
+    """--gui's limits and needs; it plays in this process (``--workers 1``), one case unless told otherwise."""
+    from abts.netgen import REAL_TIME_DELAY_MS
+
+    if not options.gui and options.gui_delay is not None:
+        raise InputError("--gui-delay needs --gui")
+    options.gui_delay = REAL_TIME_DELAY_MS if options.gui_delay is None else options.gui_delay
+    if not options.gui:
+        return
+    if options.gui_delay < 0:
+        raise InputError(f"--gui-delay must be ≥ 0 ms, got {options.gui_delay:g}")
+    if options.fcd:
+        raise InputError("--gui records no FCD (sumo-gui cannot restart a simulation); record headless with --fcd "
+                         "and replay a file with abts-view")
+    if options.ray:
+        raise InputError("--gui plays in this process; it cannot run as --ray tasks")
+    if options.episodes is None and not options.cases:
+        options.episodes = 1
+    if options.episodes is not None:
+        check_gui_case_count(options.episodes)
+    options.workers = 1
+
+
+def check_gui_case_count(count: int) -> None:
+    if count > GUI_MAX_CASES:
+        raise InputError(f"--gui shows at most {GUI_MAX_CASES} cases, got {count} (use --episodes N or a shorter --cases file)")
+
+
+def check_gui_runs() -> None:
+    """sumo-gui is there and can open a window (its toolkit would end the process without a word of ours)."""
+    from abts.evaluate.view import display_problem
+    from abts.netgen import sumo_binary
+
+    if shutil.which(sumo_binary("sumo-gui")) is None:
+        raise InputError(f"--gui: sumo-gui not found ({sumo_binary('sumo-gui')}); it comes with the eclipse-sumo package")
+    problem = display_problem("abts-eval")
+    if problem:
+        raise InputError(f"--gui: {problem}")
 
 
 def _label(text: str) -> str:
@@ -169,6 +225,27 @@ def versions() -> dict:
     return found
 
 
+def run_cases(spec, cases, options, progress=None):
+    """Every case's result, in case order; with --fcd-cases N only the first N cases record FCD.
+
+    The cases after the N-th run as a second batch without FCD: each case's result depends
+    on the case alone, so the split changes no number.
+    """
+    from dataclasses import replace
+
+    from abts.evaluate.runner import run_all
+
+    recorded = len(cases) if options.fcd_cases is None else min(options.fcd_cases, len(cases))
+    parts = [(spec, cases[:recorded], 0), (replace(spec, fcd_dir=None), cases[recorded:], recorded)]
+    results = []
+    for part_spec, part, offset in parts:
+        if part:
+            results += [(offset + index, rows, traces)
+                        for index, rows, traces in run_all(part_spec, part, options.workers, use_ray=options.ray,
+                                                           progress=progress)]
+    return results
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
@@ -202,6 +279,13 @@ def run(argv) -> int:
         raise InputError(str(err)) from None
     cases, source = load_cases(options, scenario)
     policies = resolve_policies(options.policy, scenario)
+    if options.gui:
+        check_gui_case_count(len(cases))
+        check_gui_runs()
+        oracle = [name for name in baselines.ORACLE if name not in {source for _, source in policies}]
+        if oracle:
+            print(f"abts-eval: sumo-gui also shows the episodes of {', '.join(oracle)}, which decide whether a case "
+                  "is avoidable", file=sys.stderr)
     if options.ray:
         try:
             import ray  # noqa: F401
@@ -212,18 +296,19 @@ def run(argv) -> int:
     from tqdm import tqdm
 
     from abts.evaluate import metrics, plots
-    from abts.evaluate.runner import EvalError, EvalSpec, run_all
+    from abts.evaluate.runner import EvalError, EvalSpec
 
     shown = plots.representative_cases(cases, options.plots) if options.plots else []
     spec = EvalSpec(net=str(Path(options.net).resolve()),
                     scenario=None if options.scenario is None else str(Path(options.scenario).resolve()),
                     policies=tuple(policies), fcd_dir=str((out / "fcd").resolve()) if options.fcd else None,
-                    trace_cases=frozenset(c.case for c in shown), sumo_seed=options.sumo_seed)
+                    trace_cases=frozenset(c.case for c in shown), sumo_seed=options.sumo_seed, gui=options.gui,
+                    gui_delay_ms=options.gui_delay)
     labels = [label for label, _ in policies]
     started = time.perf_counter()
     with tqdm(total=len(cases), desc="cases", unit="case", disable=None, file=sys.stderr) as bar:
         try:
-            results = run_all(spec, cases, options.workers, use_ray=options.ray, progress=bar.update)
+            results = run_cases(spec, cases, options, progress=bar.update)
         except EvalError as err:
             print(f"abts-eval: error: {err}", file=sys.stderr)
             return 1

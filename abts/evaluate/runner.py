@@ -36,6 +36,7 @@ from abts.cases import Case
 from abts.evaluate import baselines
 from abts.evaluate.geometry import box_view
 from abts.evaluate.metrics import Trace, episode_metrics, episode_row
+from abts.netgen import REAL_TIME_DELAY_MS
 
 MAX_POOL_RESTARTS = 5
 BATCH_MAX_CASES = 64
@@ -63,6 +64,10 @@ class EvalSpec:
     trace_cases: frozenset = frozenset()
     """Cases whose full step traces come back (for plots); the others return metrics only."""
     sumo_seed: int = 0
+    gui: bool = False
+    """Play the episodes live in sumo-gui (one process; no FCD)."""
+    gui_delay_ms: float = REAL_TIME_DELAY_MS
+    """sumo-gui's --delay: wall-clock ms per simulated second (1000: real time)."""
 
 
 def make_policy(source: str, scenario):
@@ -110,7 +115,8 @@ class Worker:
         from abts.env import AbtsEnv
 
         self.spec = spec
-        self.env = AbtsEnv(net=spec.net, scenario=spec.scenario, sumo_seed=spec.sumo_seed)
+        self.env = AbtsEnv(net=spec.net, scenario=spec.scenario, sumo_seed=spec.sumo_seed, gui=spec.gui,
+                           gui_delay_ms=spec.gui_delay_ms)
         self.scenario = self.env.scenario
         self.policies = {label: make_policy(source, self.scenario) for label, source in spec.policies}
         requested = {source for _, source in spec.policies}

@@ -1,0 +1,107 @@
+"""Watching it drive: abts-eval --gui and abts-view in sumo-gui, under a virtual display (xvfb-run).
+
+The GUI tests need Debian's ``xvfb`` package (``.ci/run`` installs it on CI); without
+``xvfb-run`` they skip.  The bad-input tests need no display.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+
+import pytest
+import sumolib
+
+from abts.evaluate import view
+from abts.evaluate.cli import main as eval_main
+from abts.network import read_network
+from abts.scenario import load_scenario
+from abts.sumo_stepper import SumoStepper
+from conftest import NAMES, NETS, SCENARIOS, net_path
+
+XVFB = shutil.which("xvfb-run")
+needs_display = pytest.mark.skipif(XVFB is None, reason="xvfb-run not found (Debian package xvfb): no virtual display "
+                                                        "for sumo-gui")
+EVAL = [sys.executable, "-m", "abts.evaluate.cli"]
+VIEW = [sys.executable, "-m", "abts.evaluate.view"]
+
+
+def under_xvfb(command, **kwargs):
+    # -a: a free display number, so parallel runs do not collide.
+    return subprocess.run([XVFB, "-a", *command], capture_output=True, text=True, timeout=240, **kwargs)
+
+
+def positions(fcd_path):
+    """{(time, vehicle): (x, y)} of an FCD file, to 2 decimals as SUMO writes them."""
+    return {(step.time, v.id): (v.x, v.y) for step in sumolib.xml.parse(str(fcd_path), "timestep") for v in step.vehicle or []}
+
+
+@needs_display
+def test_eval_gui_plays_the_same_episodes_as_headless(tmp_path):
+    common = ["--policy", "pretrained", "--policy", "ttc-aeb", "--net", str(net_path("intersection")), "--episodes", "2",
+              "--seed", "4", "--plots", "0"]
+    done = under_xvfb([*EVAL, *common, "--gui", "--gui-delay", "0", "--out", str(tmp_path / "gui")])
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert eval_main([*common, "--workers", "1", "--out", str(tmp_path / "headless")]) == 0
+    gui_rows = (tmp_path / "gui" / "episodes.csv").read_text()
+    assert gui_rows == (tmp_path / "headless" / "episodes.csv").read_text()
+    assert len(gui_rows.splitlines()) == 1 + 2 * 2
+
+
+@needs_display
+@pytest.mark.parametrize("name", NAMES)
+def test_view_replays_what_abts_eval_recorded(tmp_path, name):
+    out = tmp_path / "eval"
+    assert eval_main(["--policy", "ttc-aeb", "--net", str(net_path(name)), "--episodes", "3", "--fcd-cases", "1",
+                      "--workers", "1", "--plots", "0", "--out", str(out)]) == 0
+    recorded = out / "fcd" / "s0_0__ttc-aeb.fcd.xml"
+    replayed = tmp_path / "replayed.fcd.xml"
+    # The network comes from the file's own header; arguments after -- go to sumo-gui.
+    done = under_xvfb([*VIEW, str(recorded), "--delay", "0", "--quit-on-end", "--", "--fcd-output", str(replayed)])
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert positions(replayed) == positions(recorded)  # every car at every recorded step, and nothing else
+
+
+def test_view_bad_input_is_one_line(tmp_path, capsys):
+    fcd = tmp_path / "x.fcd.xml"
+    fcd.write_text('<fcd-export><timestep time="0.00"><vehicle id="ego.0" x="0" y="0" type="ego_type" '
+                   'lane="road_0"/></timestep></fcd-export>\n')
+    not_xml = tmp_path / "notes.txt"
+    not_xml.write_text("hello\n")
+    problems = {
+        "file not found": [str(tmp_path / "missing.fcd.xml")],
+        "not an FCD file (root element <net>": [str(net_path("intersection"))],
+        "not an FCD file (malformed XML": [str(not_xml)],
+        "its header names no network; pass --net": [str(fcd)],
+        "has no lane 'road_0'": [str(fcd), "--net", str(net_path("intersection"))],
+        "--delay must be ≥ 0": [str(fcd), "--delay", "-5"],
+    }
+    for expected, argv in problems.items():
+        assert view.main(argv) == 2, expected
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("abts-view: error: ") and expected in err, err
+
+
+@pytest.mark.parametrize("display, expected", [(None, "DISPLAY is not set"),
+                                               (":4242", "no X server runs on DISPLAY=:4242")])
+def test_view_needs_a_display(tmp_path, capsys, monkeypatch, display, expected):
+    # sumo-gui's toolkit would end the process itself: the display is checked before it starts.
+    fcd = tmp_path / "x.fcd.xml"
+    fcd.write_text('<fcd-export><timestep time="0.00"><vehicle id="ego.0" x="0" y="0" type="ego_type" '
+                   'lane="road_0"/></timestep></fcd-export>\n')
+    monkeypatch.setattr(sys, "platform", "linux")
+    if display is None:
+        monkeypatch.delenv("DISPLAY", raising=False)
+    else:
+        monkeypatch.setenv("DISPLAY", display)
+    assert view.main([str(fcd), "--net", str(net_path("static_obstacle"))]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and expected in err, err
+
+
+def test_gui_stepper_refuses_fcd_before_starting():
+    scenario = load_scenario(SCENARIOS / "static_obstacle.toml")
+    stepper = SumoStepper(read_network(NETS / "static_obstacle.net.xml", scenario), scenario, gui=True)
+    with pytest.raises(ValueError, match="FCD output needs a headless simulation"):
+        stepper.restart(fcd_path="never.fcd.xml")
