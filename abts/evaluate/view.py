@@ -108,6 +108,14 @@ def _recorded_net(path: Path) -> str | None:
     return match.group(1) if match else None
 
 
+def _ids(path: Path, elements: str, kind: str) -> set[str]:
+    """The ``id`` of every ``elements`` (an XPath below the root) in an XML file."""
+    try:
+        return {element.get("id") for element in etree.parse(str(path)).getroot().iterfind(elements)}
+    except etree.XMLSyntaxError as err:
+        raise InputError(f"{path}: malformed {kind} XML ({err})") from None
+
+
 def check_network(options, recording: Recording) -> tuple[Path, Path]:
     """(network, route file with the vehicle types) for the replay, checked against the recording."""
     if options.net is None and recording.recorded_net is None:
@@ -116,21 +124,13 @@ def check_network(options, recording: Recording) -> tuple[Path, Path]:
     if not net.is_file():
         named_by = "" if options.net else f" (named by {options.fcd}); pass --net"
         raise InputError(f"{net}: network file not found{named_by}")
-    try:
-        lanes = {lane.get("id") for lane in etree.parse(str(net)).getroot().iterfind("edge/lane")}
-    except etree.XMLSyntaxError as err:
-        raise InputError(f"{net}: malformed network XML ({err})") from None
-    missing = sorted(recording.lanes - lanes)
+    missing = sorted(recording.lanes - _ids(net, "edge/lane", "network"))
     if missing:
         raise InputError(f"{net} has no lane {missing[0]!r} that {options.fcd} uses: not the network it was recorded on")
     routes = sibling(net, ".rou.xml")
     if not routes.is_file():
         raise InputError(f"{net}: its route file {routes.name} (the vehicle types) is missing beside it")
-    try:
-        types = {vtype.get("id") for vtype in etree.parse(str(routes)).getroot().iterfind("vType")}
-    except etree.XMLSyntaxError as err:
-        raise InputError(f"{routes}: malformed route XML ({err})") from None
-    unknown = sorted(recording.vehicle_types - types)
+    unknown = sorted(recording.vehicle_types - _ids(routes, "vType", "route"))
     if unknown:
         raise InputError(f"{routes} lacks vehicle type {unknown[0]!r} that {options.fcd} uses")
     return net, routes
