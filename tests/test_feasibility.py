@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import sys
 
 import pytest
 
-from conftest import ROOT, net_path
+from conftest import net_path
 
 from tools import feasibility
 

@@ -6,11 +6,10 @@ policies; ``tools/reward_readings.py`` prints the full table.
 
 from __future__ import annotations
 
-import sys
 
 import pytest
 
-from conftest import ROOT, net_path
+from conftest import net_path
 
 from tools import reward_readings
 
