@@ -3,7 +3,9 @@
 Column names are the case keys users rely on (docs/design.md) and carry SI units: ``ego_speed`` (m/s),
 ``obstacle_distance`` (m, scenario 1), ``foe_speed`` (m/s), ``ego_distance`` and
 ``foe_distance`` (m, front bumper to the stop line; scenario 2), and an optional
-``case`` that names the row.
+``case`` that names the row.  On a network abts did not generate a case also names its
+site (:mod:`abts.sites`): ``junction, ego_from, ego_to`` and, for the intersection,
+``foe_from, foe_to``; distances then run along the approach, across upstream edges.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from abts.scenario import Scenario
+from abts.sites import SITE_COLUMNS, SiteError, site_columns
 
 STATIC_COLUMNS = ("ego_speed", "obstacle_distance")
 INTERSECTION_COLUMNS = ("ego_speed", "foe_speed", "ego_distance", "foe_distance")
@@ -36,10 +39,20 @@ class Case:
     ego_distance: float | None = None
     foe_distance: float | None = None
     case: str | None = None
+    junction: str | None = None
+    ego_from: str | None = None
+    ego_to: str | None = None
+    foe_from: str | None = None
+    foe_to: str | None = None
 
     def values(self) -> dict:
-        """The physical columns that are set, by their case keys."""
-        return {k: v for k, v in asdict(self).items() if v is not None and k != "case"}
+        """The columns that are set (site, then physical), by their case keys."""
+        values = {k: v for k, v in asdict(self).items() if v is not None and k != "case"}
+        return {**{k: values.pop(k) for k in SITE_COLUMNS if k in values}, **values}
+
+    def site_values(self) -> dict:
+        """The site this case names (empty on abts's own networks, where each copy has its one site)."""
+        return {k: getattr(self, k) for k in SITE_COLUMNS if getattr(self, k) is not None}
 
 
 def columns_for(scenario: Scenario) -> tuple[str, ...]:
@@ -47,11 +60,16 @@ def columns_for(scenario: Scenario) -> tuple[str, ...]:
 
 
 def case_from_mapping(scenario: Scenario, mapping: dict, where: str = "case") -> Case:
-    """Validate an explicit case (``env.reset(options={"case": ...})`` or a CSV row)."""
+    """Validate an explicit case (``env.reset(options={"case": ...})`` or a CSV row).
+
+    The site keys are optional here; the network decides whether it needs them
+    (:meth:`abts.network.Network.site_index`) and whether the distances fit the site.
+    """
     columns = columns_for(scenario)
+    sites = site_columns(scenario.kind)
     for key in mapping:
-        if key not in columns and key != "case":
-            raise CaseError(f"{where}: unknown key '{key}' for {scenario.kind} (expected {list(columns)})")
+        if key not in columns and key not in sites and key != "case":
+            raise CaseError(f"{where}: unknown key '{key}' for {scenario.kind} (expected {[*sites, *columns]})")
     values = {}
     for key in columns:
         if key not in mapping:
@@ -64,16 +82,21 @@ def case_from_mapping(scenario: Scenario, mapping: dict, where: str = "case") ->
         if not math.isfinite(value):
             raise CaseError(f"{where}: {key}={raw!r} is not finite")
         values[key] = value
-    _check_physical(scenario, values, where)
+    named = {key: str(mapping[key]) for key in sites if mapping.get(key) not in (None, "")}
+    if named and len(named) != len(sites):
+        missing = [key for key in sites if key not in named]
+        raise CaseError(f"{where}: names a site but lacks {missing} (a site is {list(sites)})")
+    _check_physical(scenario, values, where, road=not named)
     name = mapping.get("case")
-    return Case(**values, case=None if name in (None, "") else str(name))
+    return Case(**values, case=None if name in (None, "") else str(name), **named)
 
 
-def _check_physical(scenario: Scenario, values: dict, where: str) -> None:
+def _check_physical(scenario: Scenario, values: dict, where: str, road: bool = True) -> None:
+    """Speeds and distances a car can start with; ``road``: on abts's own road (a site checks its own run-up)."""
     for key in ("ego_speed", "foe_speed"):
         if key in values and not 0.0 <= values[key] <= MAX_SPEED_MPS:
             raise CaseError(f"{where}: {key}={values[key]} m/s is outside [0, {MAX_SPEED_MPS}]")
-    room = scenario.road.approach_length_m - scenario.vehicle.length_m
+    room = scenario.road.approach_length_m - scenario.vehicle.length_m if road else math.inf
     for key in ("obstacle_distance", "ego_distance", "foe_distance"):
         if key in values and not 0.0 <= values[key] <= room:
             raise CaseError(f"{where}: {key}={values[key]} m is outside the road [0, {room}] m")
@@ -95,13 +118,45 @@ def case_ttc_s(scenario: Scenario, case: Case) -> tuple[float, ...]:
     return (reach(case.ego_distance, case.ego_speed), reach(case.foe_distance, case.foe_speed))
 
 
+def stop_distances(scenario: Scenario, case: Case) -> tuple[float, float | None]:
+    """Each car's front bumper to the stop line at the end of its approach (m); the foe's is None in scenario 1.
+
+    A stopped car waits with its front bumper at the stop line, so the ego's distance to the
+    line is the gap to it plus its length.
+    """
+    if scenario.kind == "intersection":
+        return case.ego_distance, case.foe_distance
+    extra = scenario.vehicle.length_m if scenario.kind == "static_obstacle" else 0.0
+    return case.obstacle_distance + extra, None
+
+
+def check_fits(scenario: Scenario, site, case: Case, where: str = "case") -> None:
+    """Raise :class:`CaseError` if a car of ``case`` cannot start where it says at ``site``."""
+    ego_m, foe_m = stop_distances(scenario, case)
+    for name, path, distance in (("ego", site.ego, ego_m), ("foe", site.foe, foe_m)):
+        if path is None or distance is None:
+            continue
+        try:
+            path.depart(distance)
+        except SiteError as err:
+            key = "obstacle_distance" if scenario.is_static else f"{name}_distance"
+            raise CaseError(f"{where}: {key}: {err}") from None
+
+
+def _fits(scenario: Scenario, site, case: Case) -> bool:
+    ego_m, foe_m = stop_distances(scenario, case)
+    return site.ego.placeable(ego_m) and (foe_m is None or site.foe.placeable(foe_m))
+
+
 def sample_case(scenario: Scenario, rng: np.random.Generator, max_tries: int = 100_000,
-                ego_speed: tuple[float, float] | None = None) -> Case:
+                ego_speed: tuple[float, float] | None = None, sites=None) -> Case:
     """Draw uniformly from the scenario's ranges, keeping only cases inside the TTC window.
 
     Rejection sampling keeps the ranges' uniform shape inside the window; the
     scenario loader has already checked that the window admits some case.
     ``ego_speed`` narrows the ego's speed range (a part of the scenario's).
+    ``sites`` (a network abts did not make): draw one of these sites first, uniformly, and keep
+    only cases whose cars can start on its approaches; the case names its site.
     """
     ranges = scenario.cases
     spec = {"ego_speed": ego_speed or ranges.ego_speed}
@@ -109,12 +164,15 @@ def sample_case(scenario: Scenario, rng: np.random.Generator, max_tries: int = 1
         spec["obstacle_distance"] = ranges.obstacle_distance
     else:
         spec |= {"foe_speed": ranges.foe_speed, "ego_distance": ranges.ego_distance, "foe_distance": ranges.foe_distance}
+    site = sites[int(rng.integers(len(sites)))] if sites else None
+    named = {} if site is None else dict(zip(site_columns(scenario.kind), site.key))
     lo, hi = ranges.ttc_s
     for _ in range(max_tries):
-        case = Case(**{k: float(rng.uniform(a, b)) if b > a else float(a) for k, (a, b) in spec.items()})
-        if all(lo <= t <= hi for t in case_ttc_s(scenario, case)):
+        case = Case(**{k: float(rng.uniform(a, b)) if b > a else float(a) for k, (a, b) in spec.items()}, **named)
+        if all(lo <= t <= hi for t in case_ttc_s(scenario, case)) and (site is None or _fits(scenario, site, case)):
             return case
-    raise CaseError(f"{scenario.name}: no case inside the TTC window {ranges.ttc_s} after {max_tries} draws")
+    where = scenario.name if site is None else f"{scenario.name} at {site.label()}"
+    raise CaseError(f"{where}: no case inside the TTC window {ranges.ttc_s} after {max_tries} draws")
 
 
 #: The top share of the ego-speed range that TrainConfig.fast_case_share draws from.
@@ -140,7 +198,7 @@ def check_fast_share(scenario: Scenario, share: float) -> float:
     return share
 
 
-def sample_training_case(scenario: Scenario, rng: np.random.Generator, fast_share: float = 0.0) -> Case:
+def sample_training_case(scenario: Scenario, rng: np.random.Generator, fast_share: float = 0.0, sites=None) -> Case:
     """A training case: with probability ``fast_share`` the ego's speed is drawn from the top quarter of its range.
 
     Fast cases are where a policy must brake hardest from the first step, and where the
@@ -150,15 +208,16 @@ def sample_training_case(scenario: Scenario, rng: np.random.Generator, fast_shar
     draws (same generator calls), so runs without the option are unchanged.
     """
     if fast_share <= 0.0 or rng.uniform() >= fast_share:
-        return sample_case(scenario, rng)
-    return sample_case(scenario, rng, ego_speed=fast_speeds_mps(scenario))
+        return sample_case(scenario, rng, sites=sites)
+    return sample_case(scenario, rng, ego_speed=fast_speeds_mps(scenario), sites=sites)
 
 
-def sample_cases(scenario: Scenario, count: int, seed: int) -> list[Case]:
+def sample_cases(scenario: Scenario, count: int, seed: int, sites=None) -> list[Case]:
+    """``count`` named cases from one seed; ``sites``: draw each case's site from these (see :func:`sample_case`)."""
     rng = np.random.default_rng(seed)
     width = len(str(max(count - 1, 0)))
     return [
-        Case(**{**asdict(sample_case(scenario, rng)), "case": f"s{seed}_{i:0{width}d}"}) for i in range(count)
+        Case(**{**asdict(sample_case(scenario, rng, sites=sites)), "case": f"s{seed}_{i:0{width}d}"}) for i in range(count)
     ]
 
 
@@ -174,9 +233,10 @@ def read_cases_csv(scenario: Scenario, path: str | Path) -> list[Case]:
         if reader.fieldnames is None:
             raise CaseError(f"{path}: empty cases file (expected a header with {list(columns_for(scenario))})")
         header = [name.strip() for name in reader.fieldnames]
+        known = [*site_columns(scenario.kind), *columns_for(scenario)]
         for column in header:
-            if column not in columns_for(scenario) and column != "case":
-                raise CaseError(f"{path}: unknown column '{column}' for {scenario.kind} (expected {list(columns_for(scenario))})")
+            if column not in known and column != "case":
+                raise CaseError(f"{path}: unknown column '{column}' for {scenario.kind} (expected {known})")
         for column in columns_for(scenario):
             if column not in header:
                 raise CaseError(f"{path}: missing column '{column}'")

@@ -14,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 
 from abts import rules
-from abts.cases import Case, case_from_mapping, check_fast_share, sample_training_case
+from abts.cases import Case, CaseError, case_from_mapping, check_fast_share, check_fits, sample_training_case
 from abts.netgen import REAL_TIME_DELAY_MS
 from abts.network import read_network, scenario_path_for
 from abts.scenario import Scenario, load_scenario, with_reward
@@ -31,11 +31,12 @@ def default_net(name: str) -> Path:
     return PROJECT_ROOT / "sumo_nets" / f"{name}.net.xml"
 
 
-def load_world(net: str | Path, scenario: str | Path | None = None):
-    """(scenario, network) for a network file; the scenario is found from the network unless given."""
+def load_world(net: str | Path, scenario: str | Path | None = None, copies: int = 1, junctions=None):
+    """(scenario, network) for a network file; the scenario is found from the network unless given
+    (``scenarios/intersection.toml`` for a network abts did not make)."""
     scenario_path = Path(scenario) if scenario is not None else scenario_path_for(net)
     spec = load_scenario(scenario_path)
-    return spec, read_network(net, spec)
+    return spec, read_network(net, spec, copies=copies, junctions=junctions)
 
 
 class ScenarioCore:
@@ -46,8 +47,9 @@ class ScenarioCore:
     """
 
     def __init__(self, net: str | Path, scenario: str | Path | None = None, seed: int = 0, vectorised: bool = True,
-                 reward: dict | None = None, gui: bool = False, gui_delay_ms: float = REAL_TIME_DELAY_MS):
-        spec, self.network = load_world(net, scenario)
+                 reward: dict | None = None, gui: bool = False, gui_delay_ms: float = REAL_TIME_DELAY_MS,
+                 copies: int = 1, junctions=None):
+        spec, self.network = load_world(net, scenario, copies=copies, junctions=junctions)
         self.scenario = with_reward(spec, reward)
         k, e = self.network.copies, self.scenario.episode
         if not vectorised and k != 1:
@@ -64,8 +66,31 @@ class ScenarioCore:
         self.ego_speed = self.last_accel = self.last_action = zero
         self.peak_decel_mps2 = zero
         """The episode's largest deceleration so far, per copy (for the peak_decel reward term)."""
-        box = None if self.scenario.is_static else np.array([g.junction_box for g in self.network.geometry]).T
-        self.box = box if vectorised or box is None else tuple(box[:, 0].tolist())
+        self.box = None if self.scenario.is_static else rules.BoxCoordinates(
+            *(np.full(k, np.nan) if vectorised else np.nan for _ in range(6)))
+
+    @property
+    def sampling_sites(self):
+        """The sites sampled cases are drawn from: None on abts's own networks (each copy has its one site)."""
+        return None if self.network.generated else self.network.sites
+
+    def site_for(self, copy: int, case: Case, where: str = "case"):
+        """The site a case plays at in this copy, checked: its cars can start where the case says."""
+        try:
+            site = self.network.sites[self.network.site_index(case, copy)]
+        except ValueError as err:
+            raise CaseError(f"{where}: {err}") from None
+        check_fits(self.scenario, site, case, where)
+        return site
+
+    def _set_box(self, copy: int, site) -> None:
+        values = (*site.ego.box_m, *site.ego.crossing_m, *site.foe.box_m)
+        names = ("ego_box_in", "ego_box_out", "ego_crossing_in", "ego_crossing_out", "other_box_in", "other_box_out")
+        for name, value in zip(names, values):
+            if self.vectorised:
+                getattr(self.box, name)[copy] = value
+            else:
+                setattr(self.box, name, value)
 
     def step(self, actions, place: dict[int, Case] | None = None) -> StepResult:
         """Advance every copy one step; copies in ``place`` start a new episode with that case.
@@ -80,7 +105,11 @@ class ScenarioCore:
             actions = _one_value(actions)
         actions = xp.minimum(1.0, xp.maximum(-1.0, actions))
         accel = self.model.acceleration_mps2(actions, self.ego_speed)
-        r = self.readings = self.stepper.advance(accel if self.vectorised else (accel,), place)
+        placing = {copy: (case, self.site_for(copy, case)) for copy, case in place.items()}
+        if self.box is not None:
+            for copy, (_, site) in placing.items():
+                self._set_box(copy, site)
+        r = self.readings = self.stepper.advance(accel if self.vectorised else (accel,), placing)
         sit = rules.situation(self.scenario, r, self.box, xp)
         previous_action = self.last_action
         decel = xp.maximum(-accel, 0.0)
@@ -89,7 +118,7 @@ class ScenarioCore:
         self.ego_speed, self.last_action, self.last_accel = r.ego_speed, actions, accel
         self.steps = self.steps + 1
         self.cleared_steps = xp.where(sit.other_to_clear_m > 0, 0, self.cleared_steps + 1)
-        at_limit = self.steps >= self.scenario.max_steps
+        at_limit = (self.steps >= self.scenario.max_steps) | r.path_end  # the path's end: far past the junction
         outcome = rules.outcomes(self.scenario, sit, r.ego_speed, r.sumo_collision, at_limit, self.cleared_steps, xp)
         terms = rules.reward_terms(self.scenario, outcome, sit, actions, previous_action, r.ego_speed, r.other_speed,
                                    decel_rise, xp)
@@ -246,13 +275,13 @@ class AbtsEnv(gym.Env):
 
     def __init__(self, net: str | Path | None = None, scenario: str | Path | None = None, default_name: str | None = None,
                  sumo_seed: int = 0, reward: dict | None = None, fast_case_share: float = 0.0, gui: bool = False,
-                 gui_delay_ms: float = REAL_TIME_DELAY_MS):
+                 gui_delay_ms: float = REAL_TIME_DELAY_MS, junctions=None):
         if net is None:
             if default_name is None:
-                raise ValueError("AbtsEnv needs net= (a network made by tools/make_nets.py)")
+                raise ValueError("AbtsEnv needs net= (a SUMO network file)")
             net = default_net(default_name)
         self.core = ScenarioCore(net, scenario, seed=sumo_seed, vectorised=False, reward=reward, gui=gui,
-                                 gui_delay_ms=gui_delay_ms)
+                                 gui_delay_ms=gui_delay_ms, junctions=junctions)
         self.scenario = self.core.scenario
         self.fast_case_share = check_fast_share(self.scenario, fast_case_share)
         self.observation_space = observation_space(self.scenario)
@@ -283,7 +312,7 @@ class AbtsEnv(gym.Env):
             case = options["case"]
             self.case = case if isinstance(case, Case) else case_from_mapping(self.scenario, dict(case), "reset case")
         else:
-            self.case = sample_training_case(self.scenario, self.np_random, self.fast_case_share)
+            self.case = sample_training_case(self.scenario, self.np_random, self.fast_case_share, self.core.sampling_sites)
         result = self.core.step(0.0, {0: self.case})
         self._case_dict = asdict(self.case)
         return result.obs[0], self._info(result)

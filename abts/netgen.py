@@ -139,17 +139,29 @@ def write_plain(scenario: Scenario, out_dir: Path, stem: str, source: str, copie
     return nod, edg
 
 
-def write_routes(scenario: Scenario, path: Path, source: str, copies: int) -> None:
+def vtype_attributes(scenario: Scenario, speed_factor: float = 2.0) -> dict[str, str]:
+    """The cars' vType: the scenario's size, no driver imperfection, limits that never bind.
+
+    sigma=0, speedDev=0: SUMO draws no random numbers for these cars.  ``speed_factor``: SUMO
+    refuses to insert a car faster than its desired speed (lane limit × factor, capped by
+    maxSpeed); the stepper commands every car, so the limit must never bind (2 on abts's own
+    33.33 m/s roads; on other networks enough for every case speed on a 30 km/h street).
+    decel/emergencyDecel above the model's brake for the same reason.
+    """
     v = scenario.vehicle
-    root = etree.Element("routes")
-    # sigma=0, speedDev=0: no driver imperfection and no random speed factor, so SUMO draws no
-    # random numbers for these cars.  speedFactor=2: SUMO refuses to insert a car faster than
-    # its desired speed (lane limit × factor); the stepper commands every car, so the limit
-    # must never bind.  decel/emergencyDecel above the model's brake for the same reason.
-    common = dict(length=f"{v.length_m:.2f}", width=f"{v.width_m:.2f}", minGap="0.00", sigma="0",
-                  speedDev="0", speedFactor="2", accel="10", decel="10", emergencyDecel="10", maxSpeed="70")
+    return dict(length=f"{v.length_m:.2f}", width=f"{v.width_m:.2f}", minGap="0.00", sigma="0", speedDev="0",
+                speedFactor=f"{speed_factor:g}", accel="10", decel="10", emergencyDecel="10", maxSpeed="70")
+
+
+def write_vtypes(root, scenario: Scenario, speed_factor: float = 2.0) -> None:
+    common = vtype_attributes(scenario, speed_factor)
     etree.SubElement(root, "vType", id="ego_type", color="0,0.6,1", **common)
     etree.SubElement(root, "vType", id="other_type", color="1,0.3,0", **common)
+
+
+def write_routes(scenario: Scenario, path: Path, source: str, copies: int) -> None:
+    root = etree.Element("routes")
+    write_vtypes(root, scenario)
     for copy in range(copies):
         for route_id, edges in routes(scenario, copy).items():
             etree.SubElement(root, "route", id=route_id, edges=" ".join(edges))

@@ -11,6 +11,7 @@ Episode rules (thresholds from the scenario file; docs/design.md explains why):
   bumper, or the stop line):
 
   - ``collision``: gap < safety distance, or SUMO reports a collision;
+    (the gap runs along the ego's path, the route coordinate of the obstacle minus the ego's);
   - ``early_stop``: speed < ``stopped_speed_mps`` while gap > ``early_stop_gap_m``;
     and, at the time limit, a gap still above ``early_stop_gap_m`` (a crawl that
     never reaches the obstacle is an early stop too);
@@ -19,12 +20,14 @@ Episode rules (thresholds from the scenario file; docs/design.md explains why):
     that ended the episode would forfeit the rest of the +δ, making creeping the
     best strategy (docs/design.md, on what the paper's reward pays).
 
-* scenario 2 (``intersection``) — the safety box is the junction's area widened by
-  the safety distance on every side:
+* scenario 2 (``intersection``) — the safety box is the junction's outline widened by
+  the safety distance on every side; whether a car's body overlaps it is read from the
+  car's route coordinate (:mod:`abts.sites` precomputes where along each path the body
+  enters and leaves it, for curved paths and any crossing angle):
 
   - ``collision``: both cars' bodies overlap the safety box at once, or SUMO
     reports a collision;
-  - ``high_speed``: the ego's body overlaps the junction area at a speed above
+  - ``high_speed``: the ego's body overlaps the junction's outline at a speed above
     ``intersection_speed_limit_mps``;
   - ``early_stop``: stopped farther than ``early_stop_gap_m`` before the safety box,
     or still stopped ``restart_grace_s`` after the crossing car has left the box
@@ -68,7 +71,7 @@ class Situation:
     rel_vy: object
     distance_m: object
     gap_m: object
-    """Scenario 1: along the heading to the obstacle.  Scenario 2: ego front to the safety box."""
+    """Scenario 1: along the ego's path to the obstacle.  Scenario 2: ego front to the safety box."""
     ttc_s: object
     ego_in_box: object
     other_in_box: object
@@ -81,30 +84,27 @@ class Situation:
     """Scenario 2: distance the crossing car still drives until its rear leaves the safety box (≤ 0: cleared)."""
 
 
-def _body_box(xp, x, y, heading, length, width):
-    """Axis-aligned bounds (xmin, ymin, xmax, ymax) of a car whose front bumper is at (x, y)."""
-    c, s = xp.cos(heading), xp.sin(heading)
-    rear_x, rear_y = x - length * c, y - length * s
-    half_x, half_y = xp.abs(s) * width / 2, xp.abs(c) * width / 2
-    return (xp.minimum(x, rear_x) - half_x, xp.minimum(y, rear_y) - half_y,
-            xp.maximum(x, rear_x) + half_x, xp.maximum(y, rear_y) + half_y)
-
-
-def _overlaps(body, box, margin):
-    return (body[0] < box[2] + margin) & (body[2] > box[0] - margin) & (body[1] < box[3] + margin) & (body[3] > box[1] - margin)
-
-
 def _time_to(xp, distance, speed, already):
     """Time for a car at constant speed to cover ``distance`` (``already`` if it is ≤ 0, inf if stopped)."""
     moving_time = distance / xp.maximum(speed, 1e-9)
     return xp.where(distance <= 0, already, xp.where(speed > 0, moving_time, xp.inf))
 
 
-def situation(scenario: Scenario, r, box, xp) -> Situation:
-    """Observed and derived geometry from the stepper's readings ``r``.
+@dataclass(slots=True)
+class BoxCoordinates:
+    """Scenario 2: where along each car's path its body is in the safety box and on the crossing
+    (route coordinates of the front bumper, m; floats for one copy, (K,) arrays for many)."""
 
-    ``box``: (xmin, ymin, xmax, ymax) of each copy's junction area (scenario 2).
-    """
+    ego_box_in: object
+    ego_box_out: object
+    ego_crossing_in: object
+    ego_crossing_out: object
+    other_box_in: object
+    other_box_out: object
+
+
+def situation(scenario: Scenario, r, box: BoxCoordinates | None, xp) -> Situation:
+    """Observed and derived geometry from the stepper's readings ``r``; ``box``: scenario 2's safety box."""
     c, s = xp.cos(r.ego_heading), xp.sin(r.ego_heading)
     dx, dy = r.other_x - r.ego_x, r.other_y - r.ego_y
     ovx = r.other_speed * xp.cos(r.other_heading) - r.ego_speed * c
@@ -114,33 +114,20 @@ def situation(scenario: Scenario, r, box, xp) -> Situation:
     distance = xp.hypot(dx, dy)
     no = r.sumo_collision & False
     if scenario.is_static:  # time until the safety distance is breached, the collision of scenario 1
-        ttc = _time_to(xp, rel_x - scenario.episode.safety_distance_m, r.ego_speed, 0.0)
+        gap = r.other_route_m - r.ego_route_m
+        ttc = _time_to(xp, gap - scenario.episode.safety_distance_m, r.ego_speed, 0.0)
         never = rel_x * 0.0 + xp.inf  # no safety box in scenario 1
-        return Situation(rel_x, rel_y, rel_vx, rel_vy, distance, rel_x, ttc, no, no, no, never, never, never)
+        return Situation(rel_x, rel_y, rel_vx, rel_vy, distance, gap, ttc, no, no, no, never, never, never)
 
-    v = scenario.vehicle
-    margin = scenario.episode.safety_distance_m
-    ego_body = _body_box(xp, r.ego_x, r.ego_y, r.ego_heading, v.length_m, v.width_m)
-    other_body = _body_box(xp, r.other_x, r.other_y, r.other_heading, v.length_m, v.width_m)
-    centre_x, centre_y = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
-    half_w, half_h = (box[2] - box[0]) / 2, (box[3] - box[1]) / 2
-
-    def along(x, y, heading):
-        """Distances along the heading from the front bumper to where the car enters / has left the safety box."""
-        hc, hs = xp.cos(heading), xp.sin(heading)
-        to_centre = hc * (centre_x - x) + hs * (centre_y - y)
-        half = xp.abs(hc) * half_w + xp.abs(hs) * half_h + margin
-        return to_centre - half, to_centre + half + v.length_m
-
-    ego_near, ego_far = along(r.ego_x, r.ego_y, r.ego_heading)
-    other_near, other_far = along(r.other_x, r.other_y, r.other_heading)
+    ego_near, ego_far = box.ego_box_in - r.ego_route_m, box.ego_box_out - r.ego_route_m
+    other_near, other_far = box.other_box_in - r.other_route_m, box.other_box_out - r.other_route_m
+    on_crossing = (box.ego_crossing_in - r.ego_route_m < 0) & (box.ego_crossing_out - r.ego_route_m > 0)
     # Constant-speed time to collision: when both cars' stays in the safety box overlap.
     start = xp.maximum(_time_to(xp, ego_near, r.ego_speed, 0.0), _time_to(xp, other_near, r.other_speed, 0.0))
     end = xp.minimum(_time_to(xp, ego_far, r.ego_speed, -xp.inf), _time_to(xp, other_far, r.other_speed, -xp.inf))
     ttc = xp.where(start < end, start, xp.inf)
-    return Situation(rel_x, rel_y, rel_vx, rel_vy, distance, ego_near, ttc,
-                     _overlaps(ego_body, box, margin), _overlaps(other_body, box, margin),
-                     _overlaps(ego_body, box, 0.0), ego_far, other_near, other_far)
+    return Situation(rel_x, rel_y, rel_vx, rel_vy, distance, ego_near, ttc, (ego_near < 0) & (ego_far > 0),
+                     (other_near < 0) & (other_far > 0), on_crossing, ego_far, other_near, other_far)
 
 
 def outcomes(scenario: Scenario, sit: Situation, ego_speed, sumo_collision, at_time_limit, cleared_steps, xp):

@@ -36,10 +36,11 @@ from dataclasses import dataclass
 import libsumo
 import numpy as np
 
-from abts.cases import Case
+from abts.cases import Case, stop_distances
 from abts.netgen import GUI_WINDOW_SIZE, REAL_TIME_DELAY_MS, sibling, sumo_binary
 from abts.network import Network
 from abts.scenario import Scenario
+from abts.sites import CarPath, Site
 
 # The per-step calls go straight to libsumo's compiled functions: the Python wrappers in front
 # of them (a static method each, and a step-listener manager around simulationStep, which
@@ -54,6 +55,7 @@ def _fast(name: str, fallback):
 _position = _fast("vehicle_getPosition", libsumo.vehicle.getPosition)
 _speed = _fast("vehicle_getSpeed", libsumo.vehicle.getSpeed)
 _angle = _fast("vehicle_getAngle", libsumo.vehicle.getAngle)
+_distance = _fast("vehicle_getDistance", libsumo.vehicle.getDistance)
 _set_acceleration = _fast("vehicle_setAcceleration", libsumo.vehicle.setAcceleration)
 _simulation_step = _fast("simulation_step", libsumo.simulationStep)
 SPEED_MODE_NO_CHECKS = 32
@@ -71,7 +73,10 @@ class Readings:
 
     ``other`` is the stopped car (its rear bumper), the stop line, or the crossing
     car (its front bumper); positions in m, speeds in m/s, headings in radians
-    counter-clockwise from east.
+    counter-clockwise from east.  ``ego_route_m`` and ``other_route_m`` are the front
+    bumpers' route coordinates along their site's paths (:class:`abts.sites.CarPath`; the
+    obstacle's for scenario 1), and ``path_end`` says the ego is about to reach the end of
+    its path (its episode must end: a network's edge of the map, long after the junction).
     """
 
     ego_x: np.ndarray
@@ -83,10 +88,14 @@ class Readings:
     other_speed: np.ndarray
     other_heading: np.ndarray
     sumo_collision: np.ndarray
+    ego_route_m: np.ndarray
+    other_route_m: np.ndarray
+    path_end: np.ndarray
 
     @classmethod
     def zeros(cls, copies: int) -> "Readings":
-        return cls(*(np.zeros(copies) for _ in range(8)), np.zeros(copies, bool))
+        return cls(*(np.zeros(copies) for _ in range(8)), np.zeros(copies, bool), np.zeros(copies), np.zeros(copies),
+                   np.zeros(copies, bool))
 
 
 def sumo_version() -> str:
@@ -120,7 +129,15 @@ class SumoStepper:
         self._placed = [False] * self.copies  # whether the copy's cars are in the simulation
         # Moving objects are read from SUMO; a stop line or a stopped car is a fixed point.
         self._foes = self._other if scenario.kind == "intersection" else []
-        self._obstacle_xy = [g.obstacle_xy for g in network.geometry]
+        self.sites = [network.sites[min(copy, len(network.sites) - 1)] for copy in range(k)]
+        """The site each copy plays at (its current episode's)."""
+        self._obstacle_xy = [site.target_xy for site in self.sites]
+        self._ego_start_m = np.zeros(k)
+        self._other_start_m = np.array([site.target_m for site in self.sites], float)
+        self._ego_end_m = np.full(k, np.inf)
+        self._foe_end_m = np.full(k, np.inf)
+        self._foe_held = [False] * k
+        self._routes: set[str] = set()
         self.readings.other_x[:], self.readings.other_y[:] = zip(*self._obstacle_xy)
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -136,6 +153,7 @@ class SumoStepper:
             # A fast car close behind the stopped one needs emergency braking by SUMO's own
             # standards; insertionChecks=none alone still refuses it (seen on SUMO 1.28).
             "--emergency-insert", "true",
+            "--insertion-checks", "none",  # on other networks the vehicle parameter alone does not do (SUMO 1.28)
             "--seed", str(self.seed),
             "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
         ]
@@ -189,8 +207,9 @@ class SumoStepper:
             self._forget_vehicles()
 
     def _forget_vehicles(self) -> None:
-        """A fresh simulation holds no vehicles."""
+        """A fresh simulation holds no vehicles, and no routes added at run time."""
         self._placed = [False] * self.copies
+        self._routes = set()
 
     def close(self) -> None:
         global _owner
@@ -202,41 +221,62 @@ class SumoStepper:
 
     # -- stepping ----------------------------------------------------------------------------
 
-    def _place(self, copy: int, case: Case) -> None:
-        geometry = self.network.geometry[copy]
+    def _place(self, copy: int, case: Case, site: Site) -> None:
         ego, other = self._ego[copy], self._other[copy]
         if self._placed[copy]:
             for vehicle in (ego, other) if self._has_other_vehicle else (ego,):
                 libsumo.vehicle.remove(vehicle)
-        length = self.scenario.vehicle.length_m
+        self.sites[copy] = site
+        ego_m, foe_m = stop_distances(self.scenario, case)
         if self.scenario.kind == "intersection":
-            ego_pos = geometry.ego_lane_length_m - case.ego_distance
-            self._add(other, geometry.foe_route, geometry.foe_lane_length_m - case.foe_distance, case.foe_speed)
+            self._foe_end_m[copy] = self._add(other, site.foe, foe_m, case.foe_speed)
+            self._other_start_m[copy] = site.foe.stop_m - foe_m
             libsumo.vehicle.setSpeed(other, case.foe_speed)  # held every step: it drives through regardless
+            self._foe_held[copy] = False
+            if site.tls:
+                self._give_green(site)
         else:
-            ego_pos = geometry.obstacle_lane_pos_m - case.obstacle_distance
-            if self._has_other_vehicle:
-                self._add(other, geometry.ego_route, geometry.obstacle_lane_pos_m + length, 0.0)
+            self._obstacle_xy[copy] = site.target_xy
+            self.readings.other_x[copy], self.readings.other_y[copy] = site.target_xy
+            self._other_start_m[copy] = site.target_m
+            if self._has_other_vehicle:  # the stopped car, its front bumper on the stop line
+                self._add(other, site.ego, 0.0, 0.0)
                 libsumo.vehicle.setSpeed(other, 0.0)
-        self._add(ego, geometry.ego_route, ego_pos, case.ego_speed, type_id="ego_type")
+        self._ego_start_m[copy] = site.ego.stop_m - ego_m
+        self._ego_end_m[copy] = self._add(ego, site.ego, ego_m, case.ego_speed, type_id="ego_type")
         self._placed[copy] = True
 
-    @staticmethod
-    def _add(vehicle: str, route: str, lane_pos_m: float, speed_mps: float, type_id: str = "other_type") -> None:
-        libsumo.vehicle.add(vehicle, route, typeID=type_id, departLane="0", departPos=f"{lane_pos_m:.6f}",
-                            departSpeed=f"{speed_mps:.6f}")
+    def _add(self, vehicle: str, path: CarPath, to_stop_m: float, speed_mps: float, type_id: str = "other_type") -> float:
+        """Insert a car ``to_stop_m`` before its path's stop line; returns the path's end (route coordinate)."""
+        index, lane_pos_m = path.depart(to_stop_m)
+        route = f"{'.'.join(path.edges[index:index + 2])}~{len(path.edges) - index}"
+        if route not in self._routes:
+            libsumo.route.add(route, list(path.edges[index:]))
+            self._routes.add(route)
+        libsumo.vehicle.add(vehicle, route, typeID=type_id, departLane=str(path.lanes[index]),
+                            departPos=f"{lane_pos_m:.6f}", departSpeed=f"{speed_mps:.6f}")
         libsumo.vehicle.setParameter(vehicle, "insertionChecks", "none")
         libsumo.vehicle.setSpeedMode(vehicle, SPEED_MODE_NO_CHECKS)
         libsumo.vehicle.setLaneChangeMode(vehicle, 0)
+        return path.edge_start_m[-1] + path.edge_length_m[-1]
 
-    def advance(self, accelerations_mps2=None, place: dict[int, Case] | None = None) -> Readings:
-        """One simulation step: copies in ``place`` get new cars (inserted this step), the others
-        apply their acceleration (a sequence, one per copy).  Returns the readings after the step:
+    @staticmethod
+    def _give_green(site: Site) -> None:
+        """The ego's light green, the foe's red (and every other link red): the foe runs its red light."""
+        links = len(libsumo.trafficlight.getRedYellowGreenState(site.tls))
+        state = ["r"] * links
+        if 0 <= site.ego_link < links:
+            state[site.ego_link] = "G"
+        libsumo.trafficlight.setRedYellowGreenState(site.tls, "".join(state))
+
+    def advance(self, accelerations_mps2=None, place: dict[int, tuple[Case, Site]] | None = None) -> Readings:
+        """One simulation step: copies in ``place`` get new cars for (case, site) (inserted this step), the
+        others apply their acceleration (a sequence, one per copy).  Returns the readings after the step:
         arrays of shape (K,), or plain floats for a ``scalar`` stepper."""
         place = place or {}
         self._ensure_running(resetting_all=len(place) == self.copies)
-        for copy, case in place.items():
-            self._place(copy, case)
+        for copy, (case, site) in place.items():
+            self._place(copy, case, site)
         if accelerations_mps2 is not None:
             step = self.scenario.episode.step_s
             for copy in range(self.copies):
@@ -258,24 +298,45 @@ class SumoStepper:
         if self.scalar:  # the single environment's path: plain floats, no arrays
             ego = egos[0]
             heading = _heading_from_sumo(_angle(ego))
+            speed, ego_m = _speed(ego), self._ego_start_m[0] + _distance(ego)
             if self._foes:
                 foe = self._foes[0]
                 other = (*_position(foe), _speed(foe), _heading_from_sumo(_angle(foe)))
+                other_m = self._other_start_m[0] + _distance(foe)
+                self._hold_at_end(0, other_m, other[2])
             else:
-                other = (*self._obstacle_xy[0], 0.0, heading)
-            return Readings(*_position(ego), _speed(ego), heading, *other, ego in colliding)
+                other, other_m = (*self._obstacle_xy[0], 0.0, heading), self._other_start_m[0]
+            return Readings(*_position(ego), speed, heading, *other, ego in colliding, ego_m, other_m,
+                            self._ego_end_m[0] - ego_m < self._end_margin_m(speed))
         r = self.readings
         r.ego_x[:], r.ego_y[:] = zip(*[_position(v) for v in egos])
         r.ego_speed[:] = [_speed(v) for v in egos]
         r.ego_heading[:] = _heading_from_sumo(np.array([_angle(v) for v in egos]))
+        r.ego_route_m[:] = self._ego_start_m + np.array([_distance(v) for v in egos])
+        r.path_end[:] = self._ego_end_m - r.ego_route_m < self._end_margin_m(r.ego_speed)
         r.sumo_collision[:] = [v in colliding for v in egos] if colliding else False
         if self._foes:
             r.other_x[:], r.other_y[:] = zip(*[_position(v) for v in self._foes])
             r.other_speed[:] = [_speed(v) for v in self._foes]
             r.other_heading[:] = _heading_from_sumo(np.array([_angle(v) for v in self._foes]))
+            r.other_route_m[:] = self._other_start_m + np.array([_distance(v) for v in self._foes])
+            for copy in np.flatnonzero(self._foe_end_m - r.other_route_m < self._end_margin_m(r.other_speed)):
+                self._hold_at_end(copy, r.other_route_m[copy], r.other_speed[copy])
         else:  # the stop line, or the stopped car's rear bumper: fixed, in the ego's direction
             r.other_heading[:] = r.ego_heading
+            r.other_route_m[:] = self._other_start_m
         return r
+
+    def _end_margin_m(self, speed_mps):
+        """Room a car needs not to run off its path's end in the next step (m): SUMO would remove it."""
+        step = self.scenario.episode.step_s
+        return 2.0 * (speed_mps + 10.0 * step) * step + 1.0
+
+    def _hold_at_end(self, copy: int, route_m: float, speed_mps: float) -> None:
+        """Stop the foe before its path ends (it left the junction long before: :data:`abts.sites.EXIT_BEYOND_BOX_M`)."""
+        if not self._foe_held[copy] and self._foe_end_m[copy] - route_m < self._end_margin_m(speed_mps):
+            libsumo.vehicle.setSpeed(self._foes[copy], 0.0)
+            self._foe_held[copy] = True
 
     def vehicle_count(self) -> int:
         self._ensure_running()

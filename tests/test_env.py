@@ -6,6 +6,7 @@ import math
 
 import gymnasium as gym
 import numpy as np
+import sumolib
 import pytest
 from gymnasium.utils.env_checker import check_env
 
@@ -60,10 +61,10 @@ def test_first_observation_shows_requested_speed_and_distance(make_env, name, ca
         assert info["gap_m"] == pytest.approx(case["obstacle_distance"], abs=1e-4)
         np.testing.assert_allclose(history[-1], [case["obstacle_distance"], 0.0, -case["ego_speed"], 0.0], atol=1e-4)
     else:
-        box = env.core.network.geometry[0].junction_box
-        # ego front at its stop line minus ego_distance; the foe's front likewise on its road
-        ego_front_y = box[1] - case["ego_distance"]
-        foe_front_x = box[0] - case["foe_distance"]
+        net = sumolib.net.readNet(str(env.core.network.path))
+        # ego front at its stop line (the end of its approach lane) minus ego_distance; the foe's likewise
+        ego_front_y = net.getLane("ego_in_0").getShape()[-1][1] - case["ego_distance"]
+        foe_front_x = net.getLane("foe_in_0").getShape()[-1][0] - case["foe_distance"]
         np.testing.assert_allclose(history[-1], [0.0 - ego_front_y, 0.0 - foe_front_x, -case["ego_speed"], -case["foe_speed"]],
                                    atol=1e-4)
         assert info["gap_m"] == pytest.approx(case["ego_distance"] - env.scenario.episode.safety_distance_m, abs=1e-4)

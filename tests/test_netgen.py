@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import pytest
+import sumolib
 
 from abts.netgen import netconvert_binary
 from abts.network import NetworkError, read_network, scenario_path_for
@@ -35,17 +36,25 @@ def test_sumocfg_runs_in_sumo(name):
     assert result.returncode == 0, result.stderr
 
 
+def net_length(name: str, lane: str) -> float:
+    return sumolib.net.readNet(str(net_path(name))).getLane(lane).getLength()
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_geometry_fits_the_scenario(name):
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
     network = read_network(net_path(name), scenario)
-    g = network.geometry[0]
+    site = network.sites[0]
     farthest = (scenario.cases.obstacle_distance or scenario.cases.ego_distance)[1]
-    assert g.obstacle_lane_pos_m >= farthest + scenario.vehicle.length_m  # the farthest start fits on the road
+    assert site.ego.run_up_m >= farthest + scenario.vehicle.length_m  # the farthest start fits on the road
     if not scenario.is_static:
-        xmin, ymin, xmax, ymax = g.junction_box
-        assert xmin < 0 < xmax and ymin < 0 < ymax
-        assert g.obstacle_xy[1] == pytest.approx(ymin)  # the ego's stop line is the junction's edge
+        shape = sumolib.net.readNet(str(net_path(name))).getNode("center").getShape()
+        ymin = min(y for _, y in shape)
+        assert min(x for x, _ in shape) < 0 < max(x for x, _ in shape) and ymin < 0 < max(y for _, y in shape)
+        # The ego's stop line is the junction's edge; its body enters the safety box the safety distance before it.
+        assert site.ego.stop_m == pytest.approx(net_length(name, "ego_in_0"))
+        assert site.ego.box_m[0] == pytest.approx(site.ego.stop_m - scenario.episode.safety_distance_m, abs=1e-5)
+        assert site.ego.crossing_m[0] == pytest.approx(site.ego.stop_m, abs=1e-5)
 
 
 def test_bad_networks_give_one_line_errors(tmp_path):
@@ -53,8 +62,14 @@ def test_bad_networks_give_one_line_errors(tmp_path):
     with pytest.raises(NetworkError, match="network file not found"):
         read_network(tmp_path / "nope.net.xml", scenario)
     foreign = tmp_path / "foreign.net.xml"
-    foreign.write_text('<?xml version="1.0"?>\n<net/>\n')
-    with pytest.raises(NetworkError, match="not an abts network"):
+    foreign.write_text('<?xml version="1.0"?>\n<net version="1.20"/>\n')
+    with pytest.raises(NetworkError, match="no junction fits intersection"):
+        read_network(foreign, scenario)
+    foreign.write_text('<?xml version="1.0"?>\n<net version="1.20"><edge id="a"\n')
+    with pytest.raises(NetworkError, match="cannot read its junctions"):
+        read_network(foreign, scenario)
+    foreign.write_text('<?xml version="1.0"?>\n<routes/>\n')
+    with pytest.raises(NetworkError, match="not a SUMO network"):
         read_network(foreign, scenario)
     with pytest.raises(NetworkError, match="built for kind 'static_obstacle'"):
         read_network(NETS / "static_obstacle.net.xml", scenario)
@@ -125,25 +140,26 @@ def test_sumocfg_opens_with_the_representative_case(name):
     from abts.netgen import representative_case
 
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
-    g = read_network(net_path(name), scenario).geometry[0]
+    site = read_network(net_path(name), scenario).sites[0]
     case, run = representative_case(scenario), open_sumocfg(name)
     assert run["step_s"] == scenario.episode.step_s and run["end_s"] == pytest.approx(scenario.episode.time_limit_s)
     first = run["first"]
     # The cars stand where abts's stepper would put them for this case (front bumpers, SUMO coordinates).
     if name == "static_obstacle":
         assert set(first) == {"ego.0", "obstacle.0"}
-        assert first["obstacle.0"] == pytest.approx([g.obstacle_xy[0] + scenario.vehicle.length_m, 0.0, 0.0], abs=0.01)
-        assert first["ego.0"] == pytest.approx([g.obstacle_xy[0] - case["obstacle_distance"], 0.0, case["ego_speed"]],
+        assert first["obstacle.0"] == pytest.approx([site.target_xy[0] + scenario.vehicle.length_m, 0.0, 0.0], abs=0.01)
+        assert first["ego.0"] == pytest.approx([site.target_xy[0] - case["obstacle_distance"], 0.0, case["ego_speed"]],
                                                abs=0.01)
     elif name == "stop_sign":
         assert set(first) == {"ego.0"}
-        assert first["ego.0"] == pytest.approx([0.0, g.obstacle_xy[1] - case["obstacle_distance"], case["ego_speed"]],
+        assert first["ego.0"] == pytest.approx([0.0, site.target_xy[1] - case["obstacle_distance"], case["ego_speed"]],
                                                abs=0.01)
     else:
         assert set(first) == {"ego.0", "foe.0"}
-        xmin = g.junction_box[0]
-        assert first["ego.0"] == pytest.approx([0.0, g.obstacle_xy[1] - case["ego_distance"], case["ego_speed"]], abs=0.01)
-        assert first["foe.0"] == pytest.approx([xmin - case["foe_distance"], 0.0, case["foe_speed"]], abs=0.01)
+        net = sumolib.net.readNet(str(net_path(name)))
+        ego_stop, foe_stop = net.getLane("ego_in_0").getShape()[-1], net.getLane("foe_in_0").getShape()[-1]
+        assert first["ego.0"] == pytest.approx([0.0, ego_stop[1] - case["ego_distance"], case["ego_speed"]], abs=0.01)
+        assert first["foe.0"] == pytest.approx([foe_stop[0] - case["foe_distance"], 0.0, case["foe_speed"]], abs=0.01)
 
 
 def test_sumocfg_cars_behave_as_in_the_scenario():
