@@ -44,10 +44,12 @@ class Case:
     ego_to: str | None = None
     foe_from: str | None = None
     foe_to: str | None = None
+    net: str | None = None
+    """With several networks (:class:`abts.env.NetworkChoice`): the network file the case plays on."""
 
     def values(self) -> dict:
         """The columns that are set (site, then physical), by their case keys."""
-        values = {k: v for k, v in asdict(self).items() if v is not None and k != "case"}
+        values = {k: v for k, v in asdict(self).items() if v is not None and k not in ("case", "net")}
         return {**{k: values.pop(k) for k in SITE_COLUMNS if k in values}, **values}
 
     def site_values(self) -> dict:
@@ -68,7 +70,7 @@ def case_from_mapping(scenario: Scenario, mapping: dict, where: str = "case") ->
     columns = columns_for(scenario)
     sites = site_columns(scenario.kind)
     for key in mapping:
-        if key not in columns and key not in sites and key != "case":
+        if key not in columns and key not in sites and key not in ("case", "net"):
             raise CaseError(f"{where}: unknown key '{key}' for {scenario.kind} (expected {[*sites, *columns]})")
     values = {}
     for key in columns:
@@ -88,7 +90,8 @@ def case_from_mapping(scenario: Scenario, mapping: dict, where: str = "case") ->
         raise CaseError(f"{where}: names a site but lacks {missing} (a site is {list(sites)})")
     _check_physical(scenario, values, where, road=not named)
     name = mapping.get("case")
-    return Case(**values, case=None if name in (None, "") else str(name), **named)
+    net = mapping.get("net")
+    return Case(**values, case=None if name in (None, "") else str(name), **named, net=None if net in (None, "") else str(net))
 
 
 def _check_physical(scenario: Scenario, values: dict, where: str, road: bool = True) -> None:
@@ -233,7 +236,7 @@ def read_cases_csv(scenario: Scenario, path: str | Path) -> list[Case]:
         if reader.fieldnames is None:
             raise CaseError(f"{path}: empty cases file (expected a header with {list(columns_for(scenario))})")
         header = [name.strip() for name in reader.fieldnames]
-        known = [*site_columns(scenario.kind), *columns_for(scenario)]
+        known = [*site_columns(scenario.kind), *columns_for(scenario), "net"]
         for column in header:
             if column not in known and column != "case":
                 raise CaseError(f"{path}: unknown column '{column}' for {scenario.kind} (expected {known})")

@@ -7,16 +7,19 @@ single-copy Gymnasium environment on top of it.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import gymnasium as gym
+from gymnasium.utils import seeding
 import numpy as np
 
 from abts import rules
-from abts.cases import Case, CaseError, case_from_mapping, check_fast_share, check_fits, sample_training_case
+from abts.cases import (Case, CaseError, case_from_mapping, check_fast_share, check_fits, sample_case,
+                        sample_training_case)
 from abts.netgen import REAL_TIME_DELAY_MS
-from abts.network import read_network, scenario_path_for
+from abts.network import NetworkError, read_network, scenario_path_for
 from abts.scenario import Scenario, load_scenario, with_reward
 from abts.sumo_stepper import SumoStepper
 from abts.vehicle import LongitudinalModel, split_action
@@ -311,6 +314,8 @@ class AbtsEnv(gym.Env):
         if options.get("case") is not None:
             case = options["case"]
             self.case = case if isinstance(case, Case) else case_from_mapping(self.scenario, dict(case), "reset case")
+            if self.case.net is not None and Path(self.case.net).resolve() != self.core.network.path.resolve():
+                raise CaseError(f"reset case: plays on {self.case.net}, not on this environment's {self.core.network.path}")
         else:
             self.case = sample_training_case(self.scenario, self.np_random, self.fast_case_share, self.core.sampling_sites)
         result = self.core.step(0.0, {0: self.case})
@@ -347,3 +352,89 @@ class AbtsEnv(gym.Env):
 
     def close(self):
         self.core.close()
+
+
+def network_files(paths) -> list[Path]:
+    """Network files from paths and folders (a folder: its ``*.net.xml`` and ``*.net.xml.gz``, sorted)."""
+    files = []
+    for given in paths:
+        path = Path(given)
+        if path.is_dir():
+            found = sorted([*path.glob("*.net.xml"), *path.glob("*.net.xml.gz")])
+            if not found:
+                raise NetworkError(f"{path}: a folder without network files (*.net.xml, *.net.xml.gz)")
+            files += found
+        else:
+            files.append(path)
+    return files
+
+
+class NetworkChoice(gym.Env):
+    """Several networks of one scenario as one environment: each episode draws a network, then a case on it.
+
+    Every network gets its own :class:`AbtsEnv`; libsumo runs one simulation per process, so
+    switching networks restarts the simulation (an episode's reset; about as costly as a few
+    dozen steps).  ``reset(seed=s)`` seeds the draw with ``s`` and network i's cases with
+    ``s + 1 + i``.  A case given to ``reset(options={"case": ...})`` names its network
+    (``net``); :meth:`sample_cases` gives such cases, for evaluation.  ``info["net"]`` says
+    where an episode plays.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, nets, scenario: str | Path | None = None, junctions=None, **kwargs):
+        nets = network_files(nets)
+        if not nets:
+            raise NetworkError("no network given")
+        self.envs = [AbtsEnv(net=net, scenario=scenario, junctions=junctions, **kwargs) for net in nets]
+        self.paths = [env.core.network.path.resolve() for env in self.envs]
+        self.scenario = self.envs[0].scenario
+        for env, path in zip(self.envs, self.paths):
+            if (env.scenario.name, env.scenario.kind) != (self.scenario.name, self.scenario.kind):
+                raise NetworkError(f"{path}: plays {env.scenario.name}, the other networks {self.scenario.name}; "
+                                   "pass one --scenario for all")
+        self.observation_space, self.action_space = self.envs[0].observation_space, self.envs[0].action_space
+        self.current = self.envs[0]
+
+    def _index(self, net) -> int:
+        path = Path(net).resolve()
+        if path not in self.paths:
+            raise CaseError(f"reset case: network {net} is not one of this environment's {len(self.paths)}")
+        return self.paths.index(path)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            for i, env in enumerate(self.envs):
+                env.np_random, _ = seeding.np_random(seed + 1 + i)  # network i's case generator
+        case = (options or {}).get("case")
+        if case is not None:
+            net = case.net if isinstance(case, Case) else dict(case).get("net")
+            if net is None:
+                raise CaseError("reset case: with several networks a case names its network ('net')")
+            index = self._index(net)
+        else:
+            index = int(self.np_random.integers(len(self.envs)))
+        self.current = self.envs[index]
+        obs, info = self.current.reset(options=options)
+        return obs, info | {"net": str(self.paths[index])}
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.current.step(action)
+        return obs, reward, terminated, truncated, info | {"net": str(self.paths[self.envs.index(self.current)])}
+
+    def sample_cases(self, count: int, seed: int) -> list[Case]:
+        """``count`` cases spread over the networks (network drawn per case), each naming its network."""
+        rng = np.random.default_rng(seed)
+        picks = rng.integers(len(self.envs), size=count)
+        width = len(str(max(count - 1, 0)))
+        cases = []
+        for i, pick in enumerate(picks):
+            env = self.envs[pick]
+            case = sample_case(self.scenario, rng, sites=env.core.sampling_sites)
+            cases.append(dataclasses.replace(case, case=f"s{seed}_{i:0{width}d}", net=str(self.paths[pick])))
+        return cases
+
+    def close(self):
+        for env in self.envs:
+            env.close()

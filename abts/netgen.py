@@ -229,10 +229,15 @@ def _scene_vehicles(scenario: Scenario, case: dict, copy: int, lanes) -> list[di
     return [foe, ego]
 
 
-def _scene_types(scenario: Scenario, case: dict) -> list[dict]:
-    """vTypes for cars no one commands: SUMO's own driver, at the case's speed, stopping at the safety distance."""
+def scene_types(scenario: Scenario, case: dict, red_light: bool = False, speed_factor: float | None = None) -> list[dict]:
+    """vTypes for cars no one commands: SUMO's own driver, at the case's speed, stopping at the safety distance.
+
+    ``red_light``: the foe also drives through a red light (a junction with a traffic light).  ``speed_factor``:
+    the cars may drive this many times the lane's limit (a case above a street's limit).
+    """
     v, e = scenario.vehicle, scenario.episode
-    common = dict(length=f"{v.length_m:.2f}", width=f"{v.width_m:.2f}", minGap=f"{e.safety_distance_m:.2f}", sigma="0",
+    faster = {} if speed_factor is None else {"speedFactor": f"{speed_factor:g}"}
+    common = dict(**faster, length=f"{v.length_m:.2f}", width=f"{v.width_m:.2f}", minGap=f"{e.safety_distance_m:.2f}", sigma="0",
                   speedDev="0", accel=f"{v.max_drive_mps2:.2f}", decel="4.50",  # SUMO's default comfortable braking
                   emergencyDecel=f"{v.max_brake_mps2:.2f}")
     types = [dict(id="ego_scene", color="0,0.6,1", maxSpeed=f"{case['ego_speed']:.2f}", **common)]
@@ -240,8 +245,9 @@ def _scene_types(scenario: Scenario, case: dict) -> list[dict]:
         types.append(dict(id="obstacle_scene", color="1,0.3,0", **common))
     if scenario.kind == "intersection":
         # The crossing car ignores the ego's right of way, as in the paper: SUMO's junction model told to disregard foes.
+        red = dict(jmDriveAfterRedTime="3600", jmDriveRedSpeed=f"{case['foe_speed']:.2f}") if red_light else {}
         types.append(dict(id="foe_scene", color="1,0.3,0", maxSpeed=f"{case['foe_speed']:.2f}", jmIgnoreFoeProb="1",
-                          jmIgnoreFoeSpeed="100", jmIgnoreJunctionFoeProb="1", impatience="1", **common))
+                          jmIgnoreFoeSpeed="100", jmIgnoreJunctionFoeProb="1", impatience="1", **red, **common))
     return types
 
 
@@ -250,7 +256,7 @@ def write_scene(scenario: Scenario, net: Path, path: Path, source: str, copies: 
     case = representative_case(scenario)
     root = etree.Element("routes")
     root.append(etree.Comment(" representative case: " + ", ".join(f"{k}={v:g}" for k, v in case.items()) + " "))
-    for vtype in _scene_types(scenario, case):
+    for vtype in scene_types(scenario, case):
         etree.SubElement(root, "vType", **vtype)
     lanes = _lanes(net)
     for copy in range(copies):

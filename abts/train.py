@@ -43,6 +43,7 @@ from abts.cases import CaseError, check_fast_share, sample_cases
 from abts.config import (DEFAULT_PRESET, GROUPS, PRESETS, ConfigError, TrainConfig, defaults_text, field_docs,
                          field_types, flag, one_line, parse_field, preset)
 from abts.ddpg import DDPG
+from abts.env import network_files
 from abts.evaluate.metrics import episode_metrics
 from abts.evaluate.runner import play_cases
 from abts.network import NetworkError, scenario_path_for
@@ -69,7 +70,11 @@ def build_parser() -> argparse.ArgumentParser:
         prog=PROG, description="Train the paper's DDPG braking/throttle controller on an abts SUMO scenario. "
         "Every option's details: docs/configuration.md.")
     run = parser.add_argument_group("run folder")
-    run.add_argument("--net", help="a network made by tools/make_nets.py, e.g. sumo_nets/intersection.net.xml")
+    run.add_argument("--net", action="append", metavar="NET",
+                     help="a SUMO network: abts's own (sumo_nets/intersection.net.xml) or any other (.net.xml[.gz]); "
+                          "repeat, or name a folder, to train over several (one drawn per episode; --envs 1)")
+    run.add_argument("--junction", action="append", metavar="ID",
+                     help="on a network abts did not make: train only at this junction (repeatable)")
     run.add_argument("--scenario", help="scenario file (default: the one the network records)")
     run.add_argument("--preset", default=DEFAULT_PRESET, choices=sorted(PRESETS),
                      help=f"starting configuration (default {DEFAULT_PRESET}; paper: the published DDPG)")
@@ -125,16 +130,35 @@ def evaluation_result(scenario, episode: int, played: list) -> dict:
 # -- the trainer ------------------------------------------------------------------------------------
 
 
+def run_nets(run: dict) -> list[str]:
+    """The run's network files (older runs record one as a string)."""
+    return [run["net"]] if isinstance(run["net"], str) else list(run["net"])
+
+
 def make_env(config: TrainConfig, run: dict):
-    """The training environment: one :class:`abts.env.AbtsEnv` (as one copy), or K copies in one simulation."""
-    reward, common = config.reward_overrides(), {"net": run["net"], "scenario": run["scenario"], "sumo_seed": config.seed}
+    """The training environment: one :class:`abts.env.AbtsEnv` (as one copy), K copies in one simulation,
+    or several networks drawn per episode (:class:`abts.env.NetworkChoice`)."""
+    reward, common = config.reward_overrides(), {"scenario": run["scenario"], "sumo_seed": config.seed,
+                                                 "junctions": run.get("junctions")}
+    nets = run_nets(run)
     if config.envs > 1:
         from abts.vector import AbtsVectorEnv
 
-        return AbtsVectorEnv(num_envs=config.envs, reward=reward, fast_case_share=config.fast_case_share, **common)
-    from abts.env import AbtsEnv
+        return AbtsVectorEnv(num_envs=config.envs, net=nets[0], reward=reward, fast_case_share=config.fast_case_share,
+                             **common)
+    from abts.env import AbtsEnv, NetworkChoice
 
-    return OneCopy(AbtsEnv(reward=reward, fast_case_share=config.fast_case_share, **common))
+    if len(nets) > 1:
+        return OneCopy(NetworkChoice(nets, reward=reward, fast_case_share=config.fast_case_share, **common))
+    return OneCopy(AbtsEnv(net=nets[0], reward=reward, fast_case_share=config.fast_case_share, **common))
+
+
+def evaluation_cases(env, count: int, seed: int):
+    """The trainer's fixed evaluation cases, drawn where the training environment plays."""
+    single = env.env if isinstance(env, OneCopy) else env
+    if hasattr(single, "sample_cases"):  # several networks
+        return single.sample_cases(count, seed)
+    return sample_cases(single.scenario, count, seed, single.core.sampling_sites)
 
 
 class Trainer:
@@ -157,7 +181,7 @@ class Trainer:
         noise = OrnsteinUhlenbeckNoise(config.envs, config.ou_theta, config.ou_sigma, config.ou_dt,
                                        np.random.default_rng(noise_seed))
         self.rollout = Rollout(self.env, self.agent, replay, noise, config)
-        self.eval_cases = sample_cases(self.scenario, config.eval_cases, config.eval_seed)
+        self.eval_cases = evaluation_cases(self.env, config.eval_cases, config.eval_seed)
         self.best = {"success_rate": -1.0, "collision_rate": 1.0, "mean_return": -math.inf, "episode": 0}
         self.stop_requested = False
         if checkpoint is not None:
@@ -293,15 +317,18 @@ def _prepare_resume(args: argparse.Namespace, overrides: dict):
                          f"(it has {getattr(config, name)!r}); only --episodes may be raised")
     if args.out and Path(args.out).resolve() != out.resolve():
         raise TrainError("--resume and --out name different folders; the run continues in its own folder")
-    for name, given in (("net", args.net), ("scenario", args.scenario)):
-        if given and Path(given).resolve() != Path(state["run"][name]).resolve():
-            raise TrainError(f"--resume {out}: was trained on --{name} {state['run'][name]}, not {given}")
+    given_nets = [str(p.resolve()) for p in network_files(args.net)] if args.net else None
+    if given_nets and given_nets != [str(Path(p).resolve()) for p in run_nets(state["run"])]:
+        raise TrainError(f"--resume {out}: was trained on --net {' '.join(run_nets(state['run']))}, not {' '.join(args.net)}")
+    if args.scenario and Path(args.scenario).resolve() != Path(state["run"]["scenario"]).resolve():
+        raise TrainError(f"--resume {out}: was trained on --scenario {state['run']['scenario']}, not {args.scenario}")
     if "episodes" in overrides:
         if overrides["episodes"] < state["episodes_done"]:
             raise TrainError(f"--episodes {overrides['episodes']}: the run already has {state['episodes_done']} episodes")
         config = replace(config, episodes=overrides["episodes"])
     run = dict(state["run"])
-    load_world(run["net"], run["scenario"])  # the files may have moved or changed since
+    for net in run_nets(run):  # the files may have moved or changed since
+        load_world(net, run["scenario"], junctions=run.get("junctions"))
     for name, columns in (("metrics.csv", METRICS_COLUMNS), ("eval.csv", EVAL_COLUMNS)):
         if (out / name).exists():
             check_columns(out / name, columns)
@@ -326,15 +353,20 @@ def prepare(args: argparse.Namespace) -> tuple[TrainConfig, dict, Path, dict | N
     if not args.net:
         raise TrainError("--net is required (e.g. --net sumo_nets/intersection.net.xml), or --resume RUN")
     config = preset(args.preset, **overrides)
-    scenario_path = Path(args.scenario) if args.scenario else scenario_path_for(args.net)
-    scenario, _ = load_world(args.net, scenario_path)
+    nets = network_files(args.net)
+    if len(nets) > 1 and config.envs > 1:
+        raise TrainError(f"--envs {config.envs}: several networks play one copy at a time (--envs 1)")
+    scenario_path = Path(args.scenario) if args.scenario else scenario_path_for(nets[0])
+    for net in nets:
+        scenario, _ = load_world(net, scenario_path, copies=config.envs, junctions=args.junction)
     check_fast_share(scenario, config.fast_case_share)
     if config.envs > 1 and importlib.util.find_spec("abts.vector") is None:
         raise TrainError(f"--envs {config.envs}: several scenario copies need abts.vector, which is not installed")
     out = Path(args.out) if args.out else default_out(scenario.name, args.preset, config.seed)
     check_out(out)
-    run = {"net": str(Path(args.net).resolve()), "scenario": str(scenario_path.resolve()), "preset": args.preset,
-           "scenario_name": scenario.name}
+    resolved = [str(net.resolve()) for net in nets]
+    run = {"net": resolved[0] if len(resolved) == 1 else resolved, "scenario": str(scenario_path.resolve()),
+           "preset": args.preset, "scenario_name": scenario.name, "junctions": args.junction}
     init_agent = None
     if args.init_from:
         obs_scale = config.observation_scale(scenario.episode.history_steps)

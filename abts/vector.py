@@ -53,7 +53,7 @@ def copies_network(net: str | Path, scenario_path: str | Path | None, copies: in
     once and always matches its scenario.
     """
     spec, network = load_world(net, scenario_path)
-    if network.copies == copies:
+    if network.copies == copies or not network.generated:  # any other network holds the copies at its own sites
         return Path(net), spec.path
     # Keyed by what determines the output: the scenario file, the generator's code and K.
     generator = Path(generate.__code__.co_filename).read_bytes()
@@ -72,7 +72,7 @@ class AbtsVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, net: str | Path | None = None, scenario: str | Path | None = None,
                  default_name: str | None = None, sumo_seed: int = 0, reward: dict | None = None,
-                 fast_case_share: float = 0.0):
+                 fast_case_share: float = 0.0, junctions=None):
         if num_envs < 1:
             raise ValueError(f"num_envs must be ≥ 1, got {num_envs}")
         if net is None:
@@ -80,7 +80,8 @@ class AbtsVectorEnv(VectorEnv):
                 raise ValueError("AbtsVectorEnv needs net= (a network made by tools/make_nets.py)")
             net = default_net(default_name)
         net_path, scenario_path = copies_network(net, scenario, num_envs)
-        self.core = ScenarioCore(net_path, scenario_path, seed=sumo_seed, reward=reward)
+        self.core = ScenarioCore(net_path, scenario_path, seed=sumo_seed, reward=reward, copies=num_envs,
+                                 junctions=junctions)
         self.scenario = self.core.scenario
         self.fast_case_share = check_fast_share(self.scenario, fast_case_share)
         self.num_envs = num_envs
@@ -97,10 +98,23 @@ class AbtsVectorEnv(VectorEnv):
         """Each copy's case-sampling generator (``np_random`` of a single environment), for checkpoints."""
         return self._rngs
 
-    def _case(self, copy: int, given) -> Case:
+    def _case(self, copy: int, given, placing: dict | None = None) -> Case:
+        """Copy ``copy``'s next case: ``given``, else sampled (on other networks at a site no other copy's cars
+        can reach: copies ``placing`` now, or still running, keep theirs)."""
         if given is None:
-            return sample_training_case(self.scenario, self._rngs[copy], self.fast_case_share)
+            sites = self.core.sampling_sites
+            if sites is not None:
+                taken = set().union(*(self._site_of(other, placing).footprint for other in range(self.num_envs)
+                                      if other != copy and (other in (placing or {}) or not self._done[other])))
+                sites = [site for site in sites if not site.footprint & taken]
+            return sample_training_case(self.scenario, self._rngs[copy], self.fast_case_share, sites)
         return given if isinstance(given, Case) else case_from_mapping(self.scenario, dict(given), f"reset cases[{copy}]")
+
+    def _site_of(self, copy: int, placing: dict | None):
+        """The site copy ``copy`` plays at (or is about to)."""
+        if placing and copy in placing:
+            return self.core.site_for(copy, placing[copy])
+        return self.core.stepper.sites[copy]
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         options = options or {}
@@ -115,14 +129,19 @@ class AbtsVectorEnv(VectorEnv):
         given = options.get("cases") or [None] * self.num_envs
         if len(given) != self.num_envs:
             raise ValueError(f"reset options: {len(given)} cases for {self.num_envs} copies")
-        place = {i: self._case(i, g) for i, g in enumerate(given)}
+        self._done[:] = True  # no copy's cars hold a site until placed again
+        place = {}
+        for i, g in enumerate(given):
+            place[i] = self._case(i, g, place)
         self.cases = list(place.values())
         result = self.core.step(np.zeros(self.num_envs), place)
         self._done[:] = False
         return result.obs, self._infos(result)
 
     def step(self, actions):
-        place = {int(i): self._case(int(i), None) for i in np.flatnonzero(self._done)}
+        place = {}
+        for i in np.flatnonzero(self._done):
+            place[int(i)] = self._case(int(i), None, place)
         for i, case in place.items():
             self.cases[i] = case
         result = self.core.step(actions, place)

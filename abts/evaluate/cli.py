@@ -44,8 +44,12 @@ def get_options(argv=None) -> argparse.Namespace:
     p.add_argument("--policy", action="append", metavar="P",
                    help=f"a policy file (.pt), '{PRETRAINED}' (the scenario's shipped policy, the default), or a built-in: "
                         f"{', '.join(baselines.BUILTINS)}; repeat to compare")
-    p.add_argument("--net", required=True, help="a network made by tools/make_nets.py, e.g. sumo_nets/intersection.net.xml")
-    p.add_argument("--scenario", help="scenario file (default: the one the network records)")
+    p.add_argument("--net", required=True, help="a SUMO network (.net.xml or .net.xml.gz): abts's own, e.g. "
+                   "sumo_nets/intersection.net.xml, or any other (an OSM import, a city model; abts-sites lists its sites)")
+    p.add_argument("--scenario", help="scenario file (default: the one an abts network records; "
+                   "scenarios/intersection.toml on any other network)")
+    p.add_argument("--junction", action="append", metavar="ID",
+                   help="on a network abts did not make: play only at this junction (repeatable)")
     p.add_argument("--episodes", type=int, help="number of cases sampled from the scenario's ranges (default 100)")
     p.add_argument("--seed", type=int, help="seed of the sampled cases (default 0)")
     p.add_argument("--cases", help="CSV of explicit cases (columns: the case keys, SI units; optional 'case' name column)")
@@ -160,18 +164,26 @@ def resolve_policies(names: list[str], scenario) -> list[tuple[str, str]]:
     return resolved
 
 
-def load_cases(options, scenario):
-    from abts.cases import CaseError, read_cases_csv, sample_cases
+def load_cases(options, scenario, network):
+    from abts.cases import CaseError, check_fits, read_cases_csv, sample_cases
+    from abts.sites import SiteError
 
     from abts.evaluate.runner import safe_name
 
     try:
         if options.cases:
             cases, source = read_cases_csv(scenario, options.cases), str(Path(options.cases).resolve())
+            for row, case in enumerate(cases, start=2):  # every row's site, before any episode runs
+                where = f"{options.cases}: row {row}"
+                try:
+                    check_fits(scenario, network.sites[network.site_index(case, 0)], case, where)
+                except SiteError as err:
+                    raise CaseError(f"{where}: {err}") from None
         else:
             episodes = 100 if options.episodes is None else options.episodes
             seed = 0 if options.seed is None else options.seed
-            cases, source = sample_cases(scenario, episodes, seed), f"sampled: {episodes} cases, seed {seed}"
+            sites = None if network.generated else network.sites
+            cases, source = sample_cases(scenario, episodes, seed, sites), f"sampled: {episodes} cases, seed {seed}"
     except CaseError as err:
         raise InputError(str(err)) from None
     seen = {}
@@ -274,10 +286,10 @@ def run(argv) -> int:
 
     options = get_options(argv)
     try:
-        scenario, _ = load_world(options.net, options.scenario)
+        scenario, network = load_world(options.net, options.scenario, junctions=options.junction)
     except (NetworkError, ScenarioError) as err:
         raise InputError(str(err)) from None
-    cases, source = load_cases(options, scenario)
+    cases, source = load_cases(options, scenario, network)
     policies = resolve_policies(options.policy, scenario)
     if options.gui:
         check_gui_case_count(len(cases))
@@ -303,7 +315,7 @@ def run(argv) -> int:
                     scenario=None if options.scenario is None else str(Path(options.scenario).resolve()),
                     policies=tuple(policies), fcd_dir=str((out / "fcd").resolve()) if options.fcd else None,
                     trace_cases=frozenset(c.case for c in shown), sumo_seed=options.sumo_seed, gui=options.gui,
-                    gui_delay_ms=options.gui_delay)
+                    gui_delay_ms=options.gui_delay, junctions=tuple(options.junction or ()))
     labels = [label for label, _ in policies]
     started = time.perf_counter()
     with tqdm(total=len(cases), desc="cases", unit="case", disable=None, file=sys.stderr) as bar:
@@ -318,7 +330,7 @@ def run(argv) -> int:
             leftover.unlink(missing_ok=True)
 
     rows = [row for _, case_rows, _ in results for row in case_rows]
-    atomic.write_text(out / "episodes.csv", csv_text(metrics.episode_columns(scenario), rows))
+    atomic.write_text(out / "episodes.csv", csv_text(metrics.episode_columns(scenario, sites=not network.generated), rows))
     summary = metrics.summarise(rows, labels, scenario.is_static)
     avoidable = sum(r["avoidable"] for r in rows if r["policy"] == labels[0])
     report = {

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from abts.cases import Case, columns_for
+from abts.sites import site_columns
 from abts.scenario import Scenario
 
 
@@ -85,9 +86,13 @@ def episode_metrics(scenario: Scenario, trace: Trace, outcome: str) -> dict:
     }
 
 
-def episode_columns(scenario: Scenario) -> list[str]:
-    """episodes.csv's header: the case's columns (its case keys), then the results."""
-    return [*columns_for(scenario), "case", "policy", "outcome", "avoidable", *METRIC_COLUMNS]
+def episode_columns(scenario: Scenario, sites: bool = False) -> list[str]:
+    """episodes.csv's header: the case's columns (its case keys; ``sites``: the site's first), then the results.
+
+    With the site columns every row holds its whole case, so a cases CSV of those columns replays it.
+    """
+    named = list(site_columns(scenario.kind)) if sites else []
+    return [*named, *columns_for(scenario), "case", "policy", "outcome", "avoidable", *METRIC_COLUMNS]
 
 
 def episode_row(case: Case, policy: str, avoidable: bool, metrics: dict) -> dict:

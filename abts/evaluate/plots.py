@@ -53,7 +53,7 @@ def trajectory(path: Path, case, traces: dict, rows: dict, scenario) -> None:
         axes[2].set_ylabel("gap to safety box (m)")
     axes[2].legend(loc="upper right", fontsize=8)
     axes[2].set_xlabel("time (s)")
-    values = ", ".join(f"{k}={v:.2f}" for k, v in case.values().items())
+    values = ", ".join(f"{k}={v:.2f}" if isinstance(v, float) else f"{k}={v}" for k, v in case.values().items())
     axes[0].set_title(f"{scenario.name}: case {case.case} ({values})", fontsize=9)
     axes[0].legend(fontsize=8)
     for ax in axes:

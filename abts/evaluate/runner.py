@@ -68,6 +68,8 @@ class EvalSpec:
     """Play the episodes live in sumo-gui (one process; no FCD)."""
     gui_delay_ms: float = REAL_TIME_DELAY_MS
     """sumo-gui's --delay: wall-clock ms per simulated second (1000: real time)."""
+    junctions: tuple[str, ...] = ()
+    """On a network abts did not make: only these junctions' sites (empty: all)."""
 
 
 def make_policy(source: str, scenario):
@@ -116,7 +118,7 @@ class Worker:
 
         self.spec = spec
         self.env = AbtsEnv(net=spec.net, scenario=spec.scenario, sumo_seed=spec.sumo_seed, gui=spec.gui,
-                           gui_delay_ms=spec.gui_delay_ms)
+                           gui_delay_ms=spec.gui_delay_ms, junctions=list(spec.junctions) or None)
         self.scenario = self.env.scenario
         self.policies = {label: make_policy(source, self.scenario) for label, source in spec.policies}
         requested = {source for _, source in spec.policies}
