@@ -311,15 +311,16 @@ class AbtsEnv(gym.Env):
             self._recording = True
         elif self._recording:
             self.flush_fcd()
+        self.case = None  # a rejected case leaves no episode to step
         if options.get("case") is not None:
             case = options["case"]
-            self.case = case if isinstance(case, Case) else case_from_mapping(self.scenario, dict(case), "reset case")
-            if self.case.net is not None and Path(self.case.net).resolve() != self.core.network.path.resolve():
-                raise CaseError(f"reset case: plays on {self.case.net}, not on this environment's {self.core.network.path}")
+            case = case if isinstance(case, Case) else case_from_mapping(self.scenario, dict(case), "reset case")
+            if case.net is not None and Path(case.net).resolve() != self.core.network.path.resolve():
+                raise CaseError(f"reset case: plays on {case.net}, not on this environment's {self.core.network.path}")
         else:
-            self.case = sample_training_case(self.scenario, self.np_random, self.fast_case_share, self.core.sampling_sites)
-        result = self.core.step(0.0, {0: self.case})
-        self._case_dict = asdict(self.case)
+            case = sample_training_case(self.scenario, self.np_random, self.fast_case_share, self.core.sampling_sites)
+        result = self.core.step(0.0, {0: case})
+        self.case, self._case_dict = case, asdict(case)
         return result.obs[0], self._info(result)
 
     def step(self, action):

@@ -224,6 +224,14 @@ class Made:
         return match.group("scenario") if match else None
 
 
+def scenario_kind(name: str | None) -> str | None:
+    """The kind of the project's scenario file called ``name`` (a policy plays any scenario of its kind)."""
+    from abts.scenario import load_scenario
+
+    kinds = {spec.name: spec.kind for spec in map(load_scenario, sorted((ROOT / "scenarios").rglob("*.toml")))}
+    return kinds.get(name)
+
+
 def normalise(text: str) -> PurePosixPath:
     path = PurePosixPath(os.path.normpath(text))
     if path.is_absolute() or path.parts[:1] == ("..",):
@@ -347,14 +355,15 @@ def parse_with(parse: Callable, argv) -> object:
 
 def check_train(world: World, command: Command, index: int, argv) -> None:
     from abts import train
-    from abts.env import load_world
+    from abts.env import load_world, network_files
 
     args = parse_with(train.build_parser().parse_args, argv[1:])
     if args is None:
         return
-    for name in ("net", "scenario"):
-        if getattr(args, name):
-            world.need(getattr(args, name), index)
+    for net in args.net or ():
+        world.need(net, index)
+    if args.scenario:
+        world.need(args.scenario, index)
     for name in ("resume", "init_from"):
         if getattr(args, name):
             world.need(getattr(args, name), index, on_disk=True)
@@ -366,7 +375,7 @@ def check_train(world: World, command: Command, index: int, argv) -> None:
         except ValueError as err:  # TrainError, ConfigError, NetworkError, …: what abts-train prints
             raise Failure(f"abts-train refuses it: {err}") from None
         out = prepared[2] if isinstance(prepared, tuple) else prepared.out
-        scenario = load_world(args.net, args.scenario)[0].name if args.net else None
+        scenario = load_world(network_files(args.net)[0], args.scenario)[0].name if args.net else None
     if args.resume:
         return
     relative = world.writable(str(out))
@@ -410,7 +419,7 @@ def check_eval(world: World, command: Command, index: int, argv) -> None:
             world.need(getattr(options, name), index)
     with world.inside():
         try:
-            scenario = load_world(options.net, options.scenario)[0]
+            scenario, network = load_world(options.net, options.scenario, junctions=options.junction)
         except ValueError as err:
             raise Failure(f"abts-eval refuses it: {err}") from None
     policies = []
@@ -426,7 +435,7 @@ def check_eval(world: World, command: Command, index: int, argv) -> None:
         if not _a_run_policy(made, relative):
             raise Failure(f"--policy {name}: not a policy file that `{made.command.text}` writes")
         trained_on = made.scenario_of(relative)
-        if trained_on != scenario.name:
+        if trained_on != scenario.name and scenario_kind(trained_on) != scenario.kind:
             raise Failure(f"--policy {name}: a run trained on {trained_on}, evaluated on {scenario.name}")
         # Stands in for the run's policy: the shipped one of the same scenario, under the same file name.
         stand_in = world.ws / ".stand-ins" / relative
@@ -436,7 +445,7 @@ def check_eval(world: World, command: Command, index: int, argv) -> None:
     options.policy = policies
     with world.inside():
         try:  # what abts-eval checks before it simulates
-            cases, _ = cli.load_cases(options, scenario)
+            cases, _ = cli.load_cases(options, scenario, network)
             if getattr(options, "gui", False) and hasattr(cli, "check_gui_case_count"):
                 cli.check_gui_case_count(len(cases))
             cli.resolve_policies(options.policy, scenario)

@@ -30,6 +30,7 @@ from lxml import etree
 from abts.netgen import GUI_WINDOW_SIZE, REAL_TIME_DELAY_MS, sibling, sumo_binary
 
 _RECORDED_NET = re.compile(r'<net-file value="([^"]+)"')
+_RECORDED_ROUTES = re.compile(r'<route-files value="([^"]+)"')
 
 
 class InputError(ValueError):
@@ -108,6 +109,13 @@ def _recorded_net(path: Path) -> str | None:
     return match.group(1) if match else None
 
 
+def _recorded_routes(path: Path) -> Path | None:
+    """The route file named in an FCD file's header (its vehicle types)."""
+    with path.open("rb") as handle:
+        match = _RECORDED_ROUTES.search(handle.read(8192).decode("utf-8", errors="replace"))
+    return Path(match.group(1).split(",")[0]) if match else None
+
+
 def _ids(path: Path, elements: str, kind: str) -> set[str]:
     """The ``id`` of every ``elements`` (an XPath below the root) in an XML file."""
     try:
@@ -127,7 +135,10 @@ def check_network(options, recording: Recording) -> tuple[Path, Path]:
     missing = sorted(recording.lanes - _ids(net, "edge/lane", "network"))
     if missing:
         raise InputError(f"{net} has no lane {missing[0]!r} that {options.fcd} uses: not the network it was recorded on")
-    routes = sibling(net, ".rou.xml")
+    recorded = _recorded_routes(Path(options.fcd))
+    # The route file the recording names (its cars' vTypes; on a network abts did not make, abts's cached
+    # one), else the one beside an abts network.
+    routes = recorded if recorded is not None and recorded.is_file() else sibling(net, ".rou.xml")
     if not routes.is_file():
         raise InputError(f"{net}: its route file {routes.name} (the vehicle types) is missing beside it")
     unknown = sorted(recording.vehicle_types - _ids(routes, "vType", "route"))
