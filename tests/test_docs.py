@@ -484,6 +484,20 @@ def check_view(world: World, command: Command, index: int, argv) -> None:
             raise Failure(f"{argv[0]} refuses it: {err}") from None
 
 
+def check_sites(world: World, command: Command, index: int, argv) -> None:
+    from abts import sites_cli
+
+    options = parse_with(sites_cli.get_options, argv[1:])
+    if options is None:
+        return
+    world.need(options.net, index)
+    if options.scenario:
+        world.need(options.scenario, index)
+    for written in (options.csv, options.sumocfg):
+        if written is not None:
+            world.writable(str(written))
+
+
 def _check_fcd_name(world: World, made: Made, relative: PurePosixPath) -> None:
     """An FCD file named in the docs is one the evaluation that makes it writes."""
     from abts.cases import read_cases_csv, sample_cases
@@ -650,6 +664,7 @@ CHECKS: dict[str, Callable[[World, Command, int, tuple], None]] = {
     "abts-train": check_train,      # build_parser, then prepare: validates everything, writes nothing
     "abts-eval": check_eval,        # get_options, then the scenario, the cases and the policies
     "abts-view": check_view,        # its parser; an FCD file must be one an earlier evaluation writes
+    "abts-sites": check_sites,      # its parser; the network must be in the repository
     "python tools/*.py": check_tool,  # the tool's get_options
     "make": check_make,             # the target exists; its recipe's command is checked when known here
     "sumo-gui": check_sumo_gui,     # installed, and its -c file is a SUMO configuration
