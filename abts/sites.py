@@ -419,6 +419,9 @@ class Needs:
     safety_distance_m: float
     length_m: float
     width_m: float
+    ego_to_stop_m: tuple[float, float] = (0.0, 0.0)
+    """The range of the ego's front bumper to its stop line (m) the scenario's cases start at."""
+    foe_to_stop_m: tuple[float, float] | None = None
 
 
 def needs_of(scenario) -> Needs:
@@ -429,7 +432,13 @@ def needs_of(scenario) -> Needs:
     # that speeds up beyond it ends its episode at the path's end: :mod:`abts.sumo_stepper`).
     nearest = c.obstacle_distance[0] if scenario.is_static else min(c.ego_distance[0], c.foe_distance[0])
     exit_m = 0.0 if scenario.kind == "static_obstacle" else max(top_speed * e.time_limit_s - nearest, 0.0)
-    return Needs(scenario.kind, distance + v.length_m, exit_m, e.safety_distance_m, v.length_m, v.width_m)
+    if scenario.is_static:  # a stopped car waits with its front bumper on the stop line
+        extra = v.length_m if scenario.kind == "static_obstacle" else 0.0
+        ego_range, foe_range = tuple(d + extra for d in c.obstacle_distance), None
+    else:
+        ego_range, foe_range = c.ego_distance, c.foe_distance
+    return Needs(scenario.kind, distance + v.length_m, exit_m, e.safety_distance_m, v.length_m, v.width_m,
+                 ego_range, foe_range)
 
 
 def _passenger_connections(node):
@@ -594,6 +603,10 @@ def usable(site: Site, needs: Needs) -> str:
         need = 0.0 if math.isnan(path.box_m[1]) else path.box_m[1] - path.stop_m + EXIT_BEYOND_BOX_M
         if path.exit_m + 1e-9 < need:
             return f"{name} exit {path.exit_m:.1f} m < {need:.1f} m"
+        low, high = needs.ego_to_stop_m if name == "ego" else needs.foe_to_stop_m
+        starts = np.linspace(low, high, 41) if high > low else [low]
+        if not any(path.placeable(float(d)) for d in starts):
+            return f"{name} start {low:g}–{high:g} m lies inside an upstream junction"
     return ""
 
 
