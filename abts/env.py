@@ -238,8 +238,8 @@ class AbtsEnv(gym.Env):
       and progress terms that are not the paper's, 0 unless weighted (``reward=``).
 
     ## Starting State
-    ``reset(seed=...)`` samples a case from the scenario file's ranges inside its
-    TTC window with ``self.np_random``; ``reset(options={"case": {...}})`` runs an
+    ``reset(seed=...)`` samples a case (on another network: a site first) from the scenario
+    file's ranges inside its TTC window with ``self.np_random``; ``reset(options={"case": {...}})`` runs an
     explicit case (keys ``ego_speed``, ``obstacle_distance`` / ``foe_speed``,
     ``ego_distance``, ``foe_distance``; SI units).  ``options={"fcd": path}`` also
     records the episode as SUMO FCD output (with acceleration) in ``path``; the
@@ -261,9 +261,13 @@ class AbtsEnv(gym.Env):
     to entering / its rear leaving the safety box) and ``foe_speed``.
 
     ## Arguments
-    ``net``: a network made by ``tools/make_nets.py`` (default: the scenario's
-    network in ``sumo_nets/``); ``scenario``: its scenario file (default: the one
-    the network records); ``sumo_seed``: SUMO's ``--seed``; ``reward``: reward weights
+    ``net``: a SUMO network file (``.net.xml`` or ``.net.xml.gz``; default: the scenario's
+    network in ``sumo_nets/``).  On a network abts did not make, every junction approach
+    that fits the scenario is a site (:mod:`abts.sites`), each episode draws one, and a case
+    names its site (``junction, ego_from, ego_to`` and, at the intersection, ``foe_from,
+    foe_to``); ``junctions`` restricts the sites to these junction ids.  ``scenario``: its
+    scenario file (default: the one the network records; ``scenarios/intersection.toml``
+    on any other network); ``sumo_seed``: SUMO's ``--seed``; ``reward``: reward weights
     to override, e.g. ``{"brake_effort": 0.2, "jerk": 1.0}`` (the tuned preset's);
     ``fast_case_share``: the share of sampled cases whose ego speed comes from the top
     quarter of its range (a training option, :func:`abts.cases.sample_training_case`; 0: uniform);

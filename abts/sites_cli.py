@@ -30,7 +30,7 @@ from abts.cases import Case, sample_case, stop_distances
 from abts.netgen import GUI_WINDOW_SIZE, REAL_TIME_DELAY_MS, representative_case, scene_types
 from abts.network import FOREIGN_SPEED_FACTOR, NetworkError, recorded_origin, scenario_path_for
 from abts.scenario import ScenarioError, load_scenario
-from abts.sites import SiteError, derive_sites, needs_of, network_sites, site_columns, usable
+from abts.sites import SiteError, needs_of, network_sites, site_columns, usable
 
 COLUMNS = ("junction", "ego_from", "ego_to", "foe_from", "foe_to", "junction_type", "traffic_light", "ego_conflict_m",
            "foe_conflict_m", "ego_run_up_m", "foe_run_up_m", "ego_exit_m", "foe_exit_m", "usable")
@@ -190,13 +190,14 @@ def run(options) -> int:
     if recorded_origin(net) is not None:
         raise InputError(f"{net}: an abts network has its own site per copy; abts-sites lists other networks' sites")
     try:
-        sites = network_sites(net, needs) if not options.junction else derive_sites(net, needs, junctions=options.junction)
+        sites = network_sites(net, needs)
     except (OSError, ValueError, KeyError) as err:
         raise NetworkError(f"{net}: cannot read its junctions ({type(err).__name__}: {err})") from None
     if options.junction:
         missing = [j for j in options.junction if j not in {s.junction for s in sites}]
         if missing:
             raise InputError(f"--junction {missing[0]}: {net} has no {scenario.kind} site there")
+        sites = [s for s in sites if s.junction in set(options.junction)]
     if options.usable:
         sites = [s for s in sites if not usable(s, needs)]
     columns = COLUMNS if scenario.kind == "intersection" else tuple(c for c in COLUMNS if not c.startswith("foe_"))

@@ -8,6 +8,11 @@ copy i, seeded ``seed + i``, samples the same cases as a single environment
 reset with ``seed + i`` (as ``SyncVectorEnv`` would seed it) and, given the same
 case, yields the same observations, rewards and outcomes.
 
+On a network abts did not make (``net=PATH``), the K copies play at sites of that one
+network whose cars cannot meet (:func:`abts.sites.disjoint_sites`): each copy draws its
+next site among those no other copy is using; a network with fewer such sites than K is
+refused.  Copy i's cases then depend on the other copies' sites too.
+
 Autoreset follows Gymnasium 1.x's default ``NEXT_STEP`` mode: the step after a
 copy's episode ends resets that copy (its action is ignored) and returns the
 first observation of the new episode with reward 0.
