@@ -38,7 +38,8 @@ import numpy as np
 VCLASS = "passenger"
 #: How far upstream and downstream paths are searched beyond what the scenario needs (m): listing shows more room.
 SEARCH_EXTRA_M = 40.0
-_SAMPLE_STEP_M = 0.1
+_SAMPLE_STEP_M = 0.5
+"""Grid of front positions the safety box is first searched on; a body is 5 m long, so none slips through."""
 _CACHE_VERSION = "sites-1"
 
 
@@ -189,15 +190,13 @@ def _point_segment_distance(px, py, ax, ay, bx, by):
 
 def _inside(px, py, poly):
     """Point-in-polygon (even-odd rule) for arrays of points against one polygon."""
-    inside = np.zeros(np.shape(px), bool)
-    n = len(poly)
-    for i in range(n):
-        (x1, y1), (x2, y2) = poly[i], poly[(i + 1) % n]
-        crosses = (y1 > py) != (y2 > py)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x_at = x1 + (py - y1) * (x2 - x1) / (y2 - y1)
-        inside ^= crosses & (px < x_at)
-    return inside
+    x1, y1 = poly[:, 0], poly[:, 1]
+    x2, y2 = np.roll(x1, -1), np.roll(y1, -1)
+    px, py = np.asarray(px)[..., None], np.asarray(py)[..., None]
+    crosses = (y1 > py) != (y2 > py)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_at = x1 + (py - y1) * (x2 - x1) / (y2 - y1)
+    return (np.count_nonzero(crosses & (px < x_at), axis=-1) % 2).astype(bool)
 
 
 def _rectangles(line: _Polyline, s, length_m: float, width_m: float) -> np.ndarray:
@@ -236,7 +235,7 @@ def _distance_to_polygon(rects: np.ndarray, poly) -> np.ndarray:
 
 def _overlap_interval(line: _Polyline, poly, margin_m: float, length_m: float, width_m: float,
                       lo: float, hi: float) -> tuple[float, float]:
-    """Front coordinates (first, last) at which the body is within ``margin_m`` of the polygon, to ~1e-6 m."""
+    """Front coordinates (first, last) at which the body is within ``margin_m`` of the polygon, to ~1e-5 m."""
 
     def touches(s):
         return _distance_to_polygon(_rectangles(line, s, length_m, width_m), poly) < margin_m + 1e-12 if margin_m > 0 \
@@ -248,9 +247,9 @@ def _overlap_interval(line: _Polyline, poly, margin_m: float, length_m: float, w
         return math.nan, math.nan
 
     def refine(outside, inside):
-        """The boundary between a sample outside and one inside, by two rounds of 400 samples (~1e-6 m)."""
-        for _ in range(2):
-            points = np.linspace(outside, inside, 401)
+        """The boundary between a sample outside and one inside, by three rounds of 40 steps (~1e-5 m)."""
+        for _ in range(3):
+            points = np.linspace(outside, inside, 41)
             hit = np.flatnonzero(touches(points))[0]  # inside is a hit, so there is one
             outside, inside = points[max(hit - 1, 0)], points[hit]
         return inside
@@ -382,8 +381,8 @@ def _outline(net, node, connections) -> list:
 
 
 def _with_geometry(path: CarPath, line: _Polyline, outline, margin_m: float, length_m: float, width_m: float) -> CarPath:
-    lo = max(path.stop_m - 4 * length_m - margin_m - 20.0, 0.0)
-    hi = min(path.edge_start_m[path.approach + 1] + 2 * length_m + margin_m + 20.0, path.edge_start_m[-1] + path.edge_length_m[-1])
+    lo = max(path.stop_m - margin_m - 10.0, 0.0)  # a junction's outline starts at its stop lines
+    hi = min(path.edge_start_m[path.approach + 1] + length_m + margin_m + 10.0, path.edge_start_m[-1] + path.edge_length_m[-1])
     box = _overlap_interval(line, outline, margin_m, length_m, width_m, lo, hi)
     crossing = _overlap_interval(line, outline, 0.0, length_m, width_m, lo, hi)
     return CarPath(**{**asdict(path), "box_m": box, "crossing_m": crossing})
