@@ -17,6 +17,7 @@ import libsumo
 import numpy as np
 import pytest
 import sumo
+import sumolib
 
 import abts  # noqa: F401  (registers the environments)
 from abts import sites_cli
@@ -84,7 +85,9 @@ def test_abts_eval_on_a_foreign_network_names_each_site(tmp_path):
     again = list(csv.DictReader((tmp_path / "again" / "episodes.csv").open()))
     assert [r["outcome"] for r in again] == [r["outcome"] for r in rows if r["policy"] == "ttc-aeb"]
     fcd = sorted((out / "fcd").glob("*.fcd.xml"))
-    assert len(fcd) == 2 and "<vehicle id=\"foe.0\"" in fcd[0].read_text()
+    assert len(fcd) == 2
+    cars = {v.id for v in sumolib.xml.parse_fast(str(fcd[0]), "vehicle", ["id", "x", "y"])}  # sumolib reads it
+    assert cars == {"ego.0", "foe.0"}
     assert json.loads((out / "summary.json").read_text())["cases"] == 4
 
 
