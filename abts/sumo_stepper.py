@@ -298,16 +298,16 @@ class SumoStepper:
         if self.scalar:  # the single environment's path: plain floats, no arrays
             ego = egos[0]
             heading = _heading_from_sumo(_angle(ego))
-            speed, ego_m = _speed(ego), self._ego_start_m[0] + _distance(ego)
+            speed, ego_m = _speed(ego), float(self._ego_start_m[0]) + _distance(ego)  # plain floats, not NumPy's
             if self._foes:
                 foe = self._foes[0]
                 other = (*_position(foe), _speed(foe), _heading_from_sumo(_angle(foe)))
-                other_m = self._other_start_m[0] + _distance(foe)
+                other_m = float(self._other_start_m[0]) + _distance(foe)
                 self._hold_at_end(0, other_m, other[2])
             else:
-                other, other_m = (*self._obstacle_xy[0], 0.0, heading), self._other_start_m[0]
+                other, other_m = (*self._obstacle_xy[0], 0.0, heading), float(self._other_start_m[0])
             return Readings(*_position(ego), speed, heading, *other, ego in colliding, ego_m, other_m,
-                            self._ego_end_m[0] - ego_m < self._end_margin_m(speed))
+                            bool(self._ego_end_m[0] - ego_m < self._end_margin_m(speed)))
         r = self.readings
         r.ego_x[:], r.ego_y[:] = zip(*[_position(v) for v in egos])
         r.ego_speed[:] = [_speed(v) for v in egos]

@@ -440,7 +440,7 @@ def check_eval(world: World, command: Command, index: int, argv) -> None:
         # Stands in for the run's policy: the shipped one of the same scenario, under the same file name.
         stand_in = world.ws / ".stand-ins" / relative
         stand_in.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(ROOT / "policies" / f"{scenario.name}.pt", stand_in)
+        shutil.copyfile(cli.shipped_policy(scenario), stand_in)
         policies.append(str(stand_in))
     options.policy = policies
     with world.inside():

@@ -348,3 +348,15 @@ def test_intersection_early_stop_is_measured_to_the_safety_box(make_env):
     final, w = infos[-1], env.scenario.reward
     assert final["outcome"] == "early_stop" and final["distance_m"] > final["gap_m"] + 10.0  # the crossing car has gone on
     assert rewards[-1] == pytest.approx(-(w.alpha * final["gap_m"] ** 2 + w.gamma))
+
+
+@pytest.mark.parametrize("name", ["static_obstacle", "intersection"])
+def test_info_holds_plain_python_values(make_env, name):
+    """NumPy scalars would print as ``np.float64(…)`` in CSV files and JSON."""
+    env = make_env(name)
+    _, info = env.reset(seed=0)
+    _, reward, *_, info = env.step(0.0)
+    assert type(reward) is float
+    for key, value in info.items():
+        if not isinstance(value, (dict, str)):
+            assert type(value) in (float, bool), (key, type(value))

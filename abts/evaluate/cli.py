@@ -130,6 +130,17 @@ def _label(text: str) -> str:
     return safe_name(text, fallback="policy")
 
 
+def shipped_policy(scenario) -> Path | None:
+    """``policies/<scenario>.pt``, else the shipped policy of its kind (a variant such as the family's scenario)."""
+    from abts.env import PROJECT_ROOT
+
+    for stem in (scenario.name, scenario.kind):
+        path = PROJECT_ROOT / "policies" / f"{stem}.pt"
+        if path.is_file():
+            return path
+    return None
+
+
 def resolve_policies(names: list[str], scenario) -> list[tuple[str, str]]:
     """(label, source) per --policy, each checked now: built-ins by name, files loaded and matched to the scenario."""
     from abts.env import PROJECT_ROOT
@@ -140,9 +151,10 @@ def resolve_policies(names: list[str], scenario) -> list[tuple[str, str]]:
             resolved.append((name, name))
             continue
         if name == PRETRAINED:
-            path = PROJECT_ROOT / "policies" / f"{scenario.name}.pt"
-            if not path.is_file():
-                raise InputError(f"--policy {PRETRAINED}: no shipped policy for {scenario.name} (expected {path})")
+            path = shipped_policy(scenario)
+            if path is None:
+                raise InputError(f"--policy {PRETRAINED}: no shipped policy for {scenario.name} (expected "
+                                 f"{PROJECT_ROOT / 'policies' / scenario.name}.pt or {scenario.kind}.pt)")
             label = PRETRAINED
         else:
             path = Path(name)
