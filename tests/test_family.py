@@ -60,6 +60,7 @@ def test_family_is_deterministic_and_committed(fresh, tmp_path_factory):
     assert sum(len(data) for data in committed.values()) < 2_000_000
 
 
+@pytest.mark.slow  # builds the family twice more; the determinism test above covers the content
 def test_family_check_cli(tmp_path):
     assert make_family.main(make_family.get_options(["--check"])) == 0
     family.generate(tmp_path, names=["x090_l1_pri"])  # a partial folder is not the family
