@@ -137,7 +137,7 @@ class SumoStepper:
         self._ego_end_m = np.full(k, np.inf)
         self._foe_end_m = np.full(k, np.inf)
         self._foe_held = [False] * k
-        self._routes: set[str] = set()
+        self._routes: dict[tuple[str, ...], str] = {}
         self.readings.other_x[:], self.readings.other_y[:] = zip(*self._obstacle_xy)
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -209,7 +209,7 @@ class SumoStepper:
     def _forget_vehicles(self) -> None:
         """A fresh simulation holds no vehicles, and no routes added at run time."""
         self._placed = [False] * self.copies
-        self._routes = set()
+        self._routes = {}
 
     def close(self) -> None:
         global _owner
@@ -249,10 +249,11 @@ class SumoStepper:
     def _add(self, vehicle: str, path: CarPath, to_stop_m: float, speed_mps: float, type_id: str = "other_type") -> float:
         """Insert a car ``to_stop_m`` before its path's stop line; returns the path's end (route coordinate)."""
         index, lane_pos_m = path.depart(to_stop_m)
-        route = f"{'.'.join(path.edges[index:index + 2])}~{len(path.edges) - index}"
-        if route not in self._routes:
-            libsumo.route.add(route, list(path.edges[index:]))
-            self._routes.add(route)
+        edges = path.edges[index:]
+        route = self._routes.get(edges)
+        if route is None:  # one route per distinct edge list, added once per simulation
+            route = self._routes[edges] = f"abts_route.{len(self._routes)}"
+            libsumo.route.add(route, list(edges))
         libsumo.vehicle.add(vehicle, route, typeID=type_id, departLane=str(path.lanes[index]),
                             departPos=f"{lane_pos_m:.6f}", departSpeed=f"{speed_mps:.6f}")
         libsumo.vehicle.setParameter(vehicle, "insertionChecks", "none")
