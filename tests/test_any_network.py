@@ -150,3 +150,19 @@ def test_train_over_a_folder_of_networks(tmp_path):
     assert config["net"] == [str((folder / f"{n}.net.xml").resolve()) for n in ("x045_l1_pri", "x120_l1_tls")]
     assert (out / "last.pt").is_file() and len((out / "eval.csv").read_text().splitlines()) == 3
     assert len((out / "metrics.csv").read_text().splitlines()) == 7
+
+
+def test_each_site_drives_its_own_route():
+    """Sites whose paths share their first edges (straight on, or left) each get their own route."""
+    env = gym.make("abts/Intersection-v0", net=str(CROSS))
+    try:
+        sites = env.unwrapped.core.network.sites
+        for ego_to in ("2o", "4o", "2o"):
+            site = next(s for s in sites if (s.ego_from, s.ego_to) == ("1si", ego_to))
+            case = dict(zip(("junction", "ego_from", "ego_to", "foe_from", "foe_to"), site.key))
+            env.reset(options={"case": {**case, "ego_speed": 15.0, "foe_speed": 12.0, "ego_distance": 45.0,
+                                        "foe_distance": 45.0}})
+            route = tuple(libsumo.vehicle.getRoute("ego.0"))
+            assert route == site.ego.edges[-len(route):] and ego_to in route
+    finally:
+        env.close()
