@@ -153,16 +153,19 @@ def test_train_over_a_folder_of_networks(tmp_path):
 
 
 def test_each_site_drives_its_own_route():
-    """Sites whose paths share their first edges (straight on, or left) each get their own route."""
-    env = gym.make("abts/Intersection-v0", net=str(CROSS))
+    """Sites whose paths share their first edges (the run-up, then straight on or a turn) each get their own route."""
+    env = gym.make("abts/Intersection-v0", net=str(FAMILY / "x045_l1_pri.net.xml"))  # run-ups span two edges
     try:
         sites = env.unwrapped.core.network.sites
-        for ego_to in ("2o", "4o", "2o"):
-            site = next(s for s in sites if (s.ego_from, s.ego_to) == ("1si", ego_to))
+        ego_from = sites[0].ego_from
+        exits = sorted({s.ego_to for s in sites if s.ego_from == ego_from})
+        assert len(exits) > 1
+        for ego_to in [*exits, exits[0]]:
+            site = next(s for s in sites if (s.ego_from, s.ego_to) == (ego_from, ego_to))
             case = dict(zip(("junction", "ego_from", "ego_to", "foe_from", "foe_to"), site.key))
             env.reset(options={"case": {**case, "ego_speed": 15.0, "foe_speed": 12.0, "ego_distance": 45.0,
                                         "foe_distance": 45.0}})
             route = tuple(libsumo.vehicle.getRoute("ego.0"))
-            assert route == site.ego.edges[-len(route):] and ego_to in route
+            assert route == site.ego.edges[-len(route):] and route[0] != ego_from and ego_to in route
     finally:
         env.close()
