@@ -14,7 +14,7 @@ import sumolib
 from abts.evaluate.cli import main
 from abts.evaluate.metrics import episode_columns
 from abts.scenario import load_scenario
-from conftest import SCENARIOS, net_path
+from conftest import ROOT, SCENARIOS, net_path
 
 STATIC_NET = str(net_path("static_obstacle"))
 CROSS_NET = str(net_path("intersection"))
@@ -216,3 +216,22 @@ def test_gui_limits_are_one_line_errors(tmp_path, capsys, monkeypatch, extra, ex
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and expected in err, err
     assert not (tmp_path / "out" / "episodes.csv").exists()
+
+
+def test_policy_files_of_one_name_are_labelled_by_their_run(tmp_path):
+    import shutil
+
+    from abts.evaluate.cli import InputError, resolve_policies
+    from abts.scenario import load_scenario
+
+    scenario = load_scenario(ROOT / "scenarios" / "intersection.toml")
+    for run in ("run_a", "run_b"):
+        (tmp_path / run / "evals").mkdir(parents=True)
+        shutil.copy(ROOT / "policies" / "intersection.pt", tmp_path / run / "best.pt")
+        shutil.copy(ROOT / "policies" / "intersection.pt", tmp_path / run / "evals" / "ep01600.pt")
+    names = [str(tmp_path / "run_a" / "best.pt"), str(tmp_path / "run_b" / "best.pt"),
+             str(tmp_path / "run_a" / "evals" / "ep01600.pt"), str(tmp_path / "run_b" / "evals" / "ep01600.pt"), "ttc-aeb"]
+    assert [label for label, _ in resolve_policies(names, scenario)] == [
+        "run_a_best", "run_b_best", "run_a_ep01600", "run_b_ep01600", "ttc-aeb"]
+    with pytest.raises(InputError, match="given twice"):
+        resolve_policies([names[0], names[0]], scenario)

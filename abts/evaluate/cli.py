@@ -169,11 +169,25 @@ def resolve_policies(names: list[str], scenario) -> list[tuple[str, str]]:
         except PolicyError as err:
             raise InputError(str(err)) from None
         resolved.append((label, str(path.resolve())))
+    resolved = _distinct_labels(resolved)
     labels = [label for label, _ in resolved]
     repeated = sorted({label for label in labels if labels.count(label) > 1})
     if repeated:
         raise InputError(f"--policy: the name(s) {repeated} are given twice (rename a policy file to compare it)")
     return resolved
+
+
+def _distinct_labels(resolved: list[tuple[str, str]]) -> list[tuple[str, str]]:
+    """Policy files of the same name (two runs' best.pt) are labelled with their run folder too: ``<run>_best``."""
+    labels = [label for label, _ in resolved]
+
+    def run_label(label: str, source: str) -> str:
+        path = Path(source)
+        run = path.parent.parent if path.parent.name == "evals" else path.parent
+        return _label(f"{run.name}_{label}")
+
+    return [(run_label(label, source) if labels.count(label) > 1 and label not in baselines.BUILTINS
+             and label != PRETRAINED else label, source) for label, source in resolved]
 
 
 def load_cases(options, scenario, network):
