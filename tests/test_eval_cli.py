@@ -235,3 +235,20 @@ def test_policy_files_of_one_name_are_labelled_by_their_run(tmp_path):
         "run_a_best", "run_b_best", "run_a_ep01600", "run_b_ep01600", "ttc-aeb"]
     with pytest.raises(InputError, match="given twice"):
         resolve_policies([names[0], names[0]], scenario)
+
+
+def test_impact_speed_is_the_collision_steps_speed(tmp_path):
+    out = tmp_path / "eval"
+    run_ok(["--net", str(net_path("static_obstacle")), "--policy", "full-throttle", "--policy", "full-brake",
+            "--episodes", "6", "--workers", "1", "--plots", "0", "--out", str(out)])
+    rows = read_csv(out / "episodes.csv")
+    for row in rows:
+        if row["outcome"] == "collision":
+            assert float(row["impact_speed_mps"]) == pytest.approx(float(row["final_speed_mps"]))
+        else:
+            assert row["impact_speed_mps"] == ""
+    crashes = [float(r["impact_speed_mps"]) for r in rows if r["policy"] == "full-throttle"]
+    assert len(crashes) == 6  # full throttle into a stopped car: every case
+    summary = json.loads((out / "summary.json").read_text())["policies"]
+    assert summary["full-throttle"]["impact_speed_mean_mps"] == pytest.approx(sum(crashes) / 6)
+    assert summary["full-brake"]["impact_speed_mean_mps"] is None or summary["full-brake"]["collision_rate"] > 0

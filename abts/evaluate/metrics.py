@@ -44,7 +44,9 @@ class Trace:
 
 
 METRIC_COLUMNS = ("return", "min_gap_m", "final_gap_m", "peak_decel_mps2", "jerk_rms_mps3", "peak_jerk_mps3",
-                  "min_ttc_s", "time_to_clear_s", "steps", "final_speed_mps")
+                  "min_ttc_s", "time_to_clear_s", "steps", "final_speed_mps", "impact_speed_mps")
+"""``impact_speed_mps``: the ego's speed on the step its collision is judged (the safety distance or box breached,
+or SUMO's contact); empty without a collision."""
 
 
 def jerk_mps3(acceleration_mps2, step_s: float) -> np.ndarray:
@@ -83,6 +85,7 @@ def episode_metrics(scenario: Scenario, trace: Trace, outcome: str) -> dict:
         "time_to_clear_s": (cleared[0] if cleared else None) if not scenario.is_static else None,
         "steps": len(trace.time_s) - 1,
         "final_speed_mps": float(trace.ego_speed[-1]),
+        "impact_speed_mps": float(trace.ego_speed[-1]) if outcome == "collision" else None,
     }
 
 
@@ -102,6 +105,11 @@ def episode_row(case: Case, policy: str, avoidable: bool, metrics: dict) -> dict
 def _median(values):
     values = [v for v in values if v is not None and math.isfinite(v)]
     return float(np.median(values)) if values else None
+
+
+def _mean(values):
+    values = [v for v in values if v is not None and math.isfinite(v)]
+    return float(np.mean(values)) if values else None
 
 
 def summarise(rows: list[dict], policies: list[str], static: bool) -> dict:
@@ -137,6 +145,7 @@ def summarise(rows: list[dict], policies: list[str], static: bool) -> dict:
             "final_gap_median": _median([r["final_gap_m"] for r in mine]),
             "cleared_rate": None if static or not mine else sum(r["time_to_clear_s"] is not None for r in mine) / n,
             "time_to_clear_median": _median([r["time_to_clear_s"] for r in mine]),
+            "impact_speed_mean_mps": _mean([r.get("impact_speed_mps") for r in mine]),
         }
     return summary
 
@@ -156,6 +165,7 @@ COMPARE_ROWS = (
     ("final_gap_median", "final gap, median (m)", "{:.2f}"),
     ("cleared_rate", "cleared the intersection", "{:.1%}"),
     ("time_to_clear_median", "time to clear, median over cleared (s)", "{:.2f}"),
+    ("impact_speed_mean_mps", "impact speed, mean over collisions (m/s)", "{:.2f}"),
 )
 
 
