@@ -3,7 +3,7 @@
 Column names are the case keys users rely on (docs/design.md) and carry SI units: ``ego_speed`` (m/s),
 ``obstacle_distance`` (m, scenario 1), ``foe_speed`` (m/s), ``ego_distance`` and
 ``foe_distance`` (m, front bumper to the stop line; scenario 2), and an optional
-``case`` that names the row.  On a network abts did not generate a case also names its
+``case`` that names the row, and ``friction`` (μ; default the scenario's).  On a network abts did not generate a case also names its
 site (:mod:`abts.sites`): ``junction, ego_from, ego_to`` and, for the intersection,
 ``foe_from, foe_to``; distances then run along the approach, across upstream edges.
 """
@@ -17,10 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
-from abts.scenario import Scenario
+from abts.scenario import MAX_FRICTION, Scenario
 from abts.sites import SITE_COLUMNS, SiteError, site_columns
 
 STATIC_COLUMNS = ("ego_speed", "obstacle_distance")
+#: Keys a case may carry besides its site and physical columns.
+OPTIONAL_KEYS = ("case", "net", "friction")
 INTERSECTION_COLUMNS = ("ego_speed", "foe_speed", "ego_distance", "foe_distance")
 #: 216 km/h: faster than any case of this task; above it is a typo, not a scenario
 #: (the generated vTypes let SUMO insert cars up to twice the road's 33.33 m/s).
@@ -46,6 +48,8 @@ class Case:
     foe_to: str | None = None
     net: str | None = None
     """With several networks (:class:`abts.env.NetworkChoice`): the network file the case plays on."""
+    friction: float | None = None
+    """The road's friction coefficient μ (None: the scenario's, when it is fixed)."""
 
     def values(self) -> dict:
         """The columns that are set (site, then physical), by their case keys."""
@@ -70,7 +74,7 @@ def case_from_mapping(scenario: Scenario, mapping: dict, where: str = "case") ->
     columns = columns_for(scenario)
     sites = site_columns(scenario.kind)
     for key in mapping:
-        if key not in columns and key not in sites and key not in ("case", "net"):
+        if key not in columns and key not in sites and key not in OPTIONAL_KEYS:
             raise CaseError(f"{where}: unknown key '{key}' for {scenario.kind} (expected {[*sites, *columns]})")
     values = {}
     for key in columns:
@@ -91,7 +95,24 @@ def case_from_mapping(scenario: Scenario, mapping: dict, where: str = "case") ->
     _check_physical(scenario, values, where, road=not named)
     name = mapping.get("case")
     net = mapping.get("net")
-    return Case(**values, case=None if name in (None, "") else str(name), **named, net=None if net in (None, "") else str(net))
+    return Case(**values, case=None if name in (None, "") else str(name), **named, net=None if net in (None, "") else str(net),
+                friction=case_friction(scenario, mapping.get("friction"), where))
+
+
+def case_friction(scenario: Scenario, given, where: str = "case") -> float:
+    """A case's road friction μ: the one given, else the scenario's (which must then be fixed)."""
+    low, high = scenario.cases.friction
+    if given in (None, ""):
+        if low != high:
+            raise CaseError(f"{where}: missing key 'friction' ({scenario.name} samples it from [{low}, {high}])")
+        return low
+    try:
+        value = float(given)
+    except (TypeError, ValueError):
+        raise CaseError(f"{where}: friction={given!r} is not a number") from None
+    if not 0.0 < value <= MAX_FRICTION:
+        raise CaseError(f"{where}: friction={given!r} is outside (0, {MAX_FRICTION}]")
+    return value
 
 
 def _check_physical(scenario: Scenario, values: dict, where: str, road: bool = True) -> None:
@@ -167,6 +188,7 @@ def sample_case(scenario: Scenario, rng: np.random.Generator, max_tries: int = 1
         spec["obstacle_distance"] = ranges.obstacle_distance
     else:
         spec |= {"foe_speed": ranges.foe_speed, "ego_distance": ranges.ego_distance, "foe_distance": ranges.foe_distance}
+    spec["friction"] = ranges.friction  # last, and fixed by default: the draws before it stay as they were
     site = sites[int(rng.integers(len(sites)))] if sites else None
     named = {} if site is None else dict(zip(site_columns(scenario.kind), site.key))
     lo, hi = ranges.ttc_s
@@ -236,7 +258,7 @@ def read_cases_csv(scenario: Scenario, path: str | Path) -> list[Case]:
         if reader.fieldnames is None:
             raise CaseError(f"{path}: empty cases file (expected a header with {list(columns_for(scenario))})")
         header = [name.strip() for name in reader.fieldnames]
-        known = [*site_columns(scenario.kind), *columns_for(scenario), "net"]
+        known = [*site_columns(scenario.kind), *columns_for(scenario), "net", "friction"]
         for column in header:
             if column not in known and column != "case":
                 raise CaseError(f"{path}: unknown column '{column}' for {scenario.kind} (expected {known})")

@@ -16,7 +16,7 @@ from gymnasium.utils import seeding
 import numpy as np
 
 from abts import rules
-from abts.cases import (Case, CaseError, case_from_mapping, check_fast_share, check_fits, sample_case,
+from abts.cases import (Case, CaseError, case_friction, case_from_mapping, check_fast_share, check_fits, sample_case,
                         sample_training_case)
 from abts.netgen import REAL_TIME_DELAY_MS
 from abts.network import NetworkError, read_network, scenario_path_for
@@ -109,6 +109,8 @@ class ScenarioCore:
         actions = xp.minimum(1.0, xp.maximum(-1.0, actions))
         accel = self.model.acceleration_mps2(actions, self.ego_speed)
         placing = {copy: (case, self.site_for(copy, case)) for copy, case in place.items()}
+        for copy, (case, _) in placing.items():
+            self.model.set_friction(copy, case_friction(self.scenario, case.friction))
         if self.box is not None:
             for copy, (_, site) in placing.items():
                 self._set_box(copy, site)
@@ -348,6 +350,7 @@ class AbtsEnv(gym.Env):
             "brake": brake,
             "ttc_s": sit.ttc_s,
             "sumo_collision": bool(core.readings.sumo_collision),
+            "friction": core.model.friction,
             "case": dict(self._case_dict),
         }
         if not self.scenario.is_static:

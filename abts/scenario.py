@@ -21,6 +21,10 @@ KINDS = ("static_obstacle", "stop_sign", "intersection")
 STATIC_KINDS = ("static_obstacle", "stop_sign")
 
 
+#: A road friction coefficient above this is a typo, not a road (racing slicks on a dry track reach about 1.5).
+MAX_FRICTION = 1.5
+
+
 class ScenarioError(ValueError):
     """A scenario file (or a value derived from one) is wrong; the message names it."""
 
@@ -55,6 +59,8 @@ class CaseRanges:
     foe_distance: Range | None = None
     """Scenario 2: the crossing car's front bumper to its stop line."""
     foe_speed: Range | None = None
+    friction: Range = (0.9, 0.9)
+    """Road friction coefficient μ (dry asphalt about 0.9, wet 0.5–0.7, snow 0.2–0.4, ice about 0.1)."""
 
 
 @dataclass(frozen=True)
@@ -294,6 +300,8 @@ def _validate(s: Scenario, where: str) -> None:
     positive("episode", s.episode, "safety_distance_m", "restart_grace_s", allow_zero=True)
     positive("reward", s.reward, *[f.name for f in dataclasses.fields(RewardWeights)], allow_zero=True)
     positive("reward", s.reward, "comfort_ref_speed_mps")  # comfort_speed_power divides by it
+    if not 0.0 < s.cases.friction[0] <= s.cases.friction[1] <= MAX_FRICTION:
+        fail("cases", "friction", f"must lie in (0, {MAX_FRICTION}], got {list(s.cases.friction)}")
     if s.episode.history_steps < 1:
         fail("episode", "history_steps", f"must be ≥ 1, got {s.episode.history_steps}")
     for key in ("time_limit_s", "restart_grace_s"):

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import libsumo
 import numpy as np
 
-from abts.cases import Case, stop_distances
+from abts.cases import Case, case_friction, stop_distances
 from abts.netgen import GUI_WINDOW_SIZE, REAL_TIME_DELAY_MS, sibling, sumo_binary
 from abts.network import Network
 from abts.scenario import Scenario
@@ -138,6 +138,7 @@ class SumoStepper:
         self._foe_end_m = np.full(k, np.inf)
         self._foe_held = [False] * k
         self._routes: dict[tuple[str, ...], str] = {}
+        self._surface: dict[str, float] = {}  # lane → the μ abts set on it
         self.readings.other_x[:], self.readings.other_y[:] = zip(*self._obstacle_xy)
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -210,6 +211,7 @@ class SumoStepper:
         """A fresh simulation holds no vehicles, and no routes added at run time."""
         self._placed = [False] * self.copies
         self._routes = {}
+        self._surface = {}
 
     def close(self) -> None:
         global _owner
@@ -244,6 +246,7 @@ class SumoStepper:
                 libsumo.vehicle.setSpeed(other, 0.0)
         self._ego_start_m[copy] = site.ego.stop_m - ego_m
         self._ego_end_m[copy] = self._add(ego, site.ego, ego_m, case.ego_speed, type_id="ego_type")
+        self._set_surface(site.ego, case_friction(self.scenario, case.friction))
         self._placed[copy] = True
 
     def _add(self, vehicle: str, path: CarPath, to_stop_m: float, speed_mps: float, type_id: str = "other_type") -> float:
@@ -260,6 +263,17 @@ class SumoStepper:
         libsumo.vehicle.setSpeedMode(vehicle, SPEED_MODE_NO_CHECKS)
         libsumo.vehicle.setLaneChangeMode(vehicle, 0)
         return path.edge_start_m[-1] + path.edge_length_m[-1]
+
+    def _set_surface(self, path: CarPath, friction: float) -> None:
+        """The road's μ on the lanes the ego drives, so the network and sumo-gui show the surface.
+
+        SUMO itself brakes no differently for it (abts's vehicle model applies μ); set only when it changes.
+        """
+        for edge, lane in zip(path.edges, path.lanes):
+            lane_id = f"{edge}_{lane}"
+            if self._surface.get(lane_id) != friction:
+                libsumo.lane.setFriction(lane_id, friction)
+                self._surface[lane_id] = friction
 
     @staticmethod
     def _give_green(site: Site) -> None:

@@ -167,6 +167,7 @@ class AbtsVectorEnv(VectorEnv):
             "acceleration_mps2": core.last_accel,
             "ttc_s": sit.ttc_s,
             "sumo_collision": core.readings.sumo_collision.copy(),
+            "friction": core.model.friction.copy(),
             "throttle": throttle,
             "brake": brake,
         }

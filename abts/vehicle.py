@@ -7,6 +7,11 @@ This is the one boundary between the agent's [-1, 1] and physical units:
   then the engine's power, so the drive acceleration falls with speed;
 * full brake gives ``max_brake`` (a dry road);
 * rolling resistance ``g·c_rr`` and air drag ``½ρ·c_dA·v²/m`` act while moving;
+* the road's friction μ bounds the result, resistances included, to ±μ·g: the tyres
+  transmit no more (the brake and the engine are asked for as before, and on a
+  slippery road the grip, not the pedal, ends the braking: an ideal ABS).  On dry
+  asphalt (μ 0.9, 8.8 m/s²) the 8 m/s² brake and the drive bind first, so nothing
+  changes there;
 * an optional first-order lag (time constant ``actuator_lag_s``) delays the
   applied acceleration; and the speed never turns negative within a step.
 """
@@ -40,10 +45,24 @@ def resistance_mps2(vehicle: Vehicle, speed_mps, xp=array):
     return xp.where(speed_mps > 0.0, GRAVITY_MPS2 * vehicle.rolling_resistance + drag, 0.0)
 
 
-def commanded_mps2(vehicle: Vehicle, throttle, brake, speed_mps, xp=array):
-    """Acceleration the pedals ask for at this speed, resistances included."""
-    return (throttle * drive_limit_mps2(vehicle, speed_mps, xp) - brake * vehicle.max_brake_mps2
-            - resistance_mps2(vehicle, speed_mps, xp))
+def grip_mps2(friction):
+    """The most acceleration or deceleration the tyres transmit on a road of friction μ: μ·g."""
+    return friction * GRAVITY_MPS2
+
+
+def commanded_mps2(vehicle: Vehicle, throttle, brake, speed_mps, xp=array, friction=None):
+    """Acceleration the pedals give at this speed, resistances included, within the road's grip (``friction`` μ)."""
+    accel = (throttle * drive_limit_mps2(vehicle, speed_mps, xp) - brake * vehicle.max_brake_mps2
+             - resistance_mps2(vehicle, speed_mps, xp))
+    if friction is None:
+        return accel
+    grip = grip_mps2(friction)
+    return xp.minimum(grip, xp.maximum(-grip, accel))
+
+
+def brake_limit_mps2(vehicle: Vehicle, friction=None) -> float:
+    """The most the brake gives on this road (resistances aside): the brake's own limit, or the grip if lower."""
+    return vehicle.max_brake_mps2 if friction is None else min(vehicle.max_brake_mps2, grip_mps2(friction))
 
 
 def hold_speed_action(vehicle: Vehicle, speed_mps, xp=array):
@@ -51,13 +70,17 @@ def hold_speed_action(vehicle: Vehicle, speed_mps, xp=array):
     return xp.minimum(1.0, resistance_mps2(vehicle, speed_mps, xp) / drive_limit_mps2(vehicle, speed_mps, xp))
 
 
-def action_for_acceleration(vehicle: Vehicle, accel_mps2: float, speed_mps: float) -> float:
+def action_for_acceleration(vehicle: Vehicle, accel_mps2: float, speed_mps: float, friction=None) -> float:
     """The action in [-1, 1] whose acceleration at this speed is ``accel_mps2`` (saturating).
 
     Inverts :func:`commanded_mps2`: throttle covers the wanted acceleration plus the
     resistances, brake covers the rest.  With an actuator lag this is the steady-state
-    command.  Used by controllers that think in accelerations (IDM, AEB).
+    command.  Used by controllers that think in accelerations (IDM, AEB).  ``friction``:
+    the road's μ; beyond its grip more pedal gives nothing, so the command saturates there.
     """
+    if friction is not None:
+        grip = grip_mps2(friction)
+        accel_mps2 = min(grip, max(-grip, float(accel_mps2)))
     need = float(accel_mps2) + resistance_mps2(vehicle, speed_mps, scalar)
     if not math.isfinite(need):
         return -1.0 if need < 0 else 1.0
@@ -72,9 +95,11 @@ class LongitudinalModel:
     Remembers the actuator's output for the optional first-order lag.
     """
 
-    def __init__(self, vehicle: Vehicle, step_s: float, xp=array, copies: int = 1):
+    def __init__(self, vehicle: Vehicle, step_s: float, xp=array, copies: int = 1, friction: float = 0.9):
         self.vehicle, self.step_s, self.xp = vehicle, step_s, xp
         self.applied_mps2 = 0.0 if xp is scalar else np.zeros(copies)
+        self.friction = friction if xp is scalar else np.full(copies, friction)
+        """The road's μ under each car (set per episode: :meth:`set_friction`)."""
         lag = vehicle.actuator_lag_s
         # Exact discretisation of a first-order lag over one step (0: no lag).
         self._keep = math.exp(-step_s / lag) if lag > 0.0 else 0.0
@@ -83,11 +108,17 @@ class LongitudinalModel:
         """Forget the actuator state where ``fresh`` is true."""
         self.applied_mps2 = self.xp.where(fresh, 0.0, self.applied_mps2)
 
+    def set_friction(self, copy: int, friction: float) -> None:
+        if self.xp is scalar:
+            self.friction = float(friction)
+        else:
+            self.friction[copy] = friction
+
     def acceleration_mps2(self, action, speed_mps):
         """The acceleration to apply over the next step, given the current speed."""
         xp = self.xp
         throttle, brake = split_action(action, xp)
-        target = commanded_mps2(self.vehicle, throttle, brake, speed_mps, xp)
+        target = commanded_mps2(self.vehicle, throttle, brake, speed_mps, xp, self.friction)
         if self._keep:
             # The state is the actuator's output, which persists (brake pressure at rest too).
             target = target + (self.applied_mps2 - target) * self._keep

@@ -21,7 +21,7 @@ import numpy as np
 
 from abts.cases import Case
 from abts.scenario import Scenario
-from abts.vehicle import action_for_acceleration, hold_speed_action
+from abts.vehicle import action_for_acceleration, brake_limit_mps2, hold_speed_action
 
 
 class Constant:
@@ -128,7 +128,7 @@ class TtcAeb:
         v = info["ego_speed"]
         ttc, room, passed = self._threat(info, view)
         needed = v * v / (2 * room) if room > 0 else (math.inf if v > 0 else 0.0)
-        btn = needed / self.vehicle.max_brake_mps2
+        btn = needed / brake_limit_mps2(self.vehicle, info.get("friction"))  # told the real road, as a fair baseline is
         stage = 0
         if math.isfinite(ttc):
             if ttc <= self.FULL_TTC_S or btn >= 1.0:
@@ -146,11 +146,11 @@ class TtcAeb:
             if stage == 3 or v < self.scenario.episode.stopped_speed_mps:
                 return -1.0  # full braking, or holding the car at a standstill as production AEBs do
             floor = self.PARTIAL_DECEL_MPS2 if stage == 2 else 0.0
-            return action_for_acceleration(self.vehicle, -max(floor, needed), v)
+            return action_for_acceleration(self.vehicle, -max(floor, needed), v, info.get("friction"))
         if stage == 1:
             return 0.0  # warning: throttle released (brake prefill), no braking yet
         accel = float(np.clip(self.RESUME_GAIN_PER_S * (self.resume_mps - v), -self.PARTIAL_DECEL_MPS2, self.RESUME_ACCEL_MPS2))
-        return action_for_acceleration(self.vehicle, accel, v)
+        return action_for_acceleration(self.vehicle, accel, v, info.get("friction"))
 
 
 class Idm:
@@ -205,7 +205,8 @@ class Idm:
         return self.MAX_ACCEL_MPS2 * (free - (s_star / s) ** 2)
 
     def act(self, obs, info: dict, view) -> float:
-        return action_for_acceleration(self.vehicle, self.acceleration_mps2(info, view), info["ego_speed"])
+        return action_for_acceleration(self.vehicle, self.acceleration_mps2(info, view), info["ego_speed"],
+                                       info.get("friction"))
 
 
 class Learned:

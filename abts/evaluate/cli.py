@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import io
 import json
 import os
@@ -24,6 +25,7 @@ from pathlib import Path
 
 from abts import atomic
 from abts.evaluate import baselines
+from abts.scenario import MAX_FRICTION
 
 PRETRAINED = "pretrained"
 GUI_MAX_CASES = 10
@@ -63,6 +65,9 @@ def get_options(argv=None) -> argparse.Namespace:
     p.add_argument("--gui-delay", type=float, metavar="MS",
                    help="with --gui: sumo-gui's --delay, wall-clock ms per simulated second (default 1000: real time)")
     p.add_argument("--ray", action="store_true", help="run batches as Ray tasks (RAY_ADDRESS, else a local Ray); needs abts[ray]")
+    p.add_argument("--friction", type=float, metavar="MU",
+                   help="road friction μ for every case, e.g. 0.3 (snow), instead of the scenario's or the cases' "
+                        "(dry asphalt about 0.9, wet 0.5–0.7, ice about 0.1)")
     p.add_argument("--sumo-seed", type=int, default=0, help="SUMO's --seed (default 0)")
     p.add_argument("--plots", type=int, default=3, help="trajectory plots for this many representative cases (0–3, default 3)")
     p.add_argument("--out", required=True, help="output folder")
@@ -74,6 +79,8 @@ def get_options(argv=None) -> argparse.Namespace:
         raise InputError(f"--episodes must be ≥ 1, got {options.episodes}")
     if options.workers < 1:
         raise InputError(f"--workers must be ≥ 1, got {options.workers}")
+    if options.friction is not None and not 0.0 < options.friction <= MAX_FRICTION:
+        raise InputError(f"--friction must lie in (0, {MAX_FRICTION}], got {options.friction:g}")
     if not 0 <= options.plots <= 3:
         raise InputError(f"--plots must be in [0, 3], got {options.plots}")
     if options.fcd_cases is not None:
@@ -212,6 +219,9 @@ def load_cases(options, scenario, network):
             cases, source = sample_cases(scenario, episodes, seed, sites), f"sampled: {episodes} cases, seed {seed}"
     except CaseError as err:
         raise InputError(str(err)) from None
+    if options.friction is not None:  # the same cases on another road
+        cases = [dataclasses.replace(case, friction=options.friction) for case in cases]
+        source += f"; friction {options.friction:g} for every case"
     seen = {}
     for case in cases:  # their FCD files would overwrite each other
         other = seen.setdefault(safe_name(case.case), case.case)

@@ -95,7 +95,7 @@ def episode_columns(scenario: Scenario, sites: bool = False) -> list[str]:
     With the site columns every row holds its whole case, so a cases CSV of those columns replays it.
     """
     named = list(site_columns(scenario.kind)) if sites else []
-    return [*named, *columns_for(scenario), "case", "policy", "outcome", "avoidable", *METRIC_COLUMNS]
+    return [*named, *columns_for(scenario), "friction", "case", "policy", "outcome", "avoidable", *METRIC_COLUMNS]
 
 
 def episode_row(case: Case, policy: str, avoidable: bool, metrics: dict) -> dict:
