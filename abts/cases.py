@@ -2,10 +2,11 @@
 
 Column names are the case keys users rely on (docs/design.md) and carry SI units: ``ego_speed`` (m/s),
 ``obstacle_distance`` (m, scenario 1), ``foe_speed`` (m/s), ``ego_distance`` and
-``foe_distance`` (m, front bumper to the stop line; scenario 2), and an optional
-``case`` that names the row, and ``friction`` (μ; default the scenario's).  On a network abts did not generate a case also names its
-site (:mod:`abts.sites`): ``junction, ego_from, ego_to`` and, for the intersection,
-``foe_from, foe_to``; distances then run along the approach, across upstream edges.
+``foe_distance`` (m, front bumper to the stop line; scenario 2), an optional ``case``
+that names the row, and an optional ``friction`` (the road's μ; default the scenario's).
+On a network abts did not generate a case also names its site (:mod:`abts.sites`):
+``junction, ego_from, ego_to`` and, for the intersection, ``foe_from, foe_to``; distances
+then run along the approach, across upstream edges.
 """
 
 from __future__ import annotations

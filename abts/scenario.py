@@ -23,6 +23,8 @@ STATIC_KINDS = ("static_obstacle", "stop_sign")
 
 #: A road friction coefficient above this is a typo, not a road (racing slicks on a dry track reach about 1.5).
 MAX_FRICTION = 1.5
+#: Dry asphalt's friction coefficient: a scenario's road unless its file says otherwise.
+DRY_FRICTION = 0.9
 
 
 class ScenarioError(ValueError):
@@ -59,7 +61,7 @@ class CaseRanges:
     foe_distance: Range | None = None
     """Scenario 2: the crossing car's front bumper to its stop line."""
     foe_speed: Range | None = None
-    friction: Range = (0.9, 0.9)
+    friction: Range = (DRY_FRICTION, DRY_FRICTION)
     """Road friction coefficient μ (dry asphalt about 0.9, wet 0.5–0.7, snow 0.2–0.4, ice about 0.1)."""
 
 

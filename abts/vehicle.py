@@ -5,7 +5,7 @@ This is the one boundary between the agent's [-1, 1] and physical units:
 * ``action < 0`` is brake = −action, ``action > 0`` is throttle = action (paper, Sec. 5.2);
 * full throttle gives ``min(max_drive, P / (m·v))``: a traction limit at low speed,
   then the engine's power, so the drive acceleration falls with speed;
-* full brake gives ``max_brake`` (a dry road);
+* full brake gives ``max_brake``;
 * rolling resistance ``g·c_rr`` and air drag ``½ρ·c_dA·v²/m`` act while moving;
 * the road's friction μ bounds the result, resistances included, to ±μ·g: the tyres
   transmit no more (the brake and the engine are asked for as before, and on a
@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from abts.scenario import Vehicle
+from abts.scenario import DRY_FRICTION, Vehicle
 from abts.xp import array, scalar
 
 GRAVITY_MPS2 = 9.81
@@ -95,7 +95,7 @@ class LongitudinalModel:
     Remembers the actuator's output for the optional first-order lag.
     """
 
-    def __init__(self, vehicle: Vehicle, step_s: float, xp=array, copies: int = 1, friction: float = 0.9):
+    def __init__(self, vehicle: Vehicle, step_s: float, xp=array, copies: int = 1, friction: float = DRY_FRICTION):
         self.vehicle, self.step_s, self.xp = vehicle, step_s, xp
         self.applied_mps2 = 0.0 if xp is scalar else np.zeros(copies)
         self.friction = friction if xp is scalar else np.full(copies, friction)
