@@ -101,6 +101,9 @@ class TrainConfig:
     conditions the optimisation (inputs of order 1 instead of 60 m).  Saved in the policy."""
     obs_scale_velocity_mps: float = 30.0
     """Divisor of the relative-velocity inputs (m/s). See obs_scale_position_m."""
+    observe_friction: bool = False
+    """The agent also sees the road's friction μ: one input after the paper's 40, as from a road-condition estimate
+    (ours; the paper's state has none). Saved in the policy, which then needs it wherever it drives."""
     reward_brake_effort: float | None = None
     """Weight of the comfort term −w·brake² per step. Unset keeps the scenario file's (the paper's 0);
     abts.scenario.RewardWeights.brake_effort."""
@@ -156,10 +159,12 @@ class TrainConfig:
         return DDPGConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(DDPGConfig) if hasattr(self, f.name)})
 
     def observation_scale(self, history_steps: int) -> np.ndarray:
-        """Per-input divisor of the observation: positions by obs_scale_position_m, velocities by obs_scale_velocity_mps."""
+        """Per-input divisor of the observation: positions by obs_scale_position_m, velocities by obs_scale_velocity_mps
+        (and μ, with observe_friction, by 1)."""
         per_step = [self.obs_scale_position_m] * 2 + [self.obs_scale_velocity_mps] * 2
         assert len(per_step) == OBS_FEATURES
-        return np.tile(np.array(per_step, np.float32), history_steps)
+        scale = np.tile(np.array(per_step, np.float32), history_steps)
+        return np.append(scale, np.float32(1.0)) if self.observe_friction else scale
 
     def __post_init__(self) -> None:
         def need(ok: bool, name: str, what: str) -> None:
@@ -250,7 +255,7 @@ reward); the others are choices the paper leaves open."""
 GROUPS = {
     "algorithm": ("hidden", "actor_lr", "critic_lr", "buffer_size", "batch_size", "gamma", "tau", "learning_starts",
                   "updates_per_step", "critics", "target_noise", "target_noise_clip", "policy_delay",
-                  "pre_activation_weight", "obs_scale_position_m", "obs_scale_velocity_mps"),
+                  "pre_activation_weight", "obs_scale_position_m", "obs_scale_velocity_mps", "observe_friction"),
     "exploration": ("random_steps", "ou_theta", "ou_sigma", "ou_dt", "noise_scale", "noise_decay", "noise_scale_min",
                     "fast_case_share"),
     "reward terms": REWARD_FIELDS,
@@ -323,6 +328,11 @@ def parse_field(kind, text: str):
     """Turn a flag's text into the field's type (argparse's ``type=``)."""
     if kind == float | None:
         return float(text)
+    if kind is bool:
+        words = {"true": True, "yes": True, "1": True, "false": False, "no": False, "0": False}
+        if text.lower() not in words:
+            raise ValueError(f"expected true or false, got {text!r}")
+        return words[text.lower()]
     if kind == tuple[int, ...]:
         parts = [p for p in text.replace(" ", "").split(",") if p]
         try:

@@ -20,7 +20,7 @@ from abts.cases import (Case, CaseError, case_friction, case_from_mapping, check
                         sample_training_case)
 from abts.netgen import REAL_TIME_DELAY_MS
 from abts.network import NetworkError, read_network, scenario_path_for
-from abts.scenario import Scenario, load_scenario, with_reward
+from abts.scenario import MAX_FRICTION, Scenario, load_scenario, with_reward
 from abts.sumo_stepper import SumoStepper
 from abts.vehicle import LongitudinalModel, split_action
 from abts.xp import array, scalar
@@ -51,8 +51,9 @@ class ScenarioCore:
 
     def __init__(self, net: str | Path, scenario: str | Path | None = None, seed: int = 0, vectorised: bool = True,
                  reward: dict | None = None, gui: bool = False, gui_delay_ms: float = REAL_TIME_DELAY_MS,
-                 copies: int = 1, junctions=None):
+                 copies: int = 1, junctions=None, observe_friction: bool = False):
         spec, self.network = load_world(net, scenario, copies=copies, junctions=junctions)
+        self.observe_friction = observe_friction
         self.scenario = with_reward(spec, reward)
         k, e = self.network.copies, self.scenario.episode
         if not vectorised and k != 1:
@@ -133,8 +134,15 @@ class ScenarioCore:
             outcome, at_limit, terms = self._start_episodes(fresh, outcome, at_limit, terms)
         self._remember(sit, fresh)
         terminated = outcome != _SAFE
-        return StepResult(self.history.reshape(self.copies, -1).copy(), sum(terms), terminated,
+        return StepResult(self._observation(), sum(terms), terminated,
                           at_limit & xp.logical_not(terminated), outcome, terms, sit)
+
+    def _observation(self) -> np.ndarray:
+        """(K, 40): the history, oldest step first; with ``observe_friction`` μ appended (K, 41)."""
+        obs = self.history.reshape(self.copies, -1).copy()
+        if not self.observe_friction:
+            return obs
+        return np.concatenate([obs, np.reshape(self.model.friction, (self.copies, 1)).astype(np.float32)], axis=1)
 
     def _start_episodes(self, fresh, outcome, at_limit, terms):
         """Copies whose cars were just placed: this step is their reset, so their counters, actuator
@@ -186,9 +194,12 @@ class StepResult:
     situation: rules.Situation
 
 
-def observation_space(scenario: Scenario) -> gym.spaces.Box:
+def observation_space(scenario: Scenario, observe_friction: bool = False) -> gym.spaces.Box:
     bound = np.tile(np.array([1000.0, 1000.0, 150.0, 150.0], np.float32), scenario.episode.history_steps)
-    return gym.spaces.Box(-bound, bound, dtype=np.float32)
+    if not observe_friction:
+        return gym.spaces.Box(-bound, bound, dtype=np.float32)
+    low, high = np.append(-bound, np.float32(0.0)), np.append(bound, np.float32(MAX_FRICTION))
+    return gym.spaces.Box(low, high, dtype=np.float32)
 
 
 ACTION_SPACE = gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
@@ -284,16 +295,16 @@ class AbtsEnv(gym.Env):
 
     def __init__(self, net: str | Path | None = None, scenario: str | Path | None = None, default_name: str | None = None,
                  sumo_seed: int = 0, reward: dict | None = None, fast_case_share: float = 0.0, gui: bool = False,
-                 gui_delay_ms: float = REAL_TIME_DELAY_MS, junctions=None):
+                 gui_delay_ms: float = REAL_TIME_DELAY_MS, junctions=None, observe_friction: bool = False):
         if net is None:
             if default_name is None:
                 raise ValueError("AbtsEnv needs net= (a SUMO network file)")
             net = default_net(default_name)
         self.core = ScenarioCore(net, scenario, seed=sumo_seed, vectorised=False, reward=reward, gui=gui,
-                                 gui_delay_ms=gui_delay_ms, junctions=junctions)
+                                 gui_delay_ms=gui_delay_ms, junctions=junctions, observe_friction=observe_friction)
         self.scenario = self.core.scenario
         self.fast_case_share = check_fast_share(self.scenario, fast_case_share)
-        self.observation_space = observation_space(self.scenario)
+        self.observation_space = observation_space(self.scenario, observe_friction)
         self.action_space = ACTION_SPACE
         self.case: Case | None = None
         self._recording = False

@@ -43,6 +43,19 @@ class Policy:
         self.path = path
         self.obs_dim = actor.obs_dim
 
+    @property
+    def observes_friction(self) -> bool:
+        """The policy's input is the paper's observation with the road's μ appended."""
+        return bool(self.scenario.get("observes_friction", False))
+
+    def inputs(self, obs, friction):
+        """The policy's input from an environment's observation(s) (40 values each) and the road's μ."""
+        obs = np.asarray(obs, dtype=np.float32)
+        if not self.observes_friction or obs.shape[-1] == self.obs_dim:
+            return obs
+        mu = np.broadcast_to(np.asarray(friction, np.float32), obs.shape[:-1])[..., None]
+        return np.concatenate([obs, mu], axis=-1)
+
     @torch.no_grad()
     def __call__(self, obs) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
@@ -79,9 +92,11 @@ class Policy:
                 raise PolicyError(f"{label}: observation layout {key}={self.scenario.get(key)} does not match {scenario.name}'s {expected[key]}")
 
 
-def describe_scenario(scenario: Scenario) -> dict:
-    return {"name": scenario.name, "kind": scenario.kind, "history_steps": scenario.episode.history_steps,
-            "features": OBS_FEATURES}
+def describe_scenario(scenario: Scenario, observes_friction: bool = False) -> dict:
+    """What a policy was trained on: scenario, kind and its input's layout (``observes_friction``: μ after the 40)."""
+    described = {"name": scenario.name, "kind": scenario.kind, "history_steps": scenario.episode.history_steps,
+                 "features": OBS_FEATURES}
+    return described | {"observes_friction": True} if observes_friction else described
 
 
 def from_dict(data: dict, path: Path | None = None) -> Policy:

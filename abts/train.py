@@ -87,7 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
         section = parser.add_argument_group(group)
         for name in names:
             kind = types[name]
-            metavar = "N,N,..." if kind == tuple[int, ...] else name.split("_")[-1].upper()
+            metavar = "N,N,..." if kind == tuple[int, ...] else "true|false" if kind is bool else name.split("_")[-1].upper()
 
             def convert(text, kind=kind):
                 return parse_field(kind, text)
@@ -139,7 +139,7 @@ def make_env(config: TrainConfig, run: dict):
     """The training environment: one :class:`abts.env.AbtsEnv` (as one copy), K copies in one simulation,
     or several networks drawn per episode (:class:`abts.env.NetworkChoice`)."""
     reward, common = config.reward_overrides(), {"scenario": run["scenario"], "sumo_seed": config.seed,
-                                                 "junctions": run.get("junctions")}
+                                                 "junctions": run.get("junctions"), "observe_friction": config.observe_friction}
     nets = run_nets(run)
     if config.envs > 1:
         from abts.vector import AbtsVectorEnv
@@ -200,7 +200,7 @@ class Trainer:
 
     def policy(self) -> Policy:
         info = {**self.config.to_dict(), "net": self.run_info["net"], "scenario": self.run_info["scenario"]}
-        return Policy(self.agent.actor, describe_scenario(self.scenario), info)
+        return Policy(self.agent.actor, describe_scenario(self.scenario, self.config.observe_friction), info)
 
     def checkpoint(self) -> dict:
         r = self.rollout

@@ -77,7 +77,7 @@ class AbtsVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, net: str | Path | None = None, scenario: str | Path | None = None,
                  default_name: str | None = None, sumo_seed: int = 0, reward: dict | None = None,
-                 fast_case_share: float = 0.0, junctions=None):
+                 fast_case_share: float = 0.0, junctions=None, observe_friction: bool = False):
         if num_envs < 1:
             raise ValueError(f"num_envs must be ≥ 1, got {num_envs}")
         if net is None:
@@ -86,11 +86,11 @@ class AbtsVectorEnv(VectorEnv):
             net = default_net(default_name)
         net_path, scenario_path = copies_network(net, scenario, num_envs)
         self.core = ScenarioCore(net_path, scenario_path, seed=sumo_seed, reward=reward, copies=num_envs,
-                                 junctions=junctions)
+                                 junctions=junctions, observe_friction=observe_friction)
         self.scenario = self.core.scenario
         self.fast_case_share = check_fast_share(self.scenario, fast_case_share)
         self.num_envs = num_envs
-        self.single_observation_space = observation_space(self.scenario)
+        self.single_observation_space = observation_space(self.scenario, observe_friction)
         self.single_action_space = ACTION_SPACE
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)

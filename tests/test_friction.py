@@ -72,3 +72,41 @@ def test_abts_eval_friction_replays_the_same_cases_on_ice(tmp_path, capsys):
     assert "friction 0.1 for every case" in json.loads((out / "summary.json").read_text())["cases_source"]
     assert eval_cli.main(["--net", str(net_path("static_obstacle")), "--friction", "0", "--out", str(tmp_path / "x")]) == 2
     assert capsys.readouterr().err.strip().endswith("--friction must lie in (0, 1.5], got 0")
+
+
+def test_an_agent_that_observes_friction_gets_it_after_the_papers_40():
+    import numpy as np
+
+    from abts.networks import Actor
+    from abts.policy import Policy, describe_scenario
+
+    case = {"ego_speed": 20.0, "obstacle_distance": 60.0, "friction": 0.4}
+    plain, seeing = (AbtsEnv(net=net_path("static_obstacle"), observe_friction=flag) for flag in (False, True))
+    try:
+        obs, _ = plain.reset(options={"case": case})
+        plain.close()
+        obs_mu, info = seeing.reset(options={"case": case})
+        assert seeing.observation_space.shape == (41,) and obs_mu.shape == (41,)
+        np.testing.assert_array_equal(obs_mu[:40], obs)
+        assert obs_mu[40] == pytest.approx(0.4) and info["friction"] == pytest.approx(0.4)
+    finally:
+        seeing.close()
+    policy = Policy(Actor(np.ones(41, np.float32)), describe_scenario(seeing.scenario, observes_friction=True), {})
+    assert policy.observes_friction and policy.inputs(obs, 0.4).shape == (41,)
+    assert policy.inputs(np.stack([obs, obs]), np.array([0.4, 0.7])).tolist()[1][40] == pytest.approx(0.7)
+    assert policy.inputs(obs_mu, 0.4) is not None and policy.inputs(obs_mu, 0.4).shape == (41,)  # already there
+
+
+@pytest.mark.slow
+def test_train_observing_friction_and_evaluate_beside_a_plain_policy(tmp_path):
+    from abts import train
+
+    out = tmp_path / "run"
+    assert train.main(["--net", str(net_path("static_obstacle")), "--observe-friction", "true", "--episodes", "4",
+                       "--eval-every", "2", "--eval-cases", "3", "--out", str(out)]) == 0
+    assert eval_cli.main(["--net", str(net_path("static_obstacle")), "--policy", str(out / "best.pt"),
+                          "--policy", "pretrained", "--episodes", "3", "--workers", "1", "--plots", "0",
+                          "--friction", "0.4", "--out", str(tmp_path / "eval")]) == 0
+    with pytest.raises(SystemExit) as stop:  # argparse's own one-line error, as for every flag
+        train.main(["--net", str(net_path("static_obstacle")), "--observe-friction", "maybe", "--out", str(tmp_path / "bad")])
+    assert stop.value.code == 2

@@ -210,7 +210,7 @@ class Idm:
 
 
 class Learned:
-    """A trained :class:`abts.policy.Policy` (it sees only the observation, like in training)."""
+    """A trained :class:`abts.policy.Policy` (it sees only the observation, like in training, and μ if it was trained to)."""
 
     def __init__(self, policy):
         self.policy = policy
@@ -219,7 +219,7 @@ class Learned:
         pass
 
     def act(self, obs, info: dict, view) -> float:
-        return float(np.asarray(self.policy(obs)).reshape(-1)[0])
+        return float(np.asarray(self.policy(self.policy.inputs(obs, info["friction"]))).reshape(-1)[0])
 
 
 BUILTINS = {

@@ -321,7 +321,7 @@ def _play_copies(venv, cases: list[Case], policy) -> list[tuple[str, Trace]]:
                 trace.record(one, 0.0, box_view(one))
             outcomes: list[str | None] = [None] * k
             while any(outcome is None for outcome in outcomes[:len(chunk)]):
-                obs, reward, terminated, truncated, info = venv.step(policy(obs))
+                obs, reward, terminated, truncated, info = venv.step(policy(policy.inputs(obs, info["friction"])))
                 for i in (i for i in range(k) if outcomes[i] is None):
                     one = _copy_info(info, i)
                     traces[i].record(one, float(reward[i]), box_view(one))
