@@ -413,7 +413,7 @@ class NetworkChoice(gym.Env):
                 raise NetworkError(f"{path}: plays {env.scenario.name}, the other networks {self.scenario.name}; "
                                    "pass one --scenario for all")
         self.observation_space, self.action_space = self.envs[0].observation_space, self.envs[0].action_space
-        self.current = self.envs[0]
+        self.current, self._net = self.envs[0], str(self.paths[0])
 
     def _index(self, net) -> int:
         path = Path(net).resolve()
@@ -434,13 +434,13 @@ class NetworkChoice(gym.Env):
             index = self._index(net)
         else:
             index = int(self.np_random.integers(len(self.envs)))
-        self.current = self.envs[index]
+        self.current, self._net = self.envs[index], str(self.paths[index])
         obs, info = self.current.reset(options=options)
-        return obs, info | {"net": str(self.paths[index])}
+        return obs, info | {"net": self._net}
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.current.step(action)
-        return obs, reward, terminated, truncated, info | {"net": str(self.paths[self.envs.index(self.current)])}
+        return obs, reward, terminated, truncated, info | {"net": self._net}
 
     def sample_cases(self, count: int, seed: int) -> list[Case]:
         """``count`` cases spread over the networks (network drawn per case), each naming its network."""

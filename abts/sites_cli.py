@@ -9,8 +9,10 @@ A site is a junction with the ego's approach (``ego_from`` → ``ego_to``) and, 
 intersection, a conflicting one for the foe (:mod:`abts.sites`).  Columns: the site's
 keys (the case keys that name it), the junction's type and traffic light, each car's
 distance from its stop line to where the two paths meet (``*_conflict_m``), the run-up
-before the stop line and the exit after it along each car's path (m), and ``usable``:
-``yes``, or why the scenario cannot play there (too little run-up or exit).
+before the stop line and the exit after it along each car's path, the safety box's length
+along it (``*_box_m``: where the body overlaps the junction widened by the safety
+distance; all in m), and ``usable``: ``yes``, or why the scenario cannot play there.  On
+abts's own networks it lists each scenario copy's one site.
 
 Bad input is one line ``abts-sites: error: ...`` and exit status 2.
 """
@@ -22,18 +24,19 @@ import csv
 import io
 import os
 import sys
+import time
 from pathlib import Path
 
 from lxml import etree
 
 from abts.cases import Case, sample_case, stop_distances
 from abts.netgen import GUI_WINDOW_SIZE, REAL_TIME_DELAY_MS, representative_case, scene_types
-from abts.network import FOREIGN_SPEED_FACTOR, NetworkError, recorded_origin, scenario_path_for
+from abts.network import FOREIGN_SPEED_FACTOR, NetworkError, read_network, recorded_origin, scenario_path_for
 from abts.scenario import ScenarioError, load_scenario
 from abts.sites import SiteError, needs_of, network_sites, site_columns, usable
 
 COLUMNS = ("junction", "ego_from", "ego_to", "foe_from", "foe_to", "junction_type", "traffic_light", "ego_conflict_m",
-           "foe_conflict_m", "ego_run_up_m", "foe_run_up_m", "ego_exit_m", "foe_exit_m", "usable")
+           "foe_conflict_m", "ego_run_up_m", "foe_run_up_m", "ego_exit_m", "foe_exit_m", "ego_box_m", "foe_box_m", "usable")
 
 
 class InputError(ValueError):
@@ -72,6 +75,8 @@ def site_rows(sites, needs) -> list[dict]:
                "foe_conflict_m": _number(foe.conflict_m - foe.stop_m) if foe else "",
                "ego_run_up_m": _number(ego.run_up_m), "foe_run_up_m": _number(foe.run_up_m) if foe else "",
                "ego_exit_m": _number(ego.exit_m), "foe_exit_m": _number(foe.exit_m) if foe else "",
+               "ego_box_m": _number(ego.box_m[1] - ego.box_m[0]) if foe else "",
+               "foe_box_m": _number(foe.box_m[1] - foe.box_m[0]) if foe else "",
                "usable": usable(site, needs) or "yes"}
         rows.append(row)
     return rows
@@ -187,24 +192,28 @@ def run(options) -> int:
     scenario_path = Path(options.scenario) if options.scenario else scenario_path_for(net)
     scenario = load_scenario(scenario_path)
     needs = needs_of(scenario)
-    if recorded_origin(net) is not None:
-        raise InputError(f"{net}: an abts network has its own site per copy; abts-sites lists other networks' sites")
-    try:
-        sites = network_sites(net, needs)
-    except (OSError, ValueError, KeyError) as err:
-        raise NetworkError(f"{net}: cannot read its junctions ({type(err).__name__}: {err})") from None
+    started = time.perf_counter()
+    if recorded_origin(net) is not None:  # abts's own network: one site per scenario copy
+        sites = list(read_network(net, scenario).sites)
+    else:
+        try:
+            sites = network_sites(net, needs)
+        except (OSError, ValueError, KeyError) as err:
+            raise NetworkError(f"{net}: cannot read its junctions ({type(err).__name__}: {err})") from None
     if options.junction:
         missing = [j for j in options.junction if j not in {s.junction for s in sites}]
         if missing:
             raise InputError(f"--junction {missing[0]}: {net} has no {scenario.kind} site there")
         sites = [s for s in sites if s.junction in set(options.junction)]
+    elapsed_s = time.perf_counter() - started
     if options.usable:
         sites = [s for s in sites if not usable(s, needs)]
     columns = COLUMNS if scenario.kind == "intersection" else tuple(c for c in COLUMNS if not c.startswith("foe_"))
     rows = site_rows(sites, needs)
     good = [s for s in sites if not usable(s, needs)]
     print(_table(rows, columns) if rows else f"{net}: no {scenario.kind} site")
-    print(f"{len(good)} of {len(sites)} sites usable for {scenario.name} at {len({s.junction for s in good})} junctions")
+    print(f"{len(good)} of {len(sites)} sites usable for {scenario.name} at {len({s.junction for s in good})} junctions "
+          f"(read in {elapsed_s:.2f} s: derived once, then from the cache)")
     if options.csv:
         write_csv(options.csv, rows, columns)
     if options.sumocfg:

@@ -169,3 +169,11 @@ def test_each_site_drives_its_own_route():
             assert route == site.ego.edges[-len(route):] and route[0] != ego_from and ego_to in route
     finally:
         env.close()
+
+
+def test_abts_sites_on_abts_own_network_shows_its_one_site_and_box(tmp_path):
+    assert sites_cli.main(["--net", str(ROOT / "sumo_nets" / "intersection.net.xml"), "--csv", str(tmp_path / "s.csv")]) == 0
+    (row,) = list(csv.DictReader((tmp_path / "s.csv").open()))
+    assert (row["junction"], row["ego_from"], row["foe_from"], row["usable"]) == ("center", "ego_in", "foe_in", "yes")
+    # 5 m before the 3.2 m junction, 5 m after it, and a car's length: the rear has left.
+    assert float(row["ego_box_m"]) == pytest.approx(5.0 + 3.2 + 5.0 + 5.0)
