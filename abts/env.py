@@ -87,6 +87,12 @@ class ScenarioCore:
         check_fits(self.scenario, site, case, where)
         return site
 
+    def _on_road(self, case: Case) -> Case:
+        """The case with its road's μ filled in (a case built by hand may leave it to the scenario)."""
+        if case.friction is not None:
+            return case
+        return dataclasses.replace(case, friction=case_friction(self.scenario, None))
+
     def _set_box(self, copy: int, site) -> None:
         values = (*site.ego.box_m, *site.ego.crossing_m, *site.foe.box_m)
         names = ("ego_box_in", "ego_box_out", "ego_crossing_in", "ego_crossing_out", "other_box_in", "other_box_out")
@@ -109,9 +115,9 @@ class ScenarioCore:
             actions = _one_value(actions)
         actions = xp.minimum(1.0, xp.maximum(-1.0, actions))
         accel = self.model.acceleration_mps2(actions, self.ego_speed)
-        placing = {copy: (case, self.site_for(copy, case)) for copy, case in place.items()}
+        placing = {copy: (self._on_road(case), self.site_for(copy, case)) for copy, case in place.items()}
         for copy, (case, _) in placing.items():
-            self.model.set_friction(copy, case_friction(self.scenario, case.friction))
+            self.model.set_friction(copy, case.friction)
         if self.box is not None:
             for copy, (_, site) in placing.items():
                 self._set_box(copy, site)

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import libsumo
 import numpy as np
 
-from abts.cases import Case, case_friction, stop_distances
+from abts.cases import Case, stop_distances
 from abts.netgen import GUI_WINDOW_SIZE, REAL_TIME_DELAY_MS, sibling, sumo_binary
 from abts.network import Network
 from abts.scenario import Scenario
@@ -246,7 +246,7 @@ class SumoStepper:
                 libsumo.vehicle.setSpeed(other, 0.0)
         self._ego_start_m[copy] = site.ego.stop_m - ego_m
         self._ego_end_m[copy] = self._add(ego, site.ego, ego_m, case.ego_speed, type_id="ego_type")
-        self._set_surface(site.ego, case_friction(self.scenario, case.friction))
+        self._set_surface(site.ego, case.friction)
         self._placed[copy] = True
 
     def _add(self, vehicle: str, path: CarPath, to_stop_m: float, speed_mps: float, type_id: str = "other_type") -> float:
@@ -285,9 +285,9 @@ class SumoStepper:
         libsumo.trafficlight.setRedYellowGreenState(site.tls, "".join(state))
 
     def advance(self, accelerations_mps2=None, place: dict[int, tuple[Case, Site]] | None = None) -> Readings:
-        """One simulation step: copies in ``place`` get new cars for (case, site) (inserted this step), the
-        others apply their acceleration (a sequence, one per copy).  Returns the readings after the step:
-        arrays of shape (K,), or plain floats for a ``scalar`` stepper."""
+        """One simulation step: copies in ``place`` get new cars for (case, site), inserted this step (the case
+        names its road's μ); the others apply their acceleration (a sequence, one per copy).  Returns the
+        readings after the step: arrays of shape (K,), or plain floats for a ``scalar`` stepper."""
         place = place or {}
         self._ensure_running(resetting_all=len(place) == self.copies)
         for copy, (case, site) in place.items():
