@@ -28,7 +28,6 @@ each case are the same: ``ego_speed``, ``obstacle_distance`` / ``foe_speed``,
 from __future__ import annotations
 
 import hashlib
-import os
 from pathlib import Path
 
 import numpy as np
@@ -40,14 +39,11 @@ from abts import rules
 from abts.cases import Case, case_from_mapping, check_fast_share, sample_training_case
 from abts.env import ACTION_SPACE, ScenarioCore, StepResult, default_net, load_world, observation_space
 from abts.netgen import generate
+from abts.network import recorded_origin, scenario_path_for
+from abts.sites import cache_dir
 from abts.vehicle import split_action
 
 _OUTCOME_NAMES = np.array(rules.OUTCOMES, dtype=object)
-
-
-def _cache_dir() -> Path:
-    base = os.environ.get("ABTS_CACHE") or os.path.join(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"), "abts")
-    return Path(base) / "nets"
 
 
 def copies_network(net: str | Path, scenario_path: str | Path | None, copies: int) -> tuple[Path, Path]:
@@ -57,13 +53,15 @@ def copies_network(net: str | Path, scenario_path: str | Path | None, copies: in
     ``~/.cache/abts``) keyed by the scenario file and the generator, so it is made
     once and always matches its scenario.
     """
+    if recorded_origin(Path(net)) is None:  # any other network holds the copies at its own sites
+        return Path(net), Path(scenario_path) if scenario_path is not None else scenario_path_for(net)
     spec, network = load_world(net, scenario_path)
-    if network.copies == copies or not network.generated:  # any other network holds the copies at its own sites
+    if network.copies == copies:
         return Path(net), spec.path
     # Keyed by what determines the output: the scenario file, the generator's code and K.
     generator = Path(generate.__code__.co_filename).read_bytes()
     key = hashlib.sha256(spec.path.read_bytes() + generator + f"|{copies}".encode()).hexdigest()[:16]
-    out = _cache_dir() / f"{spec.name}_x{copies}_{key}"
+    out = cache_dir() / "nets" / f"{spec.name}_x{copies}_{key}"
     target = out / f"{spec.name}_x{copies}.net.xml"
     if not target.exists():
         generate(spec, out, str(spec.path), stem=f"{spec.name}_x{copies}", copies=copies)
