@@ -210,7 +210,11 @@ def stop_distances(scenario: Scenario, case: Case, site=None) -> tuple[float, fl
 
 
 def check_fits(scenario: Scenario, site, case: Case, where: str = "case") -> None:
-    """Raise :class:`CaseError` if a car of ``case`` cannot start where it says at ``site``."""
+    """Raise :class:`CaseError` if a car (or the pedestrian) of ``case`` cannot start where it says at ``site``."""
+    if scenario.kind == "pedestrian":
+        problem = pedestrian.start_problem(scenario, case)
+        if problem:
+            raise CaseError(f"{where}: {problem}")
     ego_m, foe_m = stop_distances(scenario, case, site)
     for name, path, distance in (("ego", site.ego, ego_m), ("foe", site.foe, foe_m)):
         if path is None or distance is None:

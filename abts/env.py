@@ -293,7 +293,9 @@ class AbtsEnv(gym.Env):
     ## Info
     ``outcome``, ``reward_terms``, ``time_s``, ``gap_m`` (scenario 1: to the obstacle
     along the heading; scenario 2: to the safety box), ``distance_m``, ``ego_speed``,
-    ``acceleration_mps2``, ``throttle``, ``brake``, ``ttc_s`` (constant-speed time to
+    ``acceleration_mps2``, ``actuator_mps2`` (the actuator's state: the acceleration it delivers before the
+    lag and the stop at zero speed; the safety filter's forward model starts from it), ``throttle``,
+    ``brake``, ``friction`` (the road's μ), ``ttc_s`` (constant-speed time to
     collision: scenario 1 until the gap falls below the safety distance, scenario 2 until
     both cars are in the safety box), ``sumo_collision`` (SUMO's own report) and ``case``; scenario 2 adds
     ``ego_to_clear_m``, ``foe_to_box_m``, ``foe_to_clear_m`` (along each car's heading,
@@ -384,6 +386,7 @@ class AbtsEnv(gym.Env):
             "distance_m": sit.distance_m,
             "ego_speed": core.ego_speed,
             "acceleration_mps2": core.last_accel,
+            "actuator_mps2": core.model.applied_mps2,
             "throttle": throttle,
             "brake": brake,
             "ttc_s": sit.ttc_s,

@@ -108,8 +108,13 @@ def from_dict(data: dict, path: Path | None = None) -> Policy:
     return Policy(actor.eval(), data["scenario"], data.get("config", {}), path)
 
 
-def load(path: str | Path, scenario: Scenario | None = None) -> Policy:
-    """Load a policy file or a training checkpoint; with ``scenario``, refuse an incompatible one."""
+def load(path: str | Path, scenario: Scenario | None = None, shield: bool = False):
+    """Load a policy file or a training checkpoint; with ``scenario``, refuse an incompatible one.
+
+    ``shield=True``: the policy behind the safety filter (:class:`abts.shield.ShieldedPolicy`), called as
+    ``policy(obs, info)`` with the environment's ``info``.  The filter needs the scenario's vehicle and
+    thresholds: ``scenario``, or by default the project's scenario file of the name the policy was trained on.
+    """
     path = Path(path)
     if not path.is_file():
         raise PolicyError(f"{path}: policy file not found")
@@ -122,7 +127,22 @@ def load(path: str | Path, scenario: Scenario | None = None) -> Policy:
     policy = from_dict(data.get("policy", data), path)
     if scenario is not None:
         policy.check_compatible(scenario)
-    return policy
+    if not shield:
+        return policy
+    from abts.shield import ShieldedPolicy
+
+    return ShieldedPolicy(policy, scenario or _trained_scenario(policy))
+
+
+def _trained_scenario(policy: Policy) -> Scenario:
+    from abts.env import PROJECT_ROOT
+    from abts.scenario import load_scenario
+
+    path = PROJECT_ROOT / "scenarios" / f"{policy.scenario.get('name')}.toml"
+    if not path.is_file():
+        raise PolicyError(f"{policy.path}: trained on {policy.scenario.get('name')!r}, which has no scenario file "
+                          f"{path}; pass scenario= to load it with shield=True")
+    return load_scenario(path)
 
 
 def save(policy: Policy, path: str | Path) -> None:

@@ -163,6 +163,7 @@ class AbtsVectorEnv(VectorEnv):
             "distance_m": sit.distance_m,
             "ego_speed": core.ego_speed.copy(),
             "acceleration_mps2": core.last_accel,
+            "actuator_mps2": np.array(core.model.applied_mps2, dtype=float, copy=True),
             "ttc_s": sit.ttc_s,
             "sumo_collision": core.readings.sumo_collision.copy(),
             "friction": core.model.friction.copy(),

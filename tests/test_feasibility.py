@@ -11,7 +11,7 @@ from tools import feasibility
 
 from abts.cases import Case  # noqa: E402
 from abts.env import AbtsEnv  # noqa: E402
-from abts.evaluate.baselines import ORACLE, make_builtin  # noqa: E402
+from abts.evaluate.baselines import ORACLE, TargetSpeed, make_builtin  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -23,7 +23,7 @@ def env():
 
 def plans(env):
     limit = env.scenario.episode.intersection_speed_limit_mps
-    return [feasibility.TargetSpeedPlan(env.scenario, u, limit - 0.5) for u in (0.0, 4.0, 8.0, 12.0, 16.0)]
+    return [TargetSpeed(env.scenario, u, limit - 0.5) for u in (0.0, 4.0, 8.0, 12.0, 16.0)]
 
 
 def constants(env):
@@ -53,7 +53,7 @@ def test_a_safe_plan_yields_and_resumes(env):
     from abts.evaluate.runner import play
 
     case = Case(ego_speed=12.0, foe_speed=12.0, ego_distance=45.0, foe_distance=45.0, case="probe")
-    outcomes = {u: play(env, case, feasibility.TargetSpeedPlan(env.scenario, u, 16.0))[0] for u in (0.0, 4.0, 16.0)}
+    outcomes = {u: play(env, case, TargetSpeed(env.scenario, u, 16.0))[0] for u in (0.0, 4.0, 16.0)}
     assert outcomes[4.0] == "safe"            # slow down, let it pass, go on
     assert outcomes[0.0] == "early_stop"      # stopping dead 45 m out is farther than 15 m before the box
     assert outcomes[16.0] == "collision"      # keeping on at the junction speed meets the crossing car

@@ -34,15 +34,12 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parent.parent
 
 from abts.cases import sample_cases
 from abts.env import AbtsEnv
-from abts.evaluate.baselines import ORACLE, make_builtin
+from abts.evaluate.baselines import ORACLE, make_builtin, target_speed_family
 from abts.evaluate.runner import play
-from abts.vehicle import action_for_acceleration
 
 CLASSES = ("safe", "only unsafely", "unavoidable")
 RULE_BASED = ("ttc-aeb", "idm")
@@ -59,25 +56,6 @@ def get_options(args=None):
     p.add_argument("--speed-step", type=float, default=0.5, help="spacing of the target speeds tried (m/s)")
     p.add_argument("--json", help="also write the per-case classes and the counts here")
     return p.parse_args(args)
-
-
-class TargetSpeedPlan:
-    """Track ``target_mps`` (gain 5/s, within the vehicle's full brake and throttle) until the crossing car
-    has left the safety box, then go on at ``resume_mps``."""
-
-    GAIN_PER_S = 5.0
-
-    def __init__(self, scenario, target_mps: float, resume_mps: float):
-        self.vehicle, self.target_mps, self.resume_mps = scenario.vehicle, target_mps, resume_mps
-
-    def reset(self, case, info) -> None:
-        pass
-
-    def act(self, obs, info, view) -> float:
-        v = info["ego_speed"]
-        target = self.resume_mps if view.foe_cleared else self.target_mps
-        accel = float(np.clip(self.GAIN_PER_S * (target - v), -self.vehicle.max_brake_mps2, self.vehicle.max_drive_mps2))
-        return action_for_acceleration(self.vehicle, accel, v)
 
 
 def classify(env, case, plans, constants) -> str:
@@ -97,10 +75,8 @@ def survey(net: str, episodes: int, seed: int, speed_step: float, progress=None,
         if scenario.is_static:
             raise SystemExit(f"{net}: feasibility is a question of scenario 2 (intersection); this is {scenario.name}")
         limit = scenario.episode.intersection_speed_limit_mps
-        resume = limit - 0.5  # go on as fast as the junction allows, with a margin for the controller's overshoot
-        targets = np.arange(0.0, limit - 0.25, speed_step)
-        plans = [*(TargetSpeedPlan(scenario, float(u), resume) for u in targets),
-                 *(make_builtin(name, scenario) for name in RULE_BASED)]
+        family = target_speed_family(scenario, speed_step)
+        plans = [*family, *(make_builtin(name, scenario) for name in RULE_BASED)]
         constants = [make_builtin(name, scenario) for name in ORACLE]
         classes = {}
         for case in sample_cases(scenario, episodes, seed):
@@ -111,7 +87,7 @@ def survey(net: str, episodes: int, seed: int, speed_step: float, progress=None,
         env.close()
     counts = {name: sum(c == name for c in classes.values()) for name in CLASSES}
     return {"net": net, "scenario": str(scenario.path) if scenario.path else None, "episodes": episodes, "seed": seed,
-            "intersection_speed_limit_mps": limit, "target_speeds_mps": [float(u) for u in targets],
+            "intersection_speed_limit_mps": limit, "target_speeds_mps": [plan.target_mps for plan in family],
             "counts": counts, "classes": classes}
 
 

@@ -247,6 +247,41 @@ class Learned:
         return float(np.asarray(self.policy(self.policy.inputs(obs, info["friction"]))).reshape(-1)[0])
 
 
+class TargetSpeed:
+    """A plan: track ``target_mps`` (gain 5/s, within the full brake and throttle) until the other mover has
+    left the safety box, then go on at ``resume_mps`` (the drivability check's family, scenario 2)."""
+
+    GAIN_PER_S = 5.0
+
+    def __init__(self, scenario: Scenario, target_mps: float, resume_mps: float):
+        self.vehicle, self.target_mps, self.resume_mps = scenario.vehicle, target_mps, resume_mps
+
+    def reset(self, case: Case, info: dict) -> None:
+        pass
+
+    def act(self, obs, info: dict, view) -> float:
+        v = info["ego_speed"]
+        target = self.resume_mps if view.foe_cleared else self.target_mps
+        accel = float(np.clip(self.GAIN_PER_S * (target - v), -self.vehicle.max_brake_mps2, self.vehicle.max_drive_mps2))
+        return action_for_acceleration(self.vehicle, accel, v, info.get("friction"))
+
+
+def target_speed_family(scenario: Scenario, speed_step_mps: float = 0.5) -> list[TargetSpeed]:
+    """Target speeds from 0 (stop and wait) to just under the crossing's speed limit, resuming just under it."""
+    limit = scenario.episode.intersection_speed_limit_mps
+    resume = limit - 0.5  # as fast as the crossing allows, with a margin for the controller's overshoot
+    return [TargetSpeed(scenario, float(u), resume) for u in np.arange(0.0, limit - 0.25, speed_step_mps)]
+
+
+def drivable_plans(scenario: Scenario) -> list:
+    """The plans beside the oracle that may show a case can be driven safely: the rule-based controllers,
+    and where the crossing has a speed rule, the target-speed family (:func:`target_speed_family`)."""
+    plans = [TtcAeb(scenario), Idm(scenario)]
+    if scenario.has_box and scenario.episode.intersection_speed_limit_mps is not None:
+        plans += target_speed_family(scenario)
+    return plans
+
+
 BUILTINS = {
     "full-brake": lambda scenario: Escape(scenario, -1.0),
     "full-throttle": lambda scenario: Escape(scenario, 1.0),
@@ -256,6 +291,16 @@ BUILTINS = {
 }
 #: The constant policies whose outcomes decide whether a case is avoidable.
 ORACLE = ("full-brake", "full-throttle", "hold-speed")
+
+
+#: Safety filters a policy spec may end in: ``P+shield`` (:mod:`abts.shield`).
+FILTERS = ("shield",)
+
+
+def split_filter(spec: str) -> tuple[str, str | None]:
+    """``("pretrained", "shield")`` for ``pretrained+shield``; ``(spec, None)`` without a filter."""
+    base, plus, name = spec.rpartition("+")
+    return (base, name) if plus and base and name in FILTERS else (spec, None)
 
 
 def make_builtin(name: str, scenario: Scenario):

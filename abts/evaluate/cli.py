@@ -155,39 +155,48 @@ def shipped_policy(scenario) -> Path | None:
 
 
 def resolve_policies(names: list[str], scenario) -> list[tuple[str, str]]:
-    """(label, source) per --policy, each checked now: built-ins by name, files loaded and matched to the scenario."""
-    from abts.env import PROJECT_ROOT
-
+    """(label, source) per --policy, each checked now: built-ins by name, files loaded and matched to the scenario;
+    a spec ending in ``+shield`` is that policy behind the safety filter (label and source keep the suffix)."""
     resolved = []
-    for name in names:
-        if name in baselines.BUILTINS:
-            resolved.append((name, name))
-            continue
-        if name == PRETRAINED:
-            path = shipped_policy(scenario)
-            if path is None:
-                raise InputError(f"--policy {PRETRAINED}: no shipped policy for {scenario.name} (expected "
-                                 f"{PROJECT_ROOT / 'policies' / scenario.name}.pt or {scenario.kind}.pt)")
-            label = PRETRAINED
-        else:
-            path = Path(name)
-            if not path.exists() and path.suffix != ".pt" and os.sep not in name:
-                raise InputError(f"--policy {name}: unknown built-in policy (built-ins: {', '.join(baselines.BUILTINS)}, "
-                                 f"'{PRETRAINED}'; or a policy file)")
-            label = _label(path.stem)
-        from abts.policy import PolicyError, load
-
-        try:
-            load(path, scenario)
-        except PolicyError as err:
-            raise InputError(str(err)) from None
-        resolved.append((label, str(path.resolve())))
+    for spec in names:
+        name, wrapper = baselines.split_filter(spec)
+        suffix = "" if wrapper is None else f"+{wrapper}"
+        label, source = _resolve_policy(name, scenario)
+        resolved.append((label + suffix, source + suffix))
     resolved = _distinct_labels(resolved)
     labels = [label for label, _ in resolved]
     repeated = sorted({label for label in labels if labels.count(label) > 1})
     if repeated:
         raise InputError(f"--policy: the name(s) {repeated} are given twice (rename a policy file to compare it)")
     return resolved
+
+
+def _resolve_policy(name: str, scenario) -> tuple[str, str]:
+    """(label, source) of one policy without its filter: a built-in, ``pretrained`` or a policy file (checked)."""
+    from abts.env import PROJECT_ROOT
+
+    if name in baselines.BUILTINS:
+        return name, name
+    if name == PRETRAINED:
+        path = shipped_policy(scenario)
+        if path is None:
+            raise InputError(f"--policy {PRETRAINED}: no shipped policy for {scenario.name} (expected "
+                             f"{PROJECT_ROOT / 'policies' / scenario.name}.pt or {scenario.kind}.pt)")
+        label = PRETRAINED
+    else:
+        path = Path(name)
+        if not path.exists() and path.suffix != ".pt" and os.sep not in name:
+            raise InputError(f"--policy {name}: unknown built-in policy (built-ins: {', '.join(baselines.BUILTINS)}, "
+                             f"'{PRETRAINED}'; or a policy file; any of them may end in "
+                             f"{', '.join('+' + f for f in baselines.FILTERS)})")
+        label = _label(path.stem)
+    from abts.policy import PolicyError, load
+
+    try:
+        load(path, scenario)
+    except PolicyError as err:
+        raise InputError(str(err)) from None
+    return label, str(path.resolve())
 
 
 def _distinct_labels(resolved: list[tuple[str, str]]) -> list[tuple[str, str]]:
@@ -382,6 +391,7 @@ def run(argv) -> int:
     atomic.write_text(out / "episodes.csv", csv_text(metrics.episode_columns(scenario, sites=not network.generated), rows))
     summary = metrics.summarise(rows, labels, scenario.is_static)
     avoidable = sum(r["avoidable"] for r in rows if r["policy"] == labels[0])
+    drivable = sum(r["drivable"] for r in rows if r["policy"] == labels[0])
     report = {
         "scenario": scenario.name,
         "net": spec.net,
@@ -389,6 +399,7 @@ def run(argv) -> int:
         "cases_source": source,
         "cases": len(cases),
         "avoidable_cases": avoidable,
+        "drivable_cases": drivable,
         "seeds": {"cases": None if options.cases or options.protocol else (0 if options.seed is None else options.seed),
                   "sumo": options.sumo_seed},
         "policies": {label: {"source": src, **summary[label]} for label, src in policies},
@@ -403,7 +414,8 @@ def run(argv) -> int:
     }
     atomic.write_text(out / "summary.json", json.dumps(report, indent=2) + "\n")
     table = metrics.compare_table(summary, labels)
-    header = (f"# {scenario.name}: {len(cases)} cases ({source}), {avoidable} avoidable by a constant policy\n\n")
+    header = (f"# {scenario.name}: {len(cases)} cases ({source}), {avoidable} avoidable by a constant policy, "
+              f"{drivable} drivable safely\n\n")
     atomic.write_text(out / "compare.md", header + table)
 
     traced = {case.case: case for case in shown}

@@ -44,9 +44,10 @@ class Trace:
 
 
 METRIC_COLUMNS = ("return", "min_gap_m", "final_gap_m", "peak_decel_mps2", "jerk_rms_mps3", "peak_jerk_mps3",
-                  "min_ttc_s", "time_to_clear_s", "steps", "final_speed_mps", "impact_speed_mps")
+                  "min_ttc_s", "time_to_clear_s", "steps", "final_speed_mps", "impact_speed_mps", "shield_rate")
 """``impact_speed_mps``: the ego's speed on the step its collision is judged (the safety distance or box breached,
-or SUMO's contact); empty without a collision."""
+or SUMO's contact); empty without a collision.  ``shield_rate``: the share of the episode's steps a safety filter
+overrode (``P+shield``); empty for a policy without one."""
 
 
 def jerk_mps3(acceleration_mps2, step_s: float) -> np.ndarray:
@@ -95,11 +96,14 @@ def episode_columns(scenario: Scenario, sites: bool = False) -> list[str]:
     With the site columns every row holds its whole case, so a cases CSV of those columns replays it.
     """
     named = list(site_columns(scenario.kind)) if sites else []
-    return [*named, *columns_for(scenario), "friction", "case", "policy", "outcome", "avoidable", *METRIC_COLUMNS]
+    return [*named, *columns_for(scenario), "friction", "case", "policy", "outcome", "avoidable", "drivable",
+            *METRIC_COLUMNS]
 
 
-def episode_row(case: Case, policy: str, avoidable: bool, metrics: dict) -> dict:
-    return {**case.values(), "case": case.case, "policy": policy, "avoidable": avoidable, **metrics}
+def episode_row(case: Case, policy: str, avoidable: bool, drivable: bool, metrics: dict) -> dict:
+    """``avoidable``: a constant escape of the oracle avoids the collision; ``drivable``: some plan drives the case
+    safely (no collision, early stop or high speed; :meth:`abts.evaluate.runner.Worker.classify`)."""
+    return {**case.values(), "case": case.case, "policy": policy, "avoidable": avoidable, "drivable": drivable, **metrics}
 
 
 def _median(values):
@@ -125,6 +129,8 @@ def summarise(rows: list[dict], policies: list[str], static: bool) -> dict:
         mine = [r for r in rows if r["policy"] == policy]
         n = len(mine)
         avoidable = [r for r in mine if r["avoidable"]]
+        drivable = [r for r in mine if r.get("drivable")]
+        shielded = [r for r in mine if r.get("shield_rate") is not None]
 
         def rate(outcome, among=mine):
             return sum(r["outcome"] == outcome for r in among) / len(among) if among else None
@@ -137,6 +143,8 @@ def summarise(rows: list[dict], policies: list[str], static: bool) -> dict:
             "unavoidable_collisions": sum(r["outcome"] == "collision" and not r["avoidable"] for r in mine),
             "early_stop_rate": rate("early_stop"),
             "high_speed_rate": rate("high_speed"),
+            "drivable_cases": len(drivable),
+            "high_speed_rate_drivable": rate("high_speed", drivable),
             "success_rate": rate("safe"),
             "mean_return": float(np.mean([r["return"] for r in mine])) if mine else None,
             "jerk_rms": float(np.mean([r["jerk_rms_mps3"] for r in mine])) if mine else None,
@@ -146,6 +154,9 @@ def summarise(rows: list[dict], policies: list[str], static: bool) -> dict:
             "cleared_rate": None if static or not mine else sum(r["time_to_clear_s"] is not None for r in mine) / n,
             "time_to_clear_median": _median([r["time_to_clear_s"] for r in mine]),
             "impact_speed_mean_mps": _mean([r.get("impact_speed_mps") for r in mine]),
+            # overridden steps over all steps (episodes weighted by their length)
+            "shield_rate": (sum(r["shield_rate"] * r["steps"] for r in shielded) / max(sum(r["steps"] for r in shielded), 1)
+                            if shielded else None),
         }
     return summary
 
@@ -157,6 +168,7 @@ COMPARE_ROWS = (
     ("unavoidable_collisions", "collisions on unavoidable cases", "{:d}"),
     ("early_stop_rate", "early-stop rate", "{:.1%}"),
     ("high_speed_rate", "high-speed rate", "{:.1%}"),
+    ("high_speed_rate_drivable", "high-speed rate on drivable cases", "{:.1%}"),
     ("success_rate", "success rate (safe)", "{:.1%}"),
     ("mean_return", "mean return", "{:.2f}"),
     ("jerk_rms", "RMS jerk, mean (m/s³)", "{:.2f}"),
@@ -166,6 +178,7 @@ COMPARE_ROWS = (
     ("cleared_rate", "cleared the intersection", "{:.1%}"),
     ("time_to_clear_median", "time to clear, median over cleared (s)", "{:.2f}"),
     ("impact_speed_mean_mps", "impact speed, mean over collisions (m/s)", "{:.2f}"),
+    ("shield_rate", "steps the safety filter overrode", "{:.2%}"),
 )
 
 

@@ -40,7 +40,7 @@ from abts.netgen import REAL_TIME_DELAY_MS
 
 MAX_POOL_RESTARTS = 5
 BATCH_MAX_CASES = 64
-_UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
+_UNSAFE = re.compile(r"[^A-Za-z0-9._+-]+")
 
 
 def safe_name(text: str, fallback: str = "case") -> str:
@@ -73,6 +73,11 @@ class EvalSpec:
 
 
 def make_policy(source: str, scenario):
+    base, wrapper = baselines.split_filter(source)
+    if wrapper is not None:
+        from abts.shield import Shielded
+
+        return Shielded(make_policy(base, scenario), scenario)
     if source in baselines.BUILTINS:
         return baselines.make_builtin(source, scenario)
     import torch  # only when a learned policy is evaluated
@@ -110,8 +115,18 @@ def fcd_name(case: str, label: str) -> str:
     return f"{safe_name(case)}__{label}.fcd.xml"
 
 
+class _LastInfo:
+    """A trace that keeps only the last step's ``info`` (the oracle's and the drivability plans' episodes)."""
+
+    info: dict | None = None
+
+    def record(self, info: dict, reward: float, view) -> None:
+        self.info = info
+
+
 class Worker:
-    """One process's environment and policies; plays whole cases (requested policies + the oracle)."""
+    """One process's environment and policies; plays whole cases (requested policies, the oracle, and the
+    plans that show a case drivable)."""
 
     def __init__(self, spec: EvalSpec):
         from abts.env import AbtsEnv
@@ -121,8 +136,8 @@ class Worker:
                            gui_delay_ms=spec.gui_delay_ms, junctions=list(spec.junctions) or None)
         self.scenario = self.env.scenario
         self.policies = {label: make_policy(source, self.scenario) for label, source in spec.policies}
-        requested = {source for _, source in spec.policies}
-        self.oracle_only = {name: baselines.make_builtin(name, self.scenario) for name in baselines.ORACLE if name not in requested}
+        self.oracle = {name: baselines.make_builtin(name, self.scenario) for name in baselines.ORACLE}
+        self.plans = baselines.drivable_plans(self.scenario)
         self._pending: tuple[Path, Path] | None = None  # FCD written to tmp, complete after the next reload
 
     def _finish_fcd(self) -> None:
@@ -131,37 +146,57 @@ class Worker:
             os.replace(tmp, final)
             self._pending = None
 
-    def oracle_outcomes(self, case: Case) -> dict:
-        """Outcomes of the oracle's constant policies that were not requested (they are not recorded)."""
-        _maybe_die(case)
-        return {name: play(self.env, case, policy)[0] for name, policy in self.oracle_only.items()}
+    def _oracle_outcome(self, case: Case, name: str) -> str:
+        """The constant escape ``name``'s outcome.  An episode that ends at high speed ends before a collision that
+        may follow: the forward model (:mod:`abts.shield`) plays the escape on, and a collision then counts."""
+        from abts.shield import escape_collides
 
-    def run_case(self, index: int, case: Case, outcomes: dict):
-        """The requested policies on one case; ``outcomes`` holds the oracle-only runs' outcomes."""
-        outcomes, metrics, traces = dict(outcomes), {}, {}
+        last = _LastInfo()
+        outcome = play(self.env, case, self.oracle[name], trace=last)[0]
+        if outcome == "high_speed" and escape_collides(self.scenario, last.info, name):
+            return "collision"
+        return outcome
+
+    def classify(self, case: Case) -> tuple[bool, bool]:
+        """(avoidable, drivable), from episodes that are not recorded.
+
+        *Avoidable*: one of the oracle's constant escapes avoids the collision.  *Drivable*: some plan drives
+        the case safely (outcome ``safe``: no collision, early stop or high speed); one of the oracle's, else
+        the first of :func:`abts.evaluate.baselines.drivable_plans` that does.
+        """
+        _maybe_die(case)
+        outcomes = [self._oracle_outcome(case, name) for name in baselines.ORACLE]
+        avoidable = any(outcome != "collision" for outcome in outcomes)
+        drivable = avoidable and ("safe" in outcomes or any(
+            play(self.env, case, plan, trace=_LastInfo())[0] == "safe" for plan in self.plans))
+        return avoidable, drivable
+
+    def run_case(self, index: int, case: Case, classes: tuple[bool, bool]):
+        """The requested policies on one case; ``classes``: its (avoidable, drivable)."""
+        metrics, traces = {}, {}
         for label, source in self.spec.policies:
             fcd = None
             if self.spec.fcd_dir:
                 final = Path(self.spec.fcd_dir) / fcd_name(case.case, label)
                 fcd = final.with_name(f".{final.name}.{os.getpid()}.tmp")
-            outcome, trace = play(self.env, case, self.policies[label], None if fcd is None else str(fcd))
+            policy = self.policies[label]
+            outcome, trace = play(self.env, case, policy, None if fcd is None else str(fcd))
             self._finish_fcd()  # this reset completed the previous recording
             if fcd is not None:
                 self._pending = (fcd, final)
-            outcomes.setdefault(source, outcome)
-            metrics[label] = episode_metrics(self.scenario, trace, outcome)
+            metrics[label] = episode_metrics(self.scenario, trace, outcome) | {
+                "shield_rate": getattr(policy, "shield_rate", None)}
             if case.case in self.spec.trace_cases:
                 traces[label] = trace.columns()
-        avoidable = any(outcomes[name] != "collision" for name in baselines.ORACLE)
-        rows = [episode_row(case, label, avoidable, metrics[label]) for label, _ in self.spec.policies]
+        rows = [episode_row(case, label, *classes, metrics[label]) for label, _ in self.spec.policies]
         return index, rows, traces or None
 
     def run_batch(self, items):
-        # The oracle-only episodes of the whole batch come first, so the recorded episodes follow one
+        # The oracle's episodes of the whole batch come first, so the recorded episodes follow one
         # another: each recording's reload then also closes the previous file (one reload per episode).
-        oracle = [self.oracle_outcomes(case) for _, case in items]
+        classes = [self.classify(case) for _, case in items]
         try:
-            return [self.run_case(index, case, outcomes) for (index, case), outcomes in zip(items, oracle)]
+            return [self.run_case(index, case, known) for (index, case), known in zip(items, classes)]
         finally:
             if self._pending is not None:
                 self.env.flush_fcd()
