@@ -127,6 +127,10 @@ class TrainConfig:
     reward_progress: float | None = None
     """Weight of scenario 2's progress term. +w·min(v_ego, limit)/limit per step once the crossing car has left the
     safety box (limit: the intersection's speed limit); unset keeps the scenario file's (the paper's 0)."""
+    shield: bool = False
+    """Explore behind the safety filter (abts.shield, ours): every action tried, noise included, passes the filter
+    before the environment, and the replay stores the action applied. The greedy evaluations and best.pt are of the
+    policy alone."""
     fast_case_share: float = 0.0
     """Share of training episodes drawn from the fastest quarter of ego speeds. Braking is hardest there (abts.cases.sample_training_case); evaluation cases stay uniform; 0: uniform (the paper's)."""
     eval_every: int = 100
@@ -257,7 +261,7 @@ GROUPS = {
                   "updates_per_step", "critics", "target_noise", "target_noise_clip", "policy_delay",
                   "pre_activation_weight", "obs_scale_position_m", "obs_scale_velocity_mps", "observe_friction"),
     "exploration": ("random_steps", "ou_theta", "ou_sigma", "ou_dt", "noise_scale", "noise_decay", "noise_scale_min",
-                    "fast_case_share"),
+                    "fast_case_share", "shield"),
     "reward terms": REWARD_FIELDS,
     "evaluation": ("eval_every", "eval_cases", "best_by", "eval_seed"),
     "run": ("episodes", "seed", "checkpoint_every", "torch_threads", "envs"),

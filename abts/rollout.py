@@ -38,19 +38,24 @@ class OneCopy:
             self.env.np_random = np.random.Generator(np.random.PCG64())
         return [self.env.np_random]
 
+    @staticmethod
+    def _batched(info: dict) -> dict:
+        """The single environment's info as a vector environment of one copy gives it: values as (1,) arrays."""
+        return {key: np.array([value]) for key, value in info.items() if not isinstance(value, dict)}
+
     def reset(self, seed: int | None = None):
         obs, info = self.env.reset(seed=seed)
         self._ended = False
-        return obs[None], info
+        return obs[None], self._batched(info)
 
     def step(self, actions: np.ndarray):
         if self._ended:  # the autoreset step
             obs, info = self.env.reset()
             self._ended = False
-            return obs[None], np.zeros(1), np.zeros(1, bool), np.zeros(1, bool), {"outcome": [info["outcome"]]}
+            return obs[None], np.zeros(1), np.zeros(1, bool), np.zeros(1, bool), self._batched(info)
         obs, reward, terminated, truncated, info = self.env.step(actions[0])
         self._ended = terminated or truncated
-        return obs[None], np.array([reward]), np.array([terminated]), np.array([truncated]), {"outcome": [info["outcome"]]}
+        return obs[None], np.array([reward]), np.array([terminated]), np.array([truncated]), self._batched(info)
 
     def close(self) -> None:
         self.env.close()
@@ -61,6 +66,11 @@ class Rollout:
 
     def __init__(self, env, agent: DDPG, replay: ReplayBuffer, noise: OrnsteinUhlenbeckNoise, config: TrainConfig):
         self.env, self.agent, self.replay, self.noise, self.config = env, agent, replay, noise, config
+        self.shield = None
+        if config.shield:
+            from abts.shield import Shield
+
+            self.shield = Shield(env.scenario)
         self.episodes_done = 0
         self.env_steps = 0
         self.updates = 0
@@ -97,10 +107,10 @@ class Rollout:
         self.fresh = True
 
     def _reset(self):
-        obs, _ = self.env.reset(seed=self.config.seed if self.env_rng_state is None else None)
+        obs, info = self.env.reset(seed=self.config.seed if self.env_rng_state is None else None)
         self.noise.reset()
         self.fresh = False
-        return obs
+        return obs, info
 
     def _save_env_rngs(self) -> None:
         self.env_rng_state = [rng.bit_generator.state for rng in self.env.case_rngs]
@@ -122,14 +132,17 @@ class Rollout:
         k, agent, replay, env = self.env.num_envs, self.agent, self.replay, self.env
         while True:
             if self.fresh:
-                obs = self._reset()
+                obs, info = self._reset()
                 starting = np.zeros(k, bool)
-                returns, steps = np.zeros(k), np.zeros(k, np.int64)
+                returns, steps, overrides = np.zeros(k), np.zeros(k, np.int64), np.zeros(k, np.int64)
                 born_s, born_steps = np.full(k, time.perf_counter()), np.full(k, self.env_steps)
             tick = time.perf_counter()
             live = ~starting
             scale = self.noise_scale(self.episodes_done)
             actions = self.explore(agent.act(obs), scale, live)
+            if self.shield is not None:
+                actions, overridden = self.shield.filter_batch(actions, info)
+                overrides[live] += overridden[live]
             next_obs, reward, terminated, truncated, info = env.step(actions)
             replay.add_batch(obs[live], actions[live], reward[live], next_obs[live], terminated[live])
             n_live = int(live.sum())
@@ -151,11 +164,12 @@ class Rollout:
                     yield {"episode": self.episodes_done, "return": float(returns[i]), "steps": int(steps[i]),
                            "outcome": str(info["outcome"][i]), "actor_loss": actor_loss, "critic_loss": critic_loss,
                            "noise_scale": float(scale), "wall_clock_s": round(self.wall_clock_s, 3),
-                           "env_steps_per_s": round(float(rate), 1)}
+                           "env_steps_per_s": round(float(rate), 1),
+                           "shield_rate": round(float(overrides[i] / max(steps[i], 1)), 4)}
                     # An evaluation between these rows restarts the copies (at the loop's top);
                     # the rows already ended are complete episodes and are all given.
                 starting[ended] = True
-                returns[ended], steps[ended] = 0.0, 0
+                returns[ended], steps[ended], overrides[ended] = 0.0, 0, 0
                 born_s[ended], born_steps[ended] = now, self.env_steps
             obs = next_obs
 

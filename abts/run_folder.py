@@ -38,7 +38,8 @@ CHECKPOINT_FORMAT = "abts-train-2"
 """Version 2 keeps raw observations in the replay buffer (the networks scale them); version 1 kept scaled ones."""
 OLDER_FORMATS = ("abts-train-1",)
 METRICS_COLUMNS = ("episode", "return", "steps", "outcome", "actor_loss", "critic_loss", "noise_scale", "wall_clock_s",
-                   "env_steps_per_s")
+                   "env_steps_per_s", "shield_rate")
+"""``shield_rate``: the share of the episode's steps the safety filter overrode (0 without ``--shield``)."""
 WALL_CLOCK_COLUMNS = ("wall_clock_s", "env_steps_per_s")
 EVAL_COLUMNS = ("episode", "success_rate", *(f"{o}_rate" for o in OUTCOMES), "mean_return", "mean_steps",
                 "jerk_rms_mps3", "peak_decel_p95_mps2")
@@ -167,7 +168,7 @@ class RunFolder:
 
     def log_episode(self, row: dict) -> None:
         self.metrics.append(row)
-        for key in ("return", "steps", "actor_loss", "critic_loss", "noise_scale", "env_steps_per_s"):
+        for key in ("return", "steps", "actor_loss", "critic_loss", "noise_scale", "env_steps_per_s", "shield_rate"):
             if not (isinstance(row[key], float) and np.isnan(row[key])):
                 self.tb.add_scalar(f"train/{key}", row[key], row["episode"])
 

@@ -94,8 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
 
             convert.__name__ = "integers" if kind == tuple[int, ...] else "number" if kind == float | None else kind.__name__
             # SUPPRESS: only flags the user gave reach the config, so --resume can tell what was changed.
+            switch = {"nargs": "?", "const": True} if kind is bool else {}  # --shield alone means --shield true
             section.add_argument(flag(name), dest=name, type=convert, default=argparse.SUPPRESS, metavar=metavar,
-                                 help=f"{one_line(docs.get(name, ''))} [{defaults_text(name)}]")
+                                 help=f"{one_line(docs.get(name, ''))} [{defaults_text(name)}]", **switch)
     return parser
 
 

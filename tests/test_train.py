@@ -554,3 +554,23 @@ def test_resuming_a_checkpoint_of_the_older_format_is_refused_with_a_pointer_to_
     torch.save({**state, "format": "abts-train-1"}, old / "last.pt")
     assert main(["--resume", str(old), "--episodes", str(EPISODES + 4)]) == 2
     assert "written by an older abts (format 'abts-train-1')" in _error_line(capsys)
+
+
+@pytest.mark.parametrize("envs", [1, 3])
+def test_shield_explores_behind_the_filter(tmp_path, envs):
+    """--shield (alone, a switch): every tried action passes the safety filter; no collision on the avoidable
+    training cases of the intersection, where the first episodes' random actions otherwise hit the crossing car."""
+    run = tmp_path / f"shield{envs}"
+    done = train(["--net", "sumo_nets/intersection.net.xml", "--episodes", 30, "--envs", envs, "--eval-every", 0,
+                  "--shield", "--out", run])
+    assert done.returncode == 0, done.stderr
+    assert json.loads((run / "config.json").read_text())["shield"] is True
+    table = rows(run)
+    assert len(table) == 30
+    assert any(float(r["shield_rate"]) > 0 for r in table)
+    plain = tmp_path / f"plain{envs}"
+    assert train(["--net", "sumo_nets/intersection.net.xml", "--episodes", 30, "--envs", envs, "--eval-every", 0,
+                  "--out", plain]).returncode == 0
+    assert all(float(r["shield_rate"]) == 0 for r in rows(plain))
+    collisions = sum(r["outcome"] == "collision" for r in table)
+    assert collisions < sum(r["outcome"] == "collision" for r in rows(plain))

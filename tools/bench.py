@@ -35,7 +35,7 @@ def get_options(args=None):
     parser.add_argument("--steps", type=int, default=20_000, help="environment steps per measurement")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--copies", type=int, nargs="*", default=[8, 32], help="K for the vectorised environment")
-    parser.add_argument("--only", choices=["env", "train", "peers"], action="append",
+    parser.add_argument("--only", choices=["env", "train", "peers", "shield"], action="append",
                         help="restrict to some groups (repeatable; default all)")
     parser.add_argument("--train-episodes", type=int, default=60, help="episodes of the measured abts-train runs")
     parser.add_argument("--json", type=Path, help="also write the figures here")
@@ -121,6 +121,51 @@ def _in_subprocess(name: str, *args) -> float:
     code = f"import tools.bench as b; print(b.{name}(*{args!r}))"  # run from ROOT: tools/ is a package there
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     return float(out.stdout.strip().splitlines()[-1])
+
+
+def _shield_cost(net: str, steps: int) -> str:
+    """Per-step microseconds of the environment step, the shipped policy's action and the safety filter's check
+    of it, timed side by side over the same episodes (sampled cases; JSON)."""
+    import numpy as np
+
+    from abts.env import AbtsEnv
+    from abts.evaluate.cli import shipped_policy
+    from abts.evaluate.runner import make_policy
+    from abts.shield import Shield
+
+    env = AbtsEnv(net=net)
+    policy = make_policy(str(shipped_policy(env.scenario)), env.scenario)
+    shield = Shield(env.scenario)
+    spent = {"env": 0.0, "policy": 0.0, "shield": 0.0}
+    obs, info = env.reset(seed=0)
+    action, overrides = np.zeros(1), 0
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        proposed = policy.act(obs, info, None)
+        t1 = time.perf_counter()
+        action[0], overridden = shield.filter(proposed, info)
+        t2 = time.perf_counter()
+        obs, _, terminated, truncated, info = env.step(action)
+        t3 = time.perf_counter()
+        spent["policy"] += t1 - t0
+        spent["shield"] += t2 - t1
+        spent["env"] += t3 - t2
+        overrides += overridden
+        if terminated or truncated:
+            obs, info = env.reset()
+    env.close()
+    return json.dumps({f"{key}_us_per_step": value / steps * 1e6 for key, value in spent.items()}
+                      | {"shield_rate": overrides / steps})
+
+
+def measure_shield(options) -> dict:
+    """The safety filter's cost beside the step it guards (the lowest of --repeats runs per figure)."""
+    runs = []
+    for _ in range(options.repeats):
+        code = f"import tools.bench as b; print(b._shield_cost({options.net!r}, {options.steps}))"
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+        runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    return {key: min(run[key] for run in runs) for key in runs[0]}
 
 
 def measure_env(options) -> dict:
@@ -250,6 +295,10 @@ def ratios(figures: dict) -> dict:
     for key in ("trainer_K1_env_steps_per_s", "trainer_K8_env_steps_per_s"):
         if sb3 and key in figures:
             out[f"{key.removesuffix('_env_steps_per_s')} / sb3_ddpg"] = figures[key] / sb3
+    if "shield_us_per_step" in figures:
+        out["shield / env step"] = figures["shield_us_per_step"] / figures["env_us_per_step"]
+        out["shield / (env step + policy)"] = figures["shield_us_per_step"] / (figures["env_us_per_step"]
+                                                                               + figures["policy_us_per_step"])
     highway = figures.get("highway_env_intersection_sim_s_per_wall_s")
     if highway and "env_steps_per_s" in figures:
         out["abts_env_sim_s_per_wall_s"] = figures["env_steps_per_s"] * 0.1
@@ -263,7 +312,7 @@ def machine() -> dict:
 
 
 def main(options) -> int:
-    groups = set(options.only or ["env", "train", "peers"])
+    groups = set(options.only or ["env", "train", "peers", "shield"])
     figures: dict = {}
     if "env" in groups:
         figures |= measure_env(options)
@@ -271,11 +320,13 @@ def main(options) -> int:
         figures |= measure_train(options)
     if "peers" in groups:
         figures |= measure_peers(options)
+    if "shield" in groups:
+        figures |= measure_shield(options)
     print(f"machine: {json.dumps(machine())}")
     print(f"network: {options.net}")
     width = max(len(k) for k in figures) if figures else 10
     for key, value in figures.items():
-        print(f"{key:<{width}}  {value:12,.0f}")
+        print(f"{key:<{width}}  {value:12,.0f}" if abs(value) >= 10 else f"{key:<{width}}  {value:12.3f}")
     for key, value in ratios(figures).items():
         print(f"{key:<{width}}  {value:12.2f}")
     if options.json:
