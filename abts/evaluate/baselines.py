@@ -282,19 +282,26 @@ def drivable_plans(scenario: Scenario) -> list:
     return plans
 
 
+def _rss(scenario: Scenario):
+    from abts.rss import Rss
+
+    return Rss(scenario)
+
+
 BUILTINS = {
     "full-brake": lambda scenario: Escape(scenario, -1.0),
     "full-throttle": lambda scenario: Escape(scenario, 1.0),
     "hold-speed": lambda scenario: Escape(scenario, None),
     "ttc-aeb": TtcAeb,
     "idm": Idm,
+    "rss": _rss,
 }
 #: The constant policies whose outcomes decide whether a case is avoidable.
 ORACLE = ("full-brake", "full-throttle", "hold-speed")
 
 
-#: Safety filters a policy spec may end in: ``P+shield`` (:mod:`abts.shield`).
-FILTERS = ("shield",)
+#: Safety filters a policy spec may end in: ``P+shield`` (:mod:`abts.shield`), ``P+rss`` (:mod:`abts.rss`).
+FILTERS = ("shield", "rss")
 
 
 def split_filter(spec: str) -> tuple[str, str | None]:
@@ -305,3 +312,14 @@ def split_filter(spec: str) -> tuple[str, str | None]:
 
 def make_builtin(name: str, scenario: Scenario):
     return BUILTINS[name](scenario)
+
+
+def behind_filter(policy, name: str, scenario: Scenario):
+    """``policy`` behind the safety filter ``name`` (one of :data:`FILTERS`)."""
+    if name == "rss":
+        from abts.rss import RssFilter
+
+        return RssFilter(policy, scenario)
+    from abts.shield import Shielded
+
+    return Shielded(policy, scenario)

@@ -75,9 +75,7 @@ class EvalSpec:
 def make_policy(source: str, scenario):
     base, wrapper = baselines.split_filter(source)
     if wrapper is not None:
-        from abts.shield import Shielded
-
-        return Shielded(make_policy(base, scenario), scenario)
+        return baselines.behind_filter(make_policy(base, scenario), wrapper, scenario)
     if source in baselines.BUILTINS:
         return baselines.make_builtin(source, scenario)
     import torch  # only when a learned policy is evaluated

@@ -1,0 +1,82 @@
+"""Responsibility-Sensitive Safety through ad-rss (abts.rss): the library as abts feeds it, the rss baseline and
+the +rss filter, in real libsumo episodes."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from conftest import ROOT
+
+from abts.cases import Case
+from abts.evaluate.baselines import Constant, make_builtin
+from abts.evaluate.runner import play
+from abts.scenario import load_scenario
+from abts.shield import Threat
+
+pytest.importorskip("ad_rss")
+
+from abts.rss import DEFAULT_DYNAMICS, RssFilter, RssMonitor  # noqa: E402
+
+
+def rss_safe_distance_m(scenario, speed_mps: float) -> float:
+    """RSS's safe distance to a stopped leader, in closed form, plus the scenario's safety distance."""
+    v, rho = scenario.vehicle, DEFAULT_DYNAMICS.response_time_s
+    a, b = v.max_drive_mps2, v.max_brake_mps2  # dry road: the full brake binds before the grip
+    return speed_mps * rho + a * rho * rho / 2 + (speed_mps + rho * a) ** 2 / (2 * b) + scenario.episode.safety_distance_m
+
+
+@pytest.mark.parametrize("speed", [5.0, 15.0, 27.0])
+def test_the_library_draws_the_line_at_rss_safe_distance(speed):
+    scenario = load_scenario(ROOT / "scenarios" / "static_obstacle.toml")
+    monitor = RssMonitor(scenario)
+    line = rss_safe_distance_m(scenario, speed)
+    for gap, safe in ((line + 0.05, True), (line - 0.05, False)):
+        monitor.reset()
+        threat = Threat(speed, 0.0, 0.9, gap - scenario.episode.safety_distance_m, math.inf, -math.inf, math.inf, 0.0)
+        low, high = monitor.allowed_mps2(threat)
+        assert (low, high) == ((-math.inf, math.inf) if safe else (-8.0, -8.0)), (speed, gap)
+
+
+def test_rss_stops_short_of_the_static_obstacle(make_env):
+    env = make_env("static_obstacle")
+    case = Case(ego_speed=20.0, obstacle_distance=50.0, case="probe")
+    outcome, trace = play(env, case, make_builtin("rss", env.scenario))
+    assert outcome != "collision"
+    assert min(trace.gap_m) >= env.scenario.episode.safety_distance_m
+
+
+def test_the_rss_filter_holds_full_throttle_off_the_static_obstacle(make_env):
+    env = make_env("static_obstacle")
+    case = Case(ego_speed=20.0, obstacle_distance=50.0, case="probe")
+    assert play(env, case, Constant(1.0))[0] == "collision"
+    filtered = RssFilter(Constant(1.0), env.scenario)
+    assert play(env, case, filtered)[0] != "collision"
+    assert 0.0 < filtered.shield_rate < 1.0
+
+
+def test_rss_waits_for_a_pedestrian_to_reach_the_road(make_env):
+    """RSS's promise rests on the other party's response: a pedestrian who could still stop short of the road
+    is no danger to it, so it does not brake until the pedestrian is in the ego's band (measured: too late)."""
+    env = make_env("pedestrian")
+    case = Case(ego_speed=15.17, ego_distance=72.29, pedestrian_speed=1.78, pedestrian_side="near", impact_offset=0.64,
+                occluded=False, case="probe")
+    rss = make_builtin("rss", env.scenario)
+    outcome, trace = play(env, case, rss)
+    assert outcome == "collision"
+    assert play(env, case, make_builtin("full-brake", env.scenario))[0] != "collision"  # avoidable
+
+
+def test_eval_names_the_rss_filter_as_given(tmp_path):
+    import json
+
+    from abts.evaluate.cli import main
+    from conftest import net_path
+
+    out = tmp_path / "eval"
+    assert main(["--policy", "rss", "--policy", "idm+rss", "--net", str(net_path("static_obstacle")),
+                 "--episodes", "6", "--seed", "3", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["policies"]) == {"rss", "idm+rss"}
+    assert summary["policies"]["idm+rss"]["shield_rate"] is not None
