@@ -421,7 +421,7 @@ def network_files(paths) -> list[Path]:
 
 
 class NetworkChoice(gym.Env):
-    """Several networks of one scenario as one environment: each episode draws a network, then a case on it.
+    """Several networks as one environment: each episode draws a network, then a case on it.
 
     Every network gets its own :class:`AbtsEnv`; libsumo runs one simulation per process, so
     switching networks restarts the simulation (an episode's reset; about as costly as a few
@@ -429,6 +429,11 @@ class NetworkChoice(gym.Env):
     ``s + 1 + i``.  A case given to ``reset(options={"case": ...})`` names its network
     (``net``); :meth:`sample_cases` gives such cases, for evaluation.  ``info["net"]`` says
     where an episode plays.
+
+    ``scenario``: one scenario file for every network, or None for each network's own.  Networks
+    of different scenarios (``scenario=None``) make a *mixture*, one policy for every situation:
+    their observations must have one layout (history length, features, step).  :attr:`scenario`
+    is then the first network's, for that layout; :attr:`current` plays the episode.
     """
 
     metadata = {"render_modes": []}
@@ -440,12 +445,24 @@ class NetworkChoice(gym.Env):
         self.envs = [AbtsEnv(net=net, scenario=scenario, junctions=junctions, **kwargs) for net in nets]
         self.paths = [env.core.network.path.resolve() for env in self.envs]
         self.scenario = self.envs[0].scenario
+        self.mixture = len({env.scenario.name for env in self.envs}) > 1
         for env, path in zip(self.envs, self.paths):
-            if (env.scenario.name, env.scenario.kind) != (self.scenario.name, self.scenario.kind):
-                raise NetworkError(f"{path}: plays {env.scenario.name}, the other networks {self.scenario.name}; "
-                                   "pass one --scenario for all")
+            layout = (env.scenario.episode.history_steps, env.scenario.episode.step_s)
+            if layout != (self.scenario.episode.history_steps, self.scenario.episode.step_s):
+                raise NetworkError(f"{path}: {env.scenario.name} observes {layout[0]} steps of {layout[1]} s, "
+                                   f"{self.scenario.name} {self.scenario.episode.history_steps} of "
+                                   f"{self.scenario.episode.step_s} s: one policy cannot play both")
         self.observation_space, self.action_space = self.envs[0].observation_space, self.envs[0].action_space
         self.current, self._net = self.envs[0], str(self.paths[0])
+
+    @property
+    def scenario_names(self) -> list[str]:
+        """The scenarios the networks play, each once, in the networks' order."""
+        return list(dict.fromkeys(env.scenario.name for env in self.envs))
+
+    def scenario_of(self, case: Case):
+        """The scenario a case (naming its network) plays."""
+        return self.envs[self._index(case.net)].scenario
 
     def _index(self, net) -> int:
         path = Path(net).resolve()
@@ -482,7 +499,7 @@ class NetworkChoice(gym.Env):
         cases = []
         for i, pick in enumerate(picks):
             env = self.envs[pick]
-            case = sample_case(self.scenario, rng, sites=env.core.sampling_sites)
+            case = sample_case(env.scenario, rng, sites=env.core.sampling_sites)
             cases.append(dataclasses.replace(case, case=f"s{seed}_{i:0{width}d}", net=str(self.paths[pick])))
         return cases
 

@@ -9,7 +9,8 @@ saved with ``torch.save``:
 ``hidden``            hidden layer sizes
 ``obs_scale``         per-feature divisor the actor applies to the raw observation (list of floats;
                       also in ``actor_state``, and the only copy in files older than that buffer)
-``scenario``          ``{"name", "kind", "history_steps", "features"}``
+``scenario``          ``{"name", "kind", "history_steps", "features"}``; a policy trained on a mixture
+                      has kind ``"unified"`` and lists its ``"scenarios"``
 ``config``            the resolved training configuration (a plain dict)
 ====================  ==========================================================
 """
@@ -27,6 +28,8 @@ from abts.networks import Actor
 from abts.scenario import Scenario
 
 FORMAT = "abts-policy-1"
+UNIFIED = "unified"
+"""The name and kind of a policy trained on a mixture of scenarios (``abts-train`` over networks of several)."""
 
 
 class PolicyError(ValueError):
@@ -77,7 +80,7 @@ class Policy:
         """Refuse a scenario of another kind or observation layout, with a clear message."""
         expected = describe_scenario(scenario)
         label = where or str(self.path or "policy")
-        if self.scenario.get("kind") != expected["kind"]:
+        if self.scenario.get("kind") != expected["kind"] and self.scenario.get("kind") != UNIFIED:
             raise PolicyError(
                 f"{label}: trained for {self.scenario.get('name')} (kind {self.scenario.get('kind')}), "
                 f"not for {scenario.name} (kind {scenario.kind})"
@@ -92,10 +95,13 @@ class Policy:
                 raise PolicyError(f"{label}: observation layout {key}={self.scenario.get(key)} does not match {scenario.name}'s {expected[key]}")
 
 
-def describe_scenario(scenario: Scenario, observes_friction: bool = False) -> dict:
-    """What a policy was trained on: scenario, kind and its input's layout (``observes_friction``: μ after the 40)."""
+def describe_scenario(scenario: Scenario, observes_friction: bool = False, mixture: list[str] | None = None) -> dict:
+    """What a policy was trained on: scenario, kind and its input's layout (``observes_friction``: μ after the 40);
+    ``mixture``: the names of the scenarios of a mixture, whose layout ``scenario`` shares."""
     described = {"name": scenario.name, "kind": scenario.kind, "history_steps": scenario.episode.history_steps,
                  "features": OBS_FEATURES}
+    if mixture:
+        described |= {"name": UNIFIED, "kind": UNIFIED, "scenarios": list(mixture)}
     return described | {"observes_friction": True} if observes_friction else described
 
 

@@ -33,6 +33,11 @@ class OneCopy:
         self._ended = False
 
     @property
+    def playing(self):
+        """The scenario of the episode under way (a mixture of networks plays one at a time)."""
+        return getattr(self.env, "current", self.env).scenario
+
+    @property
     def case_rngs(self) -> list[np.random.Generator]:
         if self.env._np_random is None:  # before the first reset: give the checkpoint a generator to restore into
             self.env.np_random = np.random.Generator(np.random.PCG64())
@@ -66,11 +71,7 @@ class Rollout:
 
     def __init__(self, env, agent: DDPG, replay: ReplayBuffer, noise: OrnsteinUhlenbeckNoise, config: TrainConfig):
         self.env, self.agent, self.replay, self.noise, self.config = env, agent, replay, noise, config
-        self.shield = None
-        if config.shield:
-            from abts.shield import Shield
-
-            self.shield = Shield(env.scenario)
+        self._shields = {} if config.shield else None  # one safety filter per scenario (a mixture plays several)
         self.episodes_done = 0
         self.env_steps = 0
         self.updates = 0
@@ -106,6 +107,15 @@ class Rollout:
         """Start every copy afresh at the next step (after an evaluation used the environment)."""
         self.fresh = True
 
+    def _shield(self):
+        """The safety filter of the scenario the copies play now (for a mixture, the current network's)."""
+        from abts.shield import Shield
+
+        scenario = getattr(self.env, "playing", self.env.scenario)
+        if scenario.name not in self._shields:
+            self._shields[scenario.name] = Shield(scenario)
+        return self._shields[scenario.name]
+
     def _reset(self):
         obs, info = self.env.reset(seed=self.config.seed if self.env_rng_state is None else None)
         self.noise.reset()
@@ -140,8 +150,8 @@ class Rollout:
             live = ~starting
             scale = self.noise_scale(self.episodes_done)
             actions = self.explore(agent.act(obs), scale, live)
-            if self.shield is not None:
-                actions, overridden = self.shield.filter_batch(actions, info)
+            if self._shields is not None:
+                actions, overridden = self._shield().filter_batch(actions, info)
                 overrides[live] += overridden[live]
             next_obs, reward, terminated, truncated, info = env.step(actions)
             replay.add_batch(obs[live], actions[live], reward[live], next_obs[live], terminated[live])

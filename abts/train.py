@@ -48,7 +48,7 @@ from abts.evaluate.metrics import episode_metrics
 from abts.evaluate.runner import play_cases
 from abts.network import NetworkError, scenario_path_for
 from abts.noise import OrnsteinUhlenbeckNoise
-from abts.policy import Policy, PolicyError, describe_scenario
+from abts.policy import UNIFIED, Policy, PolicyError, describe_scenario
 from abts.policy import save as save_policy
 from abts.replay import ReplayBuffer
 from abts.rollout import OneCopy, Rollout
@@ -117,9 +117,10 @@ def best_key(result: dict, best_by: str) -> tuple:
     return result["success_rate"], result["mean_return"]
 
 
-def evaluation_result(scenario, episode: int, played: list) -> dict:
-    """eval.csv's row from the (outcome, trace) of every evaluation case, with abts-eval's metrics."""
-    metrics = [episode_metrics(scenario, trace, outcome) for outcome, trace in played]
+def evaluation_result(scenarios: list, episode: int, played: list) -> dict:
+    """eval.csv's row from the (outcome, trace) of every evaluation case and the scenario it played, with
+    abts-eval's metrics."""
+    metrics = [episode_metrics(scenario, trace, outcome) for scenario, (outcome, trace) in zip(scenarios, played)]
     counts, n = Counter(m["outcome"] for m in metrics), len(metrics)
     return {"episode": episode, "success_rate": counts["safe"] / n, **{f"{o}_rate": counts[o] / n for o in OUTCOMES},
             "mean_return": float(np.mean([m["return"] for m in metrics])),
@@ -201,7 +202,9 @@ class Trainer:
 
     def policy(self) -> Policy:
         info = {**self.config.to_dict(), "net": self.run_info["net"], "scenario": self.run_info["scenario"]}
-        return Policy(self.agent.actor, describe_scenario(self.scenario, self.config.observe_friction), info)
+        single = self.env.env if isinstance(self.env, OneCopy) else self.env
+        mixture = single.scenario_names if getattr(single, "mixture", False) else None
+        return Policy(self.agent.actor, describe_scenario(self.scenario, self.config.observe_friction, mixture), info)
 
     def checkpoint(self) -> dict:
         r = self.rollout
@@ -227,9 +230,12 @@ class Trainer:
 
     def evaluate(self) -> dict:
         """Greedy (noise-free) episodes on the fixed case set; the training generators are not touched."""
-        played = play_cases(self.env.env if isinstance(self.env, OneCopy) else self.env, self.eval_cases, self.policy())
+        single = self.env.env if isinstance(self.env, OneCopy) else self.env
+        played = play_cases(single, self.eval_cases, self.policy())
         self.rollout.restart()  # the copies were used for the evaluation: training episodes start afresh
-        return evaluation_result(self.scenario, self.episodes_done, played)
+        scenarios = [single.scenario_of(case) if getattr(single, "mixture", False) else self.scenario
+                     for case in self.eval_cases]
+        return evaluation_result(scenarios, self.episodes_done, played)
 
     def _evaluate_and_keep(self) -> bool:
         """Evaluate, log, keep the policy; whether it is the new best."""
@@ -321,7 +327,8 @@ def _prepare_resume(args: argparse.Namespace, overrides: dict):
     given_nets = [str(p.resolve()) for p in network_files(args.net)] if args.net else None
     if given_nets and given_nets != [str(Path(p).resolve()) for p in run_nets(state["run"])]:
         raise TrainError(f"--resume {out}: was trained on --net {' '.join(run_nets(state['run']))}, not {' '.join(args.net)}")
-    if args.scenario and Path(args.scenario).resolve() != Path(state["run"]["scenario"]).resolve():
+    if args.scenario and (state["run"]["scenario"] is None
+                          or Path(args.scenario).resolve() != Path(state["run"]["scenario"]).resolve()):
         raise TrainError(f"--resume {out}: was trained on --scenario {state['run']['scenario']}, not {args.scenario}")
     if "episodes" in overrides:
         if overrides["episodes"] < state["episodes_done"]:
@@ -357,17 +364,29 @@ def prepare(args: argparse.Namespace) -> tuple[TrainConfig, dict, Path, dict | N
     nets = network_files(args.net)
     if len(nets) > 1 and config.envs > 1:
         raise TrainError(f"--envs {config.envs}: several networks play one copy at a time (--envs 1)")
-    scenario_path = Path(args.scenario) if args.scenario else scenario_path_for(nets[0])
-    for net in nets:
-        scenario, _ = load_world(net, scenario_path, copies=config.envs, junctions=args.junction)
-    check_fast_share(scenario, config.fast_case_share)
+    scenario_paths = [Path(args.scenario) if args.scenario else scenario_path_for(net) for net in nets]
+    scenarios = {}
+    for net, path in zip(nets, scenario_paths):
+        scenario, _ = load_world(net, path, copies=config.envs, junctions=args.junction)
+        scenarios.setdefault(scenario.name, scenario)
+        check_fast_share(scenario, config.fast_case_share)
+    mixture = len(scenarios) > 1  # networks of several scenarios: one policy for every situation
+    if mixture:
+        layouts = {(s.episode.history_steps, s.episode.step_s) for s in scenarios.values()}
+        if len(layouts) > 1:
+            raise TrainError(f"--net: the scenarios {', '.join(scenarios)} observe different histories; "
+                             "one policy cannot play them all")
+    scenario_path = scenario_paths[0]
     if config.envs > 1 and importlib.util.find_spec("abts.vector") is None:
         raise TrainError(f"--envs {config.envs}: several scenario copies need abts.vector, which is not installed")
-    out = Path(args.out) if args.out else default_out(scenario.name, args.preset, config.seed)
+    name = UNIFIED if mixture else scenario.name
+    out = Path(args.out) if args.out else default_out(name, args.preset, config.seed)
     check_out(out)
     resolved = [str(net.resolve()) for net in nets]
-    run = {"net": resolved[0] if len(resolved) == 1 else resolved, "scenario": str(scenario_path.resolve()),
-           "preset": args.preset, "scenario_name": scenario.name, "junctions": args.junction}
+    # A mixture's networks each play the scenario they record (run["scenario"] None: each network's own).
+    run = {"net": resolved[0] if len(resolved) == 1 else resolved,
+           "scenario": None if mixture else str(scenario_path.resolve()),
+           "preset": args.preset, "scenario_name": name, "junctions": args.junction}
     init_agent = None
     if args.init_from:
         obs_scale = config.observation_scale(scenario.episode.history_steps)

@@ -52,3 +52,19 @@ def test_policies_refuse_another_scenario():
         policies.load(PROJECT_ROOT / "policies" / "intersection.pt", load_scenario(SCENARIOS / "static_obstacle.toml"))
     batch = np.zeros((3, 40), np.float32)
     assert policies.load(PROJECT_ROOT / "policies" / "intersection.pt")(batch).shape == (3, 1)
+
+
+@pytest.mark.parametrize("name", [*NAMES, "pedestrian"])
+@pytest.mark.parametrize("friction", ["0.9", "0.7"])
+def test_shipped_policy_behind_the_filter_collides_on_no_avoidable_case(name, friction, tmp_path):
+    """The revised bar's first point on a small sample, dry and wet: abts-eval's own oracle and accounting."""
+    import json
+
+    from abts.evaluate.cli import main
+
+    out = tmp_path / "eval"
+    assert main(["--policy", "pretrained+shield", "--net", str(net_path(name)), "--episodes", "40", "--seed", "99",
+                 "--friction", friction, "--plots", "0", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["avoidable_cases"] > 30
+    assert summary["policies"]["pretrained+shield"]["avoidable_collision_rate"] == 0.0

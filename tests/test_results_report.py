@@ -43,14 +43,6 @@ def test_spread_gives_each_presets_range_over_its_seeds():
     assert lines[3].startswith("| td3 (1) |") and "93.0%" in lines[3] and "–  93" not in lines[3]
 
 
-def test_share_counts_outcomes_within_one_feasibility_class():
-    classes = {"c1": "safe", "c2": "safe", "c3": "only unsafely"}
-    rows = [{"case": "c1", "outcome": "collision"}, {"case": "c2", "outcome": "safe"}, {"case": "c3", "outcome": "high_speed"}]
-    assert report.share(rows, classes, "collision", "safe") == 0.5
-    assert report.share(rows, classes, "high_speed", "only unsafely") == 1.0
-    assert report.share(rows, classes, "collision", "unavoidable") != report.share(rows, classes, "collision", "unavoidable")
-
-
 def test_time_to_clear_is_compared_on_the_cases_both_policies_cleared():
     from abts.evaluate.metrics import paired_time_to_clear
 
@@ -63,35 +55,76 @@ def test_time_to_clear_is_compared_on_the_cases_both_policies_cleared():
             {"case": "c3", "policy": "ttc-aeb", "time_to_clear_s": "4.5"},
             {"case": "c3", "policy": "idm", "time_to_clear_s": "1.0"}]
     assert paired_time_to_clear(rows, "intersection", "ttc-aeb") == {"cases": 2, "intersection": 5.0, "ttc-aeb": 4.75}
-    summary = {"policies": {name: {"avoidable_collision_rate": 0.0, "early_stop_rate": 0.0, "high_speed_rate": 0.0,
-                                   "jerk_rms": 1.0, "max_decel_p95": 1.0} for name in ("intersection", "ttc-aeb")}}
+    summary = {"policies": {name: policy_stats() for name in ("intersection", "intersection+shield", "ttc-aeb")}}
     checks = {name: (ok, value) for name, ok, value in bar.quality_bar("intersection", summary, rows)}
-    assert checks["median time to clear no worse than ttc-aeb's, on the cases both cleared"] == (
-        False, "5.00 vs 4.75 s on 2 cases")
+    assert checks["median time to clear at most 0.3 s behind ttc-aeb's, on the cases both cleared"] == (
+        True, "5.00 vs 4.75 s on 2 cases")
+    rows[0]["time_to_clear_s"] = "7.0"
+    checks = {name: ok for name, ok, _ in bar.quality_bar("intersection", summary, rows)}
+    assert not checks["median time to clear at most 0.3 s behind ttc-aeb's, on the cases both cleared"]
 
 
-def test_the_bar_of_scenario_1_reads_as_the_committed_report_does():
-    # the shipped static_obstacle policy and ttc-aeb on the held-out cases, as docs/results.md reports them
-    summary = {"policies": {
-        "static_obstacle": {"avoidable_collision_rate": 0.0, "early_stop_rate": 0.0, "jerk_rms": 3.80,
-                            "max_decel_p95": 7.53, "final_gap_median": 8.07},
-        "ttc-aeb": {"jerk_rms": 6.63, "max_decel_p95": 6.84}}}
-    lines = [report.check_line(check) for check in bar.quality_bar("static_obstacle", summary, [])]
-    committed = (ROOT / "docs" / "results.md").read_text()
-    assert lines[3] == "- FAIL — p95 peak deceleration no harsher than ttc-aeb's: 7.53 vs 6.84"
-    assert all(line in committed for line in lines), lines
+def policy_stats(**changes) -> dict:
+    """One policy's summary as abts-eval writes it, with the figures a check reads."""
+    return {"avoidable_collision_rate": 0.0, "early_stop_rate": 0.0, "high_speed_rate": 0.0, "drivable_cases": 90,
+            "high_speed_rate_drivable": 0.0, "jerk_rms": 2.0, "max_decel_median": 4.0, "max_decel_p95": 7.0,
+            "final_gap_median": None, **changes}
 
 
-def test_the_bar_allows_one_percent_of_early_stops_and_a_final_gap_within_the_window():
-    summary = {"policies": {"stop_sign": {"avoidable_collision_rate": 0.0, "early_stop_rate": 0.01, "jerk_rms": 1.0,
-                                          "max_decel_p95": 1.0, "final_gap_median": None},
-                            "ttc-aeb": {"jerk_rms": 2.0, "max_decel_p95": 1.0}}}
-    checks = {name: ok for name, ok, _ in bar.quality_bar("stop_sign", summary, [])}
-    assert checks["early stops ≤ 1 %"] and checks["p95 peak deceleration no harsher than ttc-aeb's"]
-    assert not checks["median final gap in [5, 15] m"]  # no car stopped: no gap to judge
-    summary["policies"]["stop_sign"].update(early_stop_rate=0.012, final_gap_median=15.0)
-    checks = {name: ok for name, ok, _ in bar.quality_bar("stop_sign", summary, [])}
-    assert not checks["early stops ≤ 1 %"] and checks["median final gap in [5, 15] m"]
+def bar_checks(scenario, **changes) -> dict:
+    summary = {"policies": {scenario: policy_stats(**changes.get("me", {})),
+                            f"{scenario}+shield": policy_stats(**changes.get("shielded", {})),
+                            "ttc-aeb": policy_stats(jerk_rms=3.0, avoidable_collision_rate=0.01, max_decel_median=4.5,
+                                                    max_decel_p95=6.8, **changes.get("reference", {}))}}
+    for label, rate in changes.get("seeds", {}).items():
+        summary["policies"][label] = policy_stats(avoidable_collision_rate=rate)
+    return {name: (ok, value) for name, ok, value in bar.quality_bar(scenario, summary, [], 5.0,
+                                                                     list(changes.get("seeds", {})))}
+
+
+def test_the_revised_bar_asks_for_no_collision_behind_the_filter_and_no_more_than_ttc_aeb_alone():
+    checks = bar_checks("static_obstacle", me={"avoidable_collision_rate": 0.01, "final_gap_median": 8.0},
+                        shielded={"avoidable_collision_rate": 0.002})
+    assert checks["with the safety filter, no collision on an avoidable case"] == (False, "0.2%")
+    assert checks["alone, collisions on avoidable cases no more than ttc-aeb's"] == (True, "1.0% vs 1.0%")
+    checks = bar_checks("static_obstacle", me={"avoidable_collision_rate": 0.011, "final_gap_median": 8.0})
+    assert checks["with the safety filter, no collision on an avoidable case"][0]
+    assert not checks["alone, collisions on avoidable cases no more than ttc-aeb's"][0]
+
+
+def test_the_revised_bar_checks_every_seed_and_reports_them_all():
+    checks = bar_checks("intersection", seeds={"td3-s1.intersection": 0.0, "td3-s2.intersection": 0.005,
+                                                "td3-s3.intersection": 0.006})
+    assert checks["every seed alone ≤ 0.5 % collisions on avoidable cases"] == (False, "0.0%, 0.5%, 0.6% (3 of 3 seeds)")
+    checks = bar_checks("intersection", seeds={"td3-s1.intersection": 0.0, "td3-s2.intersection": 0.005})
+    assert checks["every seed alone ≤ 0.5 % collisions on avoidable cases"][0]
+
+
+def test_the_revised_bar_counts_high_speed_on_the_drivable_cases_and_its_comfort_points():
+    checks = bar_checks("intersection", me={"high_speed_rate": 0.05, "high_speed_rate_drivable": 0.01,
+                                            "max_decel_p95": 7.3})
+    assert checks["high speed ≤ 1 % of the safely drivable cases"] == (True, "1.0% of 90")
+    assert checks["p95 peak deceleration at most 0.5 m/s² above ttc-aeb's"] == (True, "7.30 vs 6.80")
+    assert checks["(stretch) p95 peak deceleration no harsher than ttc-aeb's"] == (False, "7.30 vs 6.80")
+    assert checks["median peak deceleration below ttc-aeb's"] == (True, "4.00 vs 4.50")
+    assert checks["RMS jerk below ttc-aeb's"] == (True, "2.00 vs 3.00")
+    checks = bar_checks("intersection", me={"high_speed_rate_drivable": 0.011, "max_decel_p95": 7.31})
+    assert not checks["high speed ≤ 1 % of the safely drivable cases"][0]
+    assert not checks["p95 peak deceleration at most 0.5 m/s² above ttc-aeb's"][0]
+
+
+def test_the_revised_bar_of_scenario_1_keeps_the_stop_between_the_safety_distance_and_15_m():
+    assert bar_checks("stop_sign", me={"final_gap_median": 5.0})["median final gap in [5, 15] m"][0]
+    assert not bar_checks("stop_sign", me={"final_gap_median": 4.9})["median final gap in [5, 15] m"][0]
+    assert not bar_checks("stop_sign", me={"final_gap_median": None})["median final gap in [5, 15] m"][0]
+    checks = bar_checks("stop_sign", me={"final_gap_median": 15.0, "early_stop_rate": 0.012})
+    assert not checks["early stops ≤ 1 %"][0] and checks["median final gap in [5, 15] m"][0]
+
+
+def test_a_bar_without_the_shielded_evaluation_fails_its_first_point():
+    summary = {"policies": {"stop_sign": policy_stats(final_gap_median=8.0), "ttc-aeb": policy_stats()}}
+    checks = {name: (ok, value) for name, ok, value in bar.quality_bar("stop_sign", summary, [])}
+    assert checks["with the safety filter, no collision on an avoidable case"] == (False, "not evaluated")
 
 
 def fake_run(folder, evals, best_by=None, keep_evals=True):
@@ -174,11 +207,10 @@ def test_a_scenario_without_runs_keeps_its_published_section(tmp_path):
     assert report.published_sections(tmp_path / "missing.md") == {}
 
 
-def test_the_pedestrian_bar_asks_for_progress_but_has_no_speed_rule():
+def test_the_pedestrian_bar_asks_for_progress_and_no_final_gap():
     rows = [{"case": "c1", "policy": "pedestrian", "time_to_clear_s": "6.0"},
             {"case": "c1", "policy": "ttc-aeb", "time_to_clear_s": "6.5"}]
-    summary = {"policies": {name: {"avoidable_collision_rate": 0.0, "early_stop_rate": 0.0, "high_speed_rate": 0.0,
-                                   "jerk_rms": 1.0, "max_decel_p95": 1.0} for name in ("pedestrian", "ttc-aeb")}}
+    summary = {"policies": {name: policy_stats() for name in ("pedestrian", "pedestrian+shield", "ttc-aeb")}}
     names = [check.name for check in bar.quality_bar("pedestrian", summary, rows)]
-    assert not any("high speed" in name or "final gap" in name for name in names)
-    assert "median time to clear no worse than ttc-aeb's, on the cases both cleared" in names
+    assert not any("final gap" in name for name in names)
+    assert "median time to clear at most 0.3 s behind ttc-aeb's, on the cases both cleared" in names

@@ -574,3 +574,22 @@ def test_shield_explores_behind_the_filter(tmp_path, envs):
     assert all(float(r["shield_rate"]) == 0 for r in rows(plain))
     collisions = sum(r["outcome"] == "collision" for r in table)
     assert collisions < sum(r["outcome"] == "collision" for r in rows(plain))
+
+
+def test_a_mixture_of_scenarios_trains_one_policy_for_all(tmp_path):
+    """--net over networks of different scenarios: each plays its own, one policy learns them all ("unified")."""
+    from abts.policy import load
+    from abts.scenario import load_scenario
+
+    run = tmp_path / "mixture"
+    done = train(["--net", STATIC_NET, "--net", NET, "--net", ROOT / "sumo_nets" / "pedestrian.net.xml",
+                  "--episodes", 12, "--eval-every", 12, "--eval-cases", 6, "--hidden", "32,32", "--out", run])
+    assert done.returncode == 0, done.stderr
+    config = json.loads((run / "config.json").read_text())
+    assert config["scenario_name"] == "unified" and config["scenario"] is None
+    policy = load(run / "best.pt")
+    assert policy.scenario["kind"] == "unified"
+    assert policy.scenario["scenarios"] == ["static_obstacle", "intersection", "pedestrian"]
+    for name in ("static_obstacle", "intersection", "pedestrian"):  # it drives in every scenario it learned
+        load(run / "best.pt", load_scenario(ROOT / "scenarios" / f"{name}.toml"))
+    assert len(rows(run, "eval.csv")) == 1

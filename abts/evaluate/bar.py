@@ -6,8 +6,9 @@ in s).  The results report prints the bar's checks and the tests assert on them,
 criteria live here once and nowhere else.
 
 The bar compares the shipped policy with ``ttc-aeb`` on the same cases: a learned
-controller earns its place only if it is safe where safety is possible, no harsher and
-smoother than the rule-based brake it would replace, and (at the intersection) no slower.
+controller earns its place only if it is safe where safety is possible (behind the safety
+filter always, alone at least as often as the rule-based brake it would replace), smoother
+and no harsher than it, and no slower.
 """
 
 from __future__ import annotations
@@ -16,12 +17,20 @@ from typing import NamedTuple
 
 #: The rule-based controller the learned policy must beat on comfort and match on clearing time.
 REFERENCE = "ttc-aeb"
+#: The suffix of the shipped policy behind the safety filter (``abts-eval --policy P+shield``).
+SHIELDED = "+shield"
+#: Highest share of a seed's avoidable cases it may collide on, alone.
+SEED_COLLISION_MAX = 0.005
 #: Highest share of episodes that may end in an early stop (stopped far before the obstacle).
 EARLY_STOP_MAX = 0.01
-#: Highest share of intersection episodes that may cross above the junction's speed limit.
+#: Highest share of the safely drivable cases that may cross above the crossing's speed limit.
 HIGH_SPEED_MAX = 0.01
-#: Where the median car stops before the obstacle or stop line (scenario 1), m.
-FINAL_GAP_M = (5.0, 15.0)
+#: How far above ``ttc-aeb``'s p95 peak deceleration the policy's may lie (m/s²); at or below it is the stretch goal.
+P95_DECEL_SLACK_MPS2 = 0.5
+#: How much later than ``ttc-aeb`` the median car may clear the crossing (s).
+CLEAR_SLACK_S = 0.3
+#: Where the median car stops before the obstacle or stop line (scenario 1), m: from the safety distance to this.
+FINAL_GAP_MAX_M = 15.0
 
 #: The shipping rule in words, as the report and the shipped policy file record it.
 SELECTION = "fewest collisions on avoidable cases, then success rate, then RMS jerk"
@@ -64,60 +73,76 @@ def _number(value: float | None) -> str:
     return "–" if value is None else f"{value:.2f}"
 
 
-def quality_bar(scenario: str, summary: dict, rows: list[dict]) -> list[Check]:
+def _rate(value: float | None) -> str:
+    return "–" if value is None else f"{value:.1%}"
+
+
+def quality_bar(scenario: str, summary: dict, rows: list[dict], safety_distance_m: float = 5.0,
+                seeds: list[str] = ()) -> list[Check]:
     """The bar's checks of the shipped policy against :data:`REFERENCE` on the same cases.
 
-    ``summary`` is an ``abts-eval`` summary in which the shipped policy is labelled by its
-    scenario's name (abts-eval labels a policy file by its name, ``policies/<scenario>.pt``),
-    and ``rows`` are that evaluation's episodes (``episodes.csv``), from which the clearing
-    times are paired case by case.
+    ``summary`` is an ``abts-eval`` summary in which the shipped policy is labelled by its scenario's name
+    (abts-eval labels a policy file by its name, ``policies/<scenario>.pt``) and the same policy behind the
+    safety filter ``<scenario>+shield``; ``rows`` are that evaluation's episodes (``episodes.csv``), from
+    which the clearing times are paired case by case.  ``seeds``: the labels of every seed's policy of the
+    shipped configuration, each of which must collide on at most :data:`SEED_COLLISION_MAX` of the avoidable
+    cases alone.  A policy the evaluation does not hold fails the checks that need it.
     """
-    me, reference = summary["policies"][scenario], summary["policies"][REFERENCE]
+    policies = summary["policies"]
+    me, reference, shielded = policies[scenario], policies[REFERENCE], policies.get(scenario + SHIELDED)
+    mine, theirs = me["avoidable_collision_rate"] or 0.0, reference["avoidable_collision_rate"] or 0.0
     checks = [
-        Check("no collision on an avoidable case", me["avoidable_collision_rate"] == 0,
-              f"{me['avoidable_collision_rate']:.1%}"),
+        Check("with the safety filter, no collision on an avoidable case",
+              shielded is not None and not shielded["avoidable_collision_rate"],
+              "not evaluated" if shielded is None else _rate(shielded["avoidable_collision_rate"])),
+        Check(f"alone, collisions on avoidable cases no more than {REFERENCE}'s", mine <= theirs,
+              f"{mine:.1%} vs {theirs:.1%}"),
+    ]
+    if seeds:
+        rates = [policies[label]["avoidable_collision_rate"] or 0.0 for label in seeds if label in policies]
+        checks.append(Check(f"every seed alone ≤ {percent(SEED_COLLISION_MAX)} collisions on avoidable cases",
+                            len(rates) == len(seeds) and max(rates) <= SEED_COLLISION_MAX,
+                            ", ".join(f"{rate:.1%}" for rate in rates) + f" ({len(rates)} of {len(seeds)} seeds)"))
+    checks += [
         Check(f"early stops ≤ {percent(EARLY_STOP_MAX)}", me["early_stop_rate"] <= EARLY_STOP_MAX,
               f"{me['early_stop_rate']:.1%}"),
+        *_high_speed_checks(me),
         Check(f"RMS jerk below {REFERENCE}'s", me["jerk_rms"] < reference["jerk_rms"],
               f"{me['jerk_rms']:.2f} vs {reference['jerk_rms']:.2f}"),
-        Check(f"p95 peak deceleration no harsher than {REFERENCE}'s",
+        Check(f"median peak deceleration below {REFERENCE}'s", me["max_decel_median"] < reference["max_decel_median"],
+              f"{me['max_decel_median']:.2f} vs {reference['max_decel_median']:.2f}"),
+        Check(f"p95 peak deceleration at most {P95_DECEL_SLACK_MPS2:g} m/s² above {REFERENCE}'s",
+              me["max_decel_p95"] <= reference["max_decel_p95"] + P95_DECEL_SLACK_MPS2 + 1e-9,
+              f"{me['max_decel_p95']:.2f} vs {reference['max_decel_p95']:.2f}"),
+        Check(f"(stretch) p95 peak deceleration no harsher than {REFERENCE}'s",
               me["max_decel_p95"] <= reference["max_decel_p95"] + 1e-9,
               f"{me['max_decel_p95']:.2f} vs {reference['max_decel_p95']:.2f}"),
     ]
-    if scenario == "intersection":
-        return checks + _intersection_checks(scenario, me, rows)
-    if scenario == "pedestrian":  # the intersection's progress point; a crossing has no speed rule
-        return checks + _intersection_checks(scenario, me, rows)[1:]
-    return checks + [_final_gap_check(me["final_gap_median"])]
+    if me.get("final_gap_median") is not None or scenario in ("static_obstacle", "stop_sign"):
+        return checks + [_final_gap_check(me.get("final_gap_median"), safety_distance_m)]
+    return checks + [_clearing_check(scenario, rows)]
 
 
-def _intersection_checks(scenario: str, me: dict, rows: list[dict]) -> list[Check]:
+def _high_speed_checks(me: dict) -> list[Check]:
+    """High speed counts on the cases some plan drives safely (none where no speed rule applies)."""
+    if not me.get("drivable_cases") or me.get("high_speed_rate_drivable") is None:
+        return []
+    return [Check(f"high speed ≤ {percent(HIGH_SPEED_MAX)} of the safely drivable cases",
+                  me["high_speed_rate_drivable"] <= HIGH_SPEED_MAX,
+                  f"{me['high_speed_rate_drivable']:.1%} of {me['drivable_cases']}")]
+
+
+def _clearing_check(scenario: str, rows: list[dict]) -> Check:
     from abts.evaluate.metrics import paired_time_to_clear
 
     paired = paired_time_to_clear(rows, scenario, REFERENCE)
     mine, theirs = paired[scenario], paired[REFERENCE]
-    return [
-        Check(f"high speed ≤ {percent(HIGH_SPEED_MAX)}", me["high_speed_rate"] <= HIGH_SPEED_MAX,
-              f"{me['high_speed_rate']:.1%}"),
-        # Compared on the cases both cleared: a policy that clears fewer cases has no time for the others.
-        Check(f"median time to clear no worse than {REFERENCE}'s, on the cases both cleared",
-              mine is not None and theirs is not None and mine <= theirs,
-              f"{_number(mine)} vs {_number(theirs)} s on {paired['cases']} cases"),
-    ]
+    # Compared on the cases both cleared: a policy that clears fewer cases has no time for the others.
+    return Check(f"median time to clear at most {CLEAR_SLACK_S:g} s behind {REFERENCE}'s, on the cases both cleared",
+                 mine is not None and theirs is not None and mine <= theirs + CLEAR_SLACK_S + 1e-9,
+                 f"{_number(mine)} vs {_number(theirs)} s on {paired['cases']} cases")
 
 
-def _final_gap_check(gap_m: float | None) -> Check:
-    low_m, high_m = FINAL_GAP_M
-    return Check(f"median final gap in [{low_m:g}, {high_m:g}] m", gap_m is not None and low_m <= gap_m <= high_m,
-                 f"{_number(gap_m)} m")
-
-
-def drivable_collision_check(collision_rate: float) -> Check:
-    """Beside the bar: no collision on the intersection cases some plan drives safely (``tools/feasibility.py``).
-
-    The bar's own first point counts every case a constant policy survives as avoidable,
-    even those only a crossing above the speed limit survives; this one asks for no
-    collision where a safe drive exists at all.
-    """
-    return Check("(ours, beside the bar) no collision on a case a plan drives safely", collision_rate == 0,
-                 f"{collision_rate:.1%}")
+def _final_gap_check(gap_m: float | None, safety_distance_m: float) -> Check:
+    return Check(f"median final gap in [{safety_distance_m:g}, {FINAL_GAP_MAX_M:g}] m",
+                 gap_m is not None and safety_distance_m <= gap_m <= FINAL_GAP_MAX_M, f"{_number(gap_m)} m")

@@ -29,6 +29,8 @@ from abts.evaluate.protocols import PROTOCOLS, protocol_cases
 from abts.scenario import MAX_FRICTION
 
 PRETRAINED = "pretrained"
+UNIFIED = "unified"
+"""``--policy unified``: the shipped ``policies/unified.pt``, one policy trained on every scenario."""
 GUI_MAX_CASES = 10
 """--gui plays every episode in real time: more cases than this is a batch job, not something to watch."""
 
@@ -183,11 +185,16 @@ def _resolve_policy(name: str, scenario) -> tuple[str, str]:
             raise InputError(f"--policy {PRETRAINED}: no shipped policy for {scenario.name} (expected "
                              f"{PROJECT_ROOT / 'policies' / scenario.name}.pt or {scenario.kind}.pt)")
         label = PRETRAINED
+    elif name == UNIFIED:
+        path = PROJECT_ROOT / "policies" / "unified.pt"
+        if not path.is_file():
+            raise InputError(f"--policy {UNIFIED}: no shipped unified policy ({path})")
+        label = UNIFIED
     else:
         path = Path(name)
         if not path.exists() and path.suffix != ".pt" and os.sep not in name:
             raise InputError(f"--policy {name}: unknown built-in policy (built-ins: {', '.join(baselines.BUILTINS)}, "
-                             f"'{PRETRAINED}'; or a policy file; any of them may end in "
+                             f"'{PRETRAINED}', '{UNIFIED}'; or a policy file; any of them may end in "
                              f"{', '.join('+' + f for f in baselines.FILTERS)})")
         label = _label(path.stem)
     from abts.policy import PolicyError, load
@@ -209,7 +216,7 @@ def _distinct_labels(resolved: list[tuple[str, str]]) -> list[tuple[str, str]]:
         return _label(f"{run.name}_{label}")
 
     return [(run_label(label, source) if labels.count(label) > 1 and label not in baselines.BUILTINS
-             and label != PRETRAINED else label, source) for label, source in resolved]
+             and label not in (PRETRAINED, UNIFIED) else label, source) for label, source in resolved]
 
 
 def load_cases(options, scenario, network):

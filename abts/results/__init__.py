@@ -5,8 +5,8 @@ One module per stage of the data flow:
 - :mod:`.runs`: the training grid (scenario × preset × seed), each run's state
   (new, partial, done) and ``abts-train`` to start or resume the unfinished ones;
 - :mod:`.shipping`: each scenario's candidates, their validation and the shipped policy;
-- :mod:`.evaluation`: ``abts-eval`` on the held-out cases, the speed grid and the
-  Figure-4 episode, and ``tools/feasibility.py``'s survey;
+- :mod:`.evaluation`: ``abts-eval`` on the held-out cases, the speed × distance grid, the
+  Figure-4 episode and the road frictions;
 - :mod:`.report` with :mod:`.figures`: ``results.md`` from ``templates/`` and the figures;
 - :mod:`.folders`: where each of them reads and writes;
 - :mod:`.cli`: the command line, ``get_options`` and ``main``.

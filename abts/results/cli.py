@@ -81,7 +81,7 @@ def _parser() -> argparse.ArgumentParser:
     ship.add_argument("--validation-seed", type=int, default=12_345,
                       help="their seed: the trainer's evaluation seed, never the test cases' (default 12345)")
     test = p.add_argument_group("evaluation")
-    test.add_argument("--eval-episodes", type=int, default=500, help="held-out test cases (default 500)")
+    test.add_argument("--eval-episodes", type=int, default=1000, help="held-out test cases (default 1000)")
     test.add_argument("--eval-seed", type=int, default=2026,
                       help="seed of the held-out test cases (no training run uses it; default 2026)")
     where = p.add_argument_group("folders")

@@ -38,10 +38,6 @@ class Folders:
         """An abts-eval output folder: ``kind`` is validation, test, grid or valley."""
         return self.work / "eval" / scenario / kind
 
-    def feasibility_survey(self, scenario: str) -> Path:
-        """tools/feasibility.py's classes of the scenario's test cases (intersection only)."""
-        return self.work / "eval" / scenario / "feasibility.json"
-
     @property
     def candidates(self) -> Path:
         """Copies of the runs' policies under the names abts-eval labels them by."""

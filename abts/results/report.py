@@ -13,8 +13,7 @@ from importlib import resources
 from pathlib import Path
 from string import Template
 
-from abts.evaluate.bar import (EARLY_STOP_MAX, HIGH_SPEED_MAX, SELECTION, Check, drivable_collision_check, percent,
-                               quality_bar)
+from abts.evaluate.bar import SELECTION, SHIELDED, Check, quality_bar
 from abts.results.evaluation import SPEED_RANGE_MPS
 from abts.results.figures import plot_learning, plot_valley
 from abts.results.cli import SCENARIOS
@@ -28,11 +27,12 @@ REPORT = "results.md"
 
 NOT_TRAINED = Template("Not trained (no finished run in the work folder): $runs.")
 VALIDATION_TITLE = Template("Validation ($episodes cases, seed $seed; the shipped run is in bold):")
-EVALUATION_TITLE = Template("### $title ($cases cases, $avoidable avoidable)")
-EVALUATION_KINDS = {"test": "Held-out sampled cases", "grid": "Speed grid"}
+EVALUATION_TITLE = Template("### $title ($cases cases, $avoidable avoidable, $drivable safely drivable)")
+EVALUATION_KINDS = {"test": "Held-out sampled cases", "grid": "Speed × distance grid"}
 #: The pedestrian's grid evaluation is Euro NCAP's crossing tests.
 PEDESTRIAN_GRID = "Euro NCAP crossing tests (CPNA-25, CPNA-75, CPFA-50, CPNC-50 at 10–60 km/h)"
 CARRIED = Template("Sections carried over as they were from the published report, with the presets, seeds and shipping they state (no run of theirs in this work folder): $scenarios.")
+CARRIED_LEARNING = Template("Training and shipping carried over from the published report (no run of $scenarios in this work folder); the evaluations below are this work folder's, of the shipped policies.")
 FRICTION_HEAD = ("| scenario | μ | policy | avoidable cases | coll. (avoidable) | coll. (all) |"
                  " impact speed, mean (m/s) | early stop | median peak decel (m/s²) |",
                  "|---|---:|---|---:|---:|---:|---:|---:|---:|")
@@ -48,12 +48,11 @@ MIXED_CANDIDATES = "the candidates in each scenario's validation table"
 LEARNING_HEAD = ("| run | episodes | mean return, last 100 | training time (s) |"
                  " best training-time evaluation: safe, mean return |", "|---|---:|---:|---:|---:|")
 VALIDATION_HEAD = ("| run | collisions on avoidable cases | safe | RMS jerk (m/s³) |", "|---|---:|---:|---:|")
-FEASIBILITY_HEAD = ("| policy | collisions on safely drivable cases | high speed on safely drivable cases |"
-                    " collisions on the others | high speed on the others |", "|---|---:|---:|---:|---:|")
 
 #: The evaluation tables' columns: (summary key, header, format).
 METRICS = (("avoidable_collision_rate", "coll. (avoidable)", "{:.1%}"), ("collision_rate", "coll. (all)", "{:.1%}"),
            ("early_stop_rate", "early stop", "{:.1%}"), ("high_speed_rate", "high speed", "{:.1%}"),
+           ("high_speed_rate_drivable", "high speed (drivable)", "{:.1%}"),
            ("success_rate", "safe", "{:.1%}"), ("jerk_rms", "RMS jerk (m/s³)", "{:.2f}"),
            ("max_decel_p95", "p95 peak decel (m/s²)", "{:.2f}"),
            ("max_decel_median", "median peak decel (m/s²)", "{:.2f}"),
@@ -61,7 +60,7 @@ METRICS = (("avoidable_collision_rate", "coll. (avoidable)", "{:.1%}"), ("collis
            ("cleared_rate", "cleared the intersection", "{:.1%}"),
            ("impact_speed_mean_mps", "impact speed, mean over collisions (m/s)", "{:.1f}"),
            ("time_to_clear_median", "median time to clear, over cleared (s)", "{:.2f}"),
-           ("mean_return", "mean return", "{:.1f}"))
+           ("shield_rate", "steps overridden", "{:.2%}"), ("mean_return", "mean return", "{:.1f}"))
 
 
 def fragment(name: str, **values) -> list[str]:
@@ -116,12 +115,6 @@ def spread(options, scenario: str, summary: dict) -> list[str]:
     return lines if len(lines) > 2 else []
 
 
-def share(rows: list[dict], classes: dict, outcome: str, kind: str) -> float:
-    """Share of ``outcome`` among the rows whose case is of feasibility class ``kind`` (NaN if none is)."""
-    group = [r for r in rows if classes[r["case"]] == kind]
-    return sum(r["outcome"] == outcome for r in group) / len(group) if group else float("nan")
-
-
 # -- sections ------------------------------------------------------------------------------------
 
 def learning_runs(options, scenario: str) -> dict[str, list[Learning]]:
@@ -173,27 +166,20 @@ def validation_lines(options, scenario: str) -> list[str]:
     return [*lines, ""]
 
 
-def feasibility_table(options, scenario: str) -> list[str]:
-    """Scenario 2: the test outcomes split by tools/feasibility.py's classes of case."""
-    path = options.folders.feasibility_survey(scenario)
-    episodes = options.folders.evaluation(scenario, "test") / "episodes.csv"
-    if scenario != "intersection" or not path.exists() or not episodes.exists():
+def shipped_seeds(options, scenario: str) -> list[str]:
+    """The labels of every seed's policy of the shipped preset (``<preset>-s<seed>.<scenario>``) the grid asks for."""
+    config = shipped_config(options, scenario) or {}
+    label = config.get("shipped_label", "")
+    preset = label.split("-s")[0] if "-s" in label else None
+    if preset is None:
         return []
-    survey = json.loads(path.read_text())
-    classes, counts = survey["classes"], survey["counts"]
-    rows = [r for r in read_csv(episodes) if r["case"] in classes]
-    lines = [*fragment("feasibility", safe=counts["safe"], only_unsafely=counts["only unsafely"],
-                       unavoidable=counts["unavoidable"], high_speed_max=percent(HIGH_SPEED_MAX),
-                       early_stop_max=percent(EARLY_STOP_MAX)), "", *FEASIBILITY_HEAD]
-    for policy in dict.fromkeys(r["policy"] for r in rows):
-        mine = [r for r in rows if r["policy"] == policy]
-        cells = [share(mine, classes, "collision", "safe"), share(mine, classes, "high_speed", "safe"),
-                 share(mine, classes, "collision", "only unsafely"), share(mine, classes, "high_speed", "only unsafely")]
-        lines.append(f"| {policy} | " + " | ".join(f"{cell:.1%}" for cell in cells) + " |")
-    shipped = [r for r in rows if r["policy"] == scenario]
-    if shipped:
-        lines += ["", check_line(drivable_collision_check(share(shipped, classes, "collision", "safe")))]
-    return [*lines, ""]
+    return [f"{preset}-s{seed}.{scenario}" for seed in options.seeds]
+
+
+def safety_distance_m(scenario: str) -> float:
+    from abts.scenario import load_scenario
+
+    return load_scenario(ROOT / "scenarios" / f"{scenario}.toml").episode.safety_distance_m
 
 
 def evaluation_section(options, scenario: str, kind: str) -> list[str]:
@@ -203,14 +189,17 @@ def evaluation_section(options, scenario: str, kind: str) -> list[str]:
         return []
     summary = json.loads(path.read_text())
     name = PEDESTRIAN_GRID if (scenario, kind) == ("pedestrian", "grid") else EVALUATION_KINDS[kind]
-    title = EVALUATION_TITLE.substitute(title=name, cases=summary["cases"],
-                                        avoidable=summary["avoidable_cases"])
+    title = EVALUATION_TITLE.substitute(title=name, cases=summary["cases"], avoidable=summary["avoidable_cases"],
+                                        drivable=summary.get("drivable_cases", "–"))
     lines = [title, "", *table(summary), ""]
+    seeds = []
     if kind == "test":
         lines += [SPREAD_TITLE, "", *spread(options, scenario, summary), ""]
-    checks = quality_bar(scenario, summary, read_csv(path.with_name("episodes.csv")))
-    lines += [BAR_TITLE.substitute(policy=scenario), "", *map(check_line, checks), ""]
-    return lines + (feasibility_table(options, scenario) if kind == "test" else [])
+        seeds = shipped_seeds(options, scenario)
+    if scenario + SHIELDED not in summary["policies"]:
+        return lines  # an evaluation from before the safety filter: no bar to read from it
+    checks = quality_bar(scenario, summary, read_csv(path.with_name("episodes.csv")), safety_distance_m(scenario), seeds)
+    return lines + [BAR_TITLE.substitute(policy=scenario), "", *map(check_line, checks), ""]
 
 
 def candidates_text(options) -> str:
@@ -270,6 +259,18 @@ def published_sections(path: Path) -> dict[str, list[str]]:
     return sections
 
 
+def evaluations_exist(options, scenario: str) -> bool:
+    return all((options.folders.evaluation(scenario, kind) / "summary.json").exists() for kind in EVALUATION_KINDS)
+
+
+def training_part(section: list[str]) -> list[str]:
+    """A published scenario section up to its first evaluation (``### `` heading): its training and shipping."""
+    for i, line in enumerate(section):
+        if line.startswith("### "):
+            return section[:i]
+    return section
+
+
 # -- the stage -----------------------------------------------------------------------------------
 
 def report(options) -> Path:
@@ -281,18 +282,25 @@ def report(options) -> Path:
     folders.report.mkdir(parents=True, exist_ok=True)
     figures: list[Path] = []
     published = published_sections(folders.docs / REPORT)
-    carried = [s for s in SCENARIOS if not runs.get(s) and s in published]
+    unrun = [s for s in SCENARIOS if not runs.get(s) and s in published]
+    evaluated = [s for s in unrun if s in options.scenarios and evaluations_exist(options, s)]
+    carried = [s for s in unrun if s not in evaluated]
     lines = [*intro(options), ""]
     if carried:
         lines += [CARRIED.substitute(scenarios=", ".join(carried)), ""]
+    if evaluated:
+        lines += [CARRIED_LEARNING.substitute(scenarios=", ".join(evaluated)), ""]
     for scenario in SCENARIOS:
         if scenario in carried:
             lines += published[scenario]
             continue
         if scenario not in options.scenarios:
             continue
-        lines += [f"## {scenario}", "", *learning_section(options, scenario, runs.get(scenario, {}), figures)]
-        lines += validation_lines(options, scenario)
+        if scenario in evaluated:  # training and shipping as published, evaluations afresh
+            lines += training_part(published[scenario])
+        else:
+            lines += [f"## {scenario}", "", *learning_section(options, scenario, runs.get(scenario, {}), figures)]
+            lines += validation_lines(options, scenario)
         for kind in EVALUATION_KINDS:
             lines += evaluation_section(options, scenario, kind)
     valley = folders.report / "valley_intersection.png"
