@@ -5,11 +5,14 @@ answers with the *proper response*: the range of longitudinal accelerations the 
 builds that world model every step from the situation the environment reports (the same
 :class:`abts.shield.Threat` the safety filter reads):
 
-* scenario 1 is RSS's *same direction* case: a stopped leader at the obstacle, and the scenario's safety
-  distance as RSS's minimum longitudinal distance (breaching it is the collision);
+* scenario 1 is RSS's *same direction* case: a stopped leader at the safety distance before the
+  obstacle (breaching it is the collision);
 * the intersection and the pedestrian are RSS's intersection case with the **other mover having
   priority** (the crossing car ignores the ego's right of way; a person on the road has it): each on
-  its own road, the conflict area being the safety box along each path.  With the ego given priority
+  its own road, the conflict area being the safety box along each path.  While the other mover is
+  in the box, it is a stopped leader at the box's edge instead: across the ego's lane it does not
+  move along it, and RSS's intersection logic, fed a mover already inside, answered "safe" to an ego
+  driving in after it.  With the ego given priority
   RSS never brakes for a car that ignores it (measured: both arrive together and collide).
 
 The parameters are RSS's: the ego may still accelerate at ``accel_max`` for the response time ρ, then
@@ -19,12 +22,10 @@ brakes, and ρ = 0.2 s: of the four settings measured (ρ 0.5 / 0.1 / 0.1 / 0.2 
 the only one without a collision at the static obstacle.  ``ad-rss``'s safe distance equals the closed
 form v·ρ + a·ρ²/2 + (v + ρ·a)²/(2·b_min) to the last digit (checked over 5–28 m/s).
 
-Measured, RSS is no safety filter for these scenarios (docs/experiments.md).  RSS's promise rests on the
-other party's proper response: a car or person that could still stop before the conflict area is no
-danger to it, so it brakes for the pedestrian only once the pedestrian is on the road, and at the
-intersection its response flips between "safe" and "brake" step after step as the ego nears the box,
-letting it creep in front of the crossing car.  abts's scenarios are the ones where the other party
-does not respond.  (Telling RSS the other mover cannot brake made it never brake at all.)
+Measured, RSS is no safety filter for the intersection (docs/experiments.md): the cases start inside
+its safe distance, and RSS keeps a safe state but does not recover one; it knows no escape by crossing
+first; and its promise rests on the other party's proper response, while abts's crossing car ignores the
+ego.  (Telling RSS the other mover cannot brake made it never brake at all.)
 
 Two users: the ``rss`` baseline (drive at the case's speed within RSS's range) and the ``+rss`` filter,
 which clamps any policy's acceleration to that range.  The check is stateful (RSS remembers the last
@@ -106,8 +107,7 @@ class RssMonitor:
         dyn.lateral_fluctuation_margin = P.Distance(0.0)
         dyn.response_time = P.Duration(d.response_time_s)
         dyn.max_speed_on_acceleration = P.Speed(100.0)  # 0 would silently drop the response-time acceleration
-        dyn.min_longitudinal_safety_distance = P.Distance(
-            self.scenario.episode.safety_distance_m if self.scenario.is_static else 0.0)
+        dyn.min_longitudinal_safety_distance = P.Distance(0.0)  # the gaps given are to where the collision begins
         u = dyn.unstructured_settings  # unused here, but NaN by default and then the input check fails
         u.pedestrian_turning_radius, u.drive_away_max_angle = P.Distance(2.0), P.Angle(2.4)
         u.vehicle_yaw_rate_change, u.vehicle_min_radius = P.AngularAcceleration(0.3), P.Distance(3.5)
@@ -168,8 +168,10 @@ class RssMonitor:
     def _constellation(self, threat: Threat):
         W = self.ad.rss.world
         v, c = self.vehicle, W.Constellation()
-        if self.scenario.is_static:
-            gap = threat.ego_near_m + self.scenario.episode.safety_distance_m
+        if self.scenario.is_static or threat.other_near_m < 0.0 < threat.other_far_m:
+            # A stopped leader at the box's edge: the obstacle (its safety distance), or a mover in the ego's path,
+            # which along the ego's lane does not move.
+            gap = threat.ego_near_m
             lane_w = self.scenario.road.lane_width_m
             lateral = ((lane_w - v.width_m) / 2 / lane_w, (lane_w + v.width_m) / 2 / lane_w)
             total = 2 * v.length_m + max(gap, 0.0) + 1.0

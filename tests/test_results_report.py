@@ -6,7 +6,6 @@ from types import SimpleNamespace
 
 from abts.evaluate import bar
 from abts.results import cli, report, shipping
-from conftest import ROOT
 
 
 def stats(safe, jerk, collisions=0.0, **more):

@@ -56,16 +56,21 @@ def test_the_rss_filter_holds_full_throttle_off_the_static_obstacle(make_env):
     assert 0.0 < filtered.shield_rate < 1.0
 
 
-def test_rss_waits_for_a_pedestrian_to_reach_the_road(make_env):
-    """RSS's promise rests on the other party's response: a pedestrian who could still stop short of the road
-    is no danger to it, so it does not brake until the pedestrian is in the ego's band (measured: too late)."""
+def test_rss_stops_for_a_pedestrian_in_its_path(make_env):
     env = make_env("pedestrian")
     case = Case(ego_speed=15.17, ego_distance=72.29, pedestrian_speed=1.78, pedestrian_side="near", impact_offset=0.64,
-                occluded=False, case="probe")
-    rss = make_builtin("rss", env.scenario)
-    outcome, trace = play(env, case, rss)
-    assert outcome == "collision"
-    assert play(env, case, make_builtin("full-brake", env.scenario))[0] != "collision"  # avoidable
+                occluded=False, case="probe")  # sampled case s3_00: holding speed hits the pedestrian
+    assert play(env, case, make_builtin("hold-speed", env.scenario))[0] == "collision"
+    assert play(env, case, make_builtin("rss", env.scenario))[0] != "collision"
+
+
+def test_rss_yields_to_a_crossing_car_in_the_box(make_env):
+    """Arrival times matched: RSS's response lets the crossing car through (a car inside the box is a stopped
+    leader at its edge; RSS's intersection logic alone let the ego drive in after it)."""
+    env = make_env("intersection")
+    case = Case(ego_speed=10.0, foe_speed=10.0, ego_distance=45.0, foe_distance=45.0, case="probe")
+    assert play(env, case, make_builtin("hold-speed", env.scenario))[0] == "collision"
+    assert play(env, case, make_builtin("rss", env.scenario))[0] != "collision"
 
 
 def test_eval_names_the_rss_filter_as_given(tmp_path):

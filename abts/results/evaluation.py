@@ -59,9 +59,10 @@ FRICTION_POLICIES = ("ttc-aeb", "idm")
 
 
 def shipped_pair(options, scenario: str) -> list[str]:
-    """The scenario's shipped policy, alone and behind the safety filter."""
+    """The scenario's shipped policy, alone and behind the safety filter; and the unified policy, if shipped."""
     shipped = str(options.folders.shipped_policy(scenario))
-    return [shipped, shipped + "+shield"]
+    unified = options.folders.policies / "unified.pt"
+    return [shipped, shipped + "+shield", *([str(unified)] if unified.exists() else [])]
 
 
 def friction(options) -> None:
