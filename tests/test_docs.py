@@ -423,13 +423,15 @@ def check_eval(world: World, command: Command, index: int, argv) -> None:
         except ValueError as err:
             raise Failure(f"abts-eval refuses it: {err}") from None
     policies = []
-    for name in options.policy:
-        if name in cli.baselines.BUILTINS or name == cli.PRETRAINED or not looks_like_path(name):
-            policies.append(name)
+    for spec in options.policy:
+        name, wrapper = cli.baselines.split_filter(spec)  # P+shield: P behind the safety filter
+        suffix = "" if wrapper is None else f"+{wrapper}"
+        if name in cli.baselines.BUILTINS or name in (cli.PRETRAINED, cli.UNIFIED) or not looks_like_path(name):
+            policies.append(spec)
             continue
         made = world.need(name, index)
         if made is None:
-            policies.append(name)
+            policies.append(spec)
             continue
         relative = normalise(name)
         if not _a_run_policy(made, relative):
@@ -441,7 +443,7 @@ def check_eval(world: World, command: Command, index: int, argv) -> None:
         stand_in = world.ws / ".stand-ins" / relative
         stand_in.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(cli.shipped_policy(scenario), stand_in)
-        policies.append(str(stand_in))
+        policies.append(str(stand_in) + suffix)
     options.policy = policies
     with world.inside():
         try:  # what abts-eval checks before it simulates

@@ -100,9 +100,10 @@ def quality_bar(scenario: str, summary: dict, rows: list[dict], safety_distance_
     ]
     if seeds:
         rates = [policies[label]["avoidable_collision_rate"] or 0.0 for label in seeds if label in policies]
+        shown = ", ".join(f"{rate:.1%}" for rate in rates) + f" ({len(rates)} of {len(seeds)} seeds)" if rates else (
+            f"not evaluated (no policy of the {len(seeds)} seeds in this evaluation)")
         checks.append(Check(f"every seed alone ≤ {percent(SEED_COLLISION_MAX)} collisions on avoidable cases",
-                            len(rates) == len(seeds) and max(rates) <= SEED_COLLISION_MAX,
-                            ", ".join(f"{rate:.1%}" for rate in rates) + f" ({len(rates)} of {len(seeds)} seeds)"))
+                            len(rates) == len(seeds) and max(rates) <= SEED_COLLISION_MAX, shown))
     checks += [
         Check(f"early stops ≤ {percent(EARLY_STOP_MAX)}", me["early_stop_rate"] <= EARLY_STOP_MAX,
               f"{me['early_stop_rate']:.1%}"),

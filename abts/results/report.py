@@ -194,7 +194,8 @@ def evaluation_section(options, scenario: str, kind: str) -> list[str]:
     lines = [title, "", *table(summary), ""]
     seeds = []
     if kind == "test":
-        lines += [SPREAD_TITLE, "", *spread(options, scenario, summary), ""]
+        seed_rows = spread(options, scenario, summary)
+        lines += [SPREAD_TITLE, "", *seed_rows, ""] if seed_rows else []
         seeds = shipped_seeds(options, scenario)
     if scenario + SHIELDED not in summary["policies"]:
         return lines  # an evaluation from before the safety filter: no bar to read from it
