@@ -359,10 +359,9 @@ def run(argv) -> int:
     if options.gui:
         check_gui_case_count(len(cases))
         check_gui_runs()
-        oracle = [name for name in baselines.ORACLE if name not in {source for _, source in policies}]
-        if oracle:
-            print(f"abts-eval: sumo-gui also shows the episodes of {', '.join(oracle)}, which decide whether a case "
-                  "is avoidable", file=sys.stderr)
+        print(f"abts-eval: sumo-gui also shows the episodes of {', '.join(baselines.ORACLE)}, which decide whether a "
+              "case is avoidable, and where none drives it safely those of the plans that decide whether it is drivable "
+              "(--gui-delay 0 plays them at full speed)", file=sys.stderr)
     if options.ray:
         try:
             import ray  # noqa: F401
