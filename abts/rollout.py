@@ -27,9 +27,12 @@ class OneCopy:
 
     num_envs = 1
 
-    def __init__(self, env):
+    def __init__(self, env, full_info: bool = False):
+        """``full_info``: step and reset give every value of ``info`` (the safety filter reads the state), not
+        only the outcome; off, the per-step loop builds no arrays it does not read."""
         self.env = env
         self.scenario = env.scenario
+        self.full_info = full_info
         self._ended = False
 
     @property
@@ -43,9 +46,10 @@ class OneCopy:
             self.env.np_random = np.random.Generator(np.random.PCG64())
         return [self.env.np_random]
 
-    @staticmethod
-    def _batched(info: dict) -> dict:
+    def _batched(self, info: dict) -> dict:
         """The single environment's info as a vector environment of one copy gives it: values as (1,) arrays."""
+        if not self.full_info:
+            return {"outcome": [info["outcome"]]}
         return {key: np.array([value]) for key, value in info.items() if not isinstance(value, dict)}
 
     def reset(self, seed: int | None = None):

@@ -233,33 +233,26 @@ def _threat(scenario: Scenario, info: dict) -> Threat | None:
     return threat
 
 
-class RssFilter:
-    """Any evaluation policy behind RSS: its acceleration clamped to the proper response's range (``P+rss``)."""
+class RssShield:
+    """RSS as a safety filter (``P+rss``, with :class:`abts.shield.Shielded`): the proposed action's acceleration
+    is clamped to the proper response's range; :meth:`filter` has :class:`abts.shield.Shield`'s interface."""
 
-    def __init__(self, inner, scenario: Scenario):
-        self.inner, self.scenario, self.vehicle = inner, scenario, scenario.vehicle
+    def __init__(self, scenario: Scenario):
+        self.scenario, self.vehicle = scenario, scenario.vehicle
         self.monitor = RssMonitor(scenario)
-        self.steps = self.overrides = 0
 
-    def reset(self, case, info: dict) -> None:
-        self.inner.reset(case, info)
+    def reset(self) -> None:
         self.monitor.reset()
-        self.steps = self.overrides = 0
 
-    def act(self, obs, info: dict, view) -> float:
-        proposed = float(np.clip(self.inner.act(obs, info, view), -1.0, 1.0))
+    def filter(self, action: float, info: dict) -> tuple[float, bool]:
+        """(the action to apply, whether it overrode ``action``)."""
+        proposed = float(np.clip(action, -1.0, 1.0))
         low, high = self.monitor.allowed_mps2(_threat(self.scenario, info))
-        self.steps += 1
         v, friction = info["ego_speed"], info.get("friction")
         accel = float(commanded_mps2(self.vehicle, *split_action(proposed, scalar), v, scalar, friction))
         if low <= accel <= high:
-            return proposed
-        self.overrides += 1
-        return action_for_acceleration(self.vehicle, min(max(accel, low), high), v, friction)
-
-    @property
-    def shield_rate(self) -> float:
-        return self.overrides / self.steps if self.steps else 0.0
+            return proposed, False
+        return action_for_acceleration(self.vehicle, min(max(accel, low), high), v, friction), True
 
 
 class Rss:

@@ -192,6 +192,9 @@ class Shield:
             return action, False
         return escape, True
 
+    def reset(self) -> None:
+        """Nothing to forget between episodes: the filter judges each step from ``info`` alone."""
+
     def filter_batch(self, actions: np.ndarray, info: dict) -> tuple[np.ndarray, np.ndarray]:
         """A vector environment's actions (K, 1) filtered copy by copy; and which copies were overridden."""
         filtered = np.array(actions, dtype=np.float32, copy=True)
@@ -210,14 +213,19 @@ def escape_collides(scenario: Scenario, info: dict, escape: str) -> bool:
 
 
 class Shielded:
-    """Any evaluation policy (``reset(case, info)``, ``act(obs, info, view)``) behind the filter; counts its overrides."""
+    """Any evaluation policy (``reset(case, info)``, ``act(obs, info, view)``) behind a filter; counts its overrides.
 
-    def __init__(self, inner, scenario: Scenario, shield: Shield | None = None):
+    ``shield``: anything with ``filter(action, info) -> (action, overridden)`` and ``reset()``; by default this
+    module's :class:`Shield` (``P+shield``), or RSS's (:class:`abts.rss.RssShield`, ``P+rss``).
+    """
+
+    def __init__(self, inner, scenario: Scenario, shield=None):
         self.inner, self.shield = inner, shield or Shield(scenario)
         self.steps = self.overrides = 0
 
     def reset(self, case, info: dict) -> None:
         self.inner.reset(case, info)
+        self.shield.reset()
         self.steps = self.overrides = 0
 
     def act(self, obs, info: dict, view) -> float:
@@ -246,7 +254,7 @@ class ShieldedPolicy(Shielded):
         self.policy = policy
 
     def reset(self, case=None, info: dict | None = None) -> None:
-        self.steps = self.overrides = 0
+        super().reset(case, info)
 
     def __call__(self, obs, info: dict) -> float:
         return self.act(obs, info, None)

@@ -151,8 +151,10 @@ def make_env(config: TrainConfig, run: dict):
     from abts.env import AbtsEnv, NetworkChoice
 
     if len(nets) > 1:
-        return OneCopy(NetworkChoice(nets, reward=reward, fast_case_share=config.fast_case_share, **common))
-    return OneCopy(AbtsEnv(net=nets[0], reward=reward, fast_case_share=config.fast_case_share, **common))
+        return OneCopy(NetworkChoice(nets, reward=reward, fast_case_share=config.fast_case_share, **common),
+                       full_info=config.shield)
+    return OneCopy(AbtsEnv(net=nets[0], reward=reward, fast_case_share=config.fast_case_share, **common),
+                   full_info=config.shield)
 
 
 def evaluation_cases(env, count: int, seed: int):

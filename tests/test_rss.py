@@ -17,7 +17,8 @@ from abts.shield import Threat
 
 pytest.importorskip("ad_rss")
 
-from abts.rss import DEFAULT_DYNAMICS, RssFilter, RssMonitor  # noqa: E402
+from abts.rss import DEFAULT_DYNAMICS, RssMonitor, RssShield  # noqa: E402
+from abts.shield import Shielded  # noqa: E402
 
 
 def rss_safe_distance_m(scenario, speed_mps: float) -> float:
@@ -51,7 +52,7 @@ def test_the_rss_filter_holds_full_throttle_off_the_static_obstacle(make_env):
     env = make_env("static_obstacle")
     case = Case(ego_speed=20.0, obstacle_distance=50.0, case="probe")
     assert play(env, case, Constant(1.0))[0] == "collision"
-    filtered = RssFilter(Constant(1.0), env.scenario)
+    filtered = Shielded(Constant(1.0), env.scenario, RssShield(env.scenario))
     assert play(env, case, filtered)[0] != "collision"
     assert 0.0 < filtered.shield_rate < 1.0
 

@@ -316,10 +316,10 @@ def make_builtin(name: str, scenario: Scenario):
 
 def behind_filter(policy, name: str, scenario: Scenario):
     """``policy`` behind the safety filter ``name`` (one of :data:`FILTERS`)."""
-    if name == "rss":
-        from abts.rss import RssFilter
-
-        return RssFilter(policy, scenario)
     from abts.shield import Shielded
 
+    if name == "rss":
+        from abts.rss import RssShield
+
+        return Shielded(policy, scenario, RssShield(scenario))
     return Shielded(policy, scenario)
