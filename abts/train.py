@@ -186,6 +186,10 @@ class Trainer:
                                        np.random.default_rng(noise_seed))
         self.rollout = Rollout(self.env, self.agent, replay, noise, config)
         self.eval_cases = evaluation_cases(self.env, config.eval_cases, config.eval_seed)
+        single = self.env.env if isinstance(self.env, OneCopy) else self.env
+        self.eval_scenarios = [single.scenario_of(case) if getattr(single, "mixture", False) else self.scenario
+                               for case in self.eval_cases]
+        """The scenario each evaluation case plays (a mixture's cases play several)."""
         self.best = {"success_rate": -1.0, "collision_rate": 1.0, "mean_return": -math.inf, "episode": 0}
         self.stop_requested = False
         if checkpoint is not None:
@@ -235,9 +239,7 @@ class Trainer:
         single = self.env.env if isinstance(self.env, OneCopy) else self.env
         played = play_cases(single, self.eval_cases, self.policy())
         self.rollout.restart()  # the copies were used for the evaluation: training episodes start afresh
-        scenarios = [single.scenario_of(case) if getattr(single, "mixture", False) else self.scenario
-                     for case in self.eval_cases]
-        return evaluation_result(scenarios, self.episodes_done, played)
+        return evaluation_result(self.eval_scenarios, self.episodes_done, played)
 
     def _evaluate_and_keep(self) -> bool:
         """Evaluate, log, keep the policy; whether it is the new best."""

@@ -89,6 +89,8 @@ def quality_bar(scenario: str, summary: dict, rows: list[dict], safety_distance_
     cases alone.  A policy the evaluation does not hold fails the checks that need it.
     """
     policies = summary["policies"]
+    # Scenario 1: a stop before the obstacle, judged by its final gap; no crossing, so no speed rule.
+    stops = scenario in ("static_obstacle", "stop_sign") or policies[scenario].get("final_gap_median") is not None
     me, reference, shielded = policies[scenario], policies[REFERENCE], policies.get(scenario + SHIELDED)
     mine, theirs = me["avoidable_collision_rate"] or 0.0, reference["avoidable_collision_rate"] or 0.0
     checks = [
@@ -107,7 +109,7 @@ def quality_bar(scenario: str, summary: dict, rows: list[dict], safety_distance_
     checks += [
         Check(f"early stops ≤ {percent(EARLY_STOP_MAX)}", me["early_stop_rate"] <= EARLY_STOP_MAX,
               f"{me['early_stop_rate']:.1%}"),
-        *_high_speed_checks(me),
+        *([] if stops else _high_speed_checks(me)),
         Check(f"RMS jerk below {REFERENCE}'s", me["jerk_rms"] < reference["jerk_rms"],
               f"{me['jerk_rms']:.2f} vs {reference['jerk_rms']:.2f}"),
         Check(f"median peak deceleration below {REFERENCE}'s", me["max_decel_median"] < reference["max_decel_median"],
@@ -119,13 +121,13 @@ def quality_bar(scenario: str, summary: dict, rows: list[dict], safety_distance_
               me["max_decel_p95"] <= reference["max_decel_p95"] + 1e-9,
               f"{me['max_decel_p95']:.2f} vs {reference['max_decel_p95']:.2f}"),
     ]
-    if me.get("final_gap_median") is not None or scenario in ("static_obstacle", "stop_sign"):
+    if stops:
         return checks + [_final_gap_check(me.get("final_gap_median"), safety_distance_m)]
     return checks + [_clearing_check(scenario, rows)]
 
 
 def _high_speed_checks(me: dict) -> list[Check]:
-    """High speed counts on the cases some plan drives safely (none where no speed rule applies)."""
+    """High speed counts on the cases some plan drives safely (none where the crossing has no speed rule)."""
     if not me.get("drivable_cases") or me.get("high_speed_rate_drivable") is None:
         return []
     return [Check(f"high speed ≤ {percent(HIGH_SPEED_MAX)} of the safely drivable cases",

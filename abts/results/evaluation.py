@@ -58,8 +58,8 @@ FRICTIONS = (0.7, 0.5, 0.3)
 FRICTION_POLICIES = ("ttc-aeb", "idm")
 
 
-def shipped_pair(options, scenario: str) -> list[str]:
-    """The scenario's shipped policy, alone and behind the safety filter; and the unified policy, if shipped."""
+def shipped_policies(options, scenario: str) -> list[str]:
+    """The scenario's shipped policy, alone and behind the safety filter, and the unified policy if one is shipped."""
     shipped = str(options.folders.shipped_policy(scenario))
     unified = options.folders.policies / "unified.pt"
     return [shipped, shipped + "+shield", *([str(unified)] if unified.exists() else [])]
@@ -71,7 +71,7 @@ def friction(options) -> None:
     folders = options.folders
     for scenario in options.scenarios:
         for mu in FRICTIONS:
-            abts_eval(scenario, [*shipped_pair(options, scenario), *FRICTION_POLICIES],
+            abts_eval(scenario, [*shipped_policies(options, scenario), *FRICTION_POLICIES],
                       folders.evaluation(scenario, f"friction_{mu:g}"),
                       ["--episodes", str(options.eval_episodes), "--seed", str(options.eval_seed),
                        "--friction", f"{mu:g}", "--plots", "0"])
@@ -88,7 +88,7 @@ def evaluate(options) -> None:
     folders.work.mkdir(parents=True, exist_ok=True)
     for scenario in options.scenarios:
         shipped = str(folders.shipped_policy(scenario))
-        policies = [*shipped_pair(options, scenario), *map(str, seed_policies(options, scenario).values()), *BASELINES]
+        policies = [*shipped_policies(options, scenario), *map(str, seed_policies(options, scenario).values()), *BASELINES]
         abts_eval(scenario, policies, folders.evaluation(scenario, "test"),
                   ["--episodes", str(options.eval_episodes), "--seed", str(options.eval_seed)])
         if scenario == "pedestrian":  # its speed grids are Euro NCAP's tests
