@@ -145,7 +145,7 @@ class TrainConfig:
     checkpoint_every: int = 10
     """Write last.pt every this many episodes. Also at every evaluation, on Ctrl-C and at the end."""
     torch_threads: int = 1
-    """torch intra-op threads. 1 is fastest for minibatch 16 on a 2-core machine (SUMO shares the process)."""
+    """torch intra-op threads. 1 when runs share the cores (tools/results.py --jobs 2); a lone run on 2 idle cores trains about 1.2× faster with 2, with the same logs here (docs/performance.md)."""
     envs: int = 1
     """Scenario copies stepped in one libsumo simulation (abts.vector). 1 is the paper's single environment."""
 

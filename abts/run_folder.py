@@ -278,7 +278,7 @@ def load_init(source: Path, config: TrainConfig, scenario: Scenario, obs_scale: 
             raise TrainError(f"--init-from {path}: it has {flag(name)} {getattr(source_config, name)!r}, "
                              f"this run {getattr(config, name)!r}; they must match")
     policy_from_dict(state["policy"]).check_layout(scenario, f"--init-from {path}")  # the kind may differ
-    agent = DDPG(obs_scale, config.agent_config())
+    agent = DDPG(obs_scale, config.agent_config(), config.batch_size)
     networks = _with_obs_scale(state["agent"], agent.network_names(), agent.actor.obs_scale)
     try:  # the shapes fit now; a damaged file still may not
         agent.load_networks(networks)

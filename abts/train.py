@@ -178,7 +178,7 @@ class Trainer:
         self.env = make_env(config, run)
         self.scenario = self.env.scenario
         obs_scale = config.observation_scale(self.scenario.episode.history_steps)
-        self.agent = DDPG(obs_scale, config.agent_config())
+        self.agent = DDPG(obs_scale, config.agent_config(), config.batch_size)
         if init_agent is not None:  # a new run's start (a resumed run's checkpoint replaces it below)
             self.agent.load_networks(init_agent)  # prepare() checked that they fit
         replay = ReplayBuffer(config.buffer_size, obs_scale.size, 1, config.batch_size, np.random.default_rng(replay_seed))

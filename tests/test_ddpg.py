@@ -9,6 +9,7 @@ import torch
 
 from abts.ddpg import DDPG, DDPGConfig
 from abts.replay import Batch
+from flat_state import per_parameter_adam_state
 
 OBS = 6
 HIDDEN = (8, 8)
@@ -41,8 +42,8 @@ def reference_update(ag: DDPG, b: Batch):
     target_actor, target_critic = copy.deepcopy(ag.target_actor), copy.deepcopy(ag.target_critic)
     actor_opt = torch.optim.Adam(actor.parameters(), lr=1e-2)
     critic_opt = torch.optim.Adam(critic.parameters(), lr=1e-2)
-    actor_opt.load_state_dict(copy.deepcopy(ag.actor_optimizer.state_dict()))
-    critic_opt.load_state_dict(copy.deepcopy(ag.critic_optimizer.state_dict()))
+    actor_opt.load_state_dict(per_parameter_adam_state(ag.actor_optimizer, ag._actor_flat))
+    critic_opt.load_state_dict(per_parameter_adam_state(ag.critic_optimizer, ag._critic_flat))
     with torch.no_grad():
         target = b.rewards.flatten() + ag.config.gamma * (1 - b.terminated.flatten()) * target_critic(b.next_obs, target_actor(b.next_obs)).flatten()
     loss = ((critic(b.obs, b.actions).flatten() - target) ** 2).mean()
@@ -171,8 +172,8 @@ def reference_td3_update(ag: DDPG, b: Batch, update_actor: bool):
                                                       "target_critic2")}
     actor_opt = torch.optim.Adam(nets["actor"].parameters(), lr=1e-2)
     critic_opt = torch.optim.Adam([*nets["critic"].parameters(), *nets["critic2"].parameters()], lr=1e-2)
-    actor_opt.load_state_dict(copy.deepcopy(ag.actor_optimizer.state_dict()))
-    critic_opt.load_state_dict(copy.deepcopy(ag.critic_optimizer.state_dict()))
+    actor_opt.load_state_dict(per_parameter_adam_state(ag.actor_optimizer, ag._actor_flat))
+    critic_opt.load_state_dict(per_parameter_adam_state(ag.critic_optimizer, ag._critic_flat))
     with torch.no_grad():
         noise = (torch.randn_like(b.actions) * ag.config.target_noise).clamp(-0.5, 0.5)
         a2 = (nets["target_actor"](b.next_obs) + noise).clamp(-1, 1)
