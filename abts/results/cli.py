@@ -6,7 +6,8 @@
 
 Stages, each skipping work that is already complete (a killed run resumes):
 
-1. train: abts-train for every scenario × preset × seed, --jobs at a time;
+1. train: abts-train for every scenario × preset × seed, --jobs at a time (with --ray, as
+   Ray tasks on a cluster or a local Ray; a task whose worker dies is retried and resumes);
 2. ship: per scenario, the finished runs' candidates (best.pt, or with --ship-candidates K
    their K best training-time evaluations) are evaluated on validation cases, never the
    test cases; the one with the fewest avoidable collisions, then the safest, then the
@@ -66,6 +67,10 @@ def _parser() -> argparse.ArgumentParser:
     grid.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3])
     grid.add_argument("--episodes", type=int, help="training episodes (default: the preset's, 2000)")
     grid.add_argument("--jobs", type=int, default=2, help="training runs at once (default 2: one per core here)")
+    grid.add_argument("--ray", nargs="?", const="", metavar="ADDRESS",
+                      help="train the grid as Ray tasks: on the cluster at ADDRESS (host:port, or 'auto'), or without"
+                           " it on a local Ray of --jobs CPUs; every node needs this project at the same path and"
+                           " the work folder on a shared file system")
     ship = p.add_argument_group("shipping")
     ship.add_argument("--ship-preset", default=None,
                       help="ship only this preset's runs (default: any preset; the best on the validation cases wins)")
@@ -104,6 +109,11 @@ def check(options) -> None:
         positive(flag, value)
     if options.episodes is not None:
         positive("--episodes", options.episodes)
+    if options.ray is not None:
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise ValueError("--ray needs Ray: pip install 'abts[ray]'") from None
     unknown = [preset for preset in options.presets if preset not in PRESETS]
     if unknown:
         raise ValueError(f"--presets: {', '.join(unknown)} is not a preset of abts-train ({', '.join(sorted(PRESETS))})")
@@ -127,12 +137,15 @@ def get_options(args=None) -> argparse.Namespace:
     return options
 
 
-def stage_functions() -> dict:
+def stage_functions(options) -> dict:
     from abts.results.evaluation import evaluate, friction
     from abts.results.report import report
-    from abts.results.runs import train
     from abts.results.shipping import ship
 
+    if options.ray is not None:
+        from abts.results.cluster import train
+    else:
+        from abts.results.runs import train
     return {"train": train, "ship": ship, "evaluate": evaluate, "friction": friction, "report": report}
 
 
@@ -141,7 +154,7 @@ def main(options) -> int:
     from abts.results.runs import RunError
 
     stages = STAGES if options.stage == "all" else (options.stage,)
-    functions = stage_functions()
+    functions = stage_functions(options)
     start = time.time()
     try:
         for stage in stages:
