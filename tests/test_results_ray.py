@@ -6,9 +6,9 @@ from __future__ import annotations
 import csv
 import os
 import signal
-import subprocess
 import threading
 import time
+from pathlib import Path
 
 import pytest
 import torch
@@ -44,11 +44,23 @@ def kill_worker_of(run, after_episodes: int, killed: list) -> None:
     deadline = time.time() + 120
     while time.time() < deadline and episodes_done(run) < after_episodes:
         time.sleep(0.2)
-    trainer = subprocess.run(["pgrep", "-f", "--", f"--out {run}"], capture_output=True, text=True).stdout.split()
-    if trainer:
-        worker = int(open(f"/proc/{trainer[0]}/stat").read().rsplit(")", 1)[1].split()[1])  # its parent
+    for trainer in trainers_of(run):
+        worker = int(Path(f"/proc/{trainer}/stat").read_text().rsplit(")", 1)[1].split()[1])  # its parent
         os.kill(worker, signal.SIGKILL)
         killed.append(worker)
+
+
+def trainers_of(run) -> list[int]:
+    """Process ids whose command line trains into ``run`` (read from /proc)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        try:
+            words = (entry / "cmdline").read_bytes().split(b"\0") if entry.name.isdigit() else []
+        except OSError:  # ended meanwhile
+            continue
+        if b"--out" in words and str(run).encode() in words:
+            found.append(int(entry.name))
+    return found
 
 
 def test_a_grid_on_ray_is_a_local_grid_and_survives_a_dead_worker(tmp_path, monkeypatch):

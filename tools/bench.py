@@ -5,19 +5,26 @@
     python tools/bench.py --only env      # simulation figures only
     python tools/bench.py --steps 20000 --net sumo_nets/static_obstacle.net.xml
 
-Prints steps per second for: a bare libsumo loop (two cars, reading position,
-speed and angle, commanding an acceleration: the floor of any SUMO environment),
-the single Gymnasium environment, and the vectorised environment (K copies in one
-simulation, counted in scenario-steps); then the trainer's figures when the
-trainer's (a real ``abts-train`` run, and the pure update rate), Stable-Baselines3's
-DDPG on the same environment and highway-env's ``intersection-v1`` (both from the
-``bench`` extra: ``pip install -e '.[bench]'``), and the ratios between them.  Each figure is the best of
-``--repeats`` runs, since a noisy machine only ever slows a run down.
+Prints, each beside what bounds it: steps per second of a bare libsumo loop (two cars per
+copy, reading position, speed and angle, commanding an acceleration: the floor of any SUMO
+environment; for K copies, on the vectorised environment's network), of the single
+Gymnasium environment and of the vectorised one (K copies in one simulation, in
+scenario-steps); one DDPG and one TD3 update (by hand and through autograd) beside their
+floors, the matrix products' FLOPs at the measured matmul rate and the memory-bound
+kernels (Adam, soft update) timed alone; a critic pass for three seeds stacked (``baddbmm``)
+against three separate ones; real ``abts-train`` runs at one and two torch
+threads; Stable-Baselines3's DDPG on the same environment, networks, buffer and minibatch
+and highway-env's ``intersection-v1`` (both from the ``bench`` extra: ``pip install -e
+'.[bench]'``); and the ratios between them.  Each figure is the best of ``--repeats`` runs,
+since a noisy machine only ever slows a run down; an update's figures are all from its
+quietest run.  The runs are interleaved, each round running every measurement once, so
+that the figures a ratio compares met the same spells of the machine's noise.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import platform
@@ -42,42 +49,55 @@ def get_options(args=None):
     return parser.parse_args(args)
 
 
-def best_rate(fn, steps: int, repeats: int) -> float:
-    return max(fn(steps) for _ in range(repeats))
-
-
 # -- each measurement runs in a fresh subprocess: libsumo holds one simulation per process ---------
 
-def _bare_loop(net: str, steps: int) -> float:
+def _bare_loop(net: str, steps: int, copies: int = 1) -> float:
+    """Scenario-steps per second of libsumo alone: per copy two cars, the ego commanded, both read.
+
+    With ``copies`` > 1, on the vectorised environment's network of that many copies (one simulation),
+    so that the rate is the SUMO part's bound for :class:`abts.vector.AbtsVectorEnv` of that K.
+    """
     import libsumo
 
+    if copies > 1:
+        from abts.vector import copies_network
+
+        net = str(copies_network(net, None, copies)[0])
     position, speed, angle = libsumo.vehicle.getPosition, libsumo.vehicle.getSpeed, libsumo.vehicle.getAngle
     rou = net.replace(".net.xml", ".rou.xml")
     libsumo.start(["sumo", "-n", net, "-r", rou, "--step-length", "0.1", "--no-step-log", "true",
                    "--no-warnings", "true", "--collision.action", "warn", "--collision.check-junctions", "true",
                    "--emergency-insert", "true"])
-    routes = libsumo.route.getIDList()
-    ego_route, other_route = routes[0], routes[-1]
+    routes = libsumo.route.getIDList()  # copy i's routes end in ".i" (copy 0: no suffix)
+    pairs = []
+    for i in range(copies):
+        mine = [r for r in routes if (r.rsplit(".", 1)[1] if "." in r else "0") == str(i)]
+        pairs.append((f"ego.{i}", mine[0], f"other.{i}", mine[-1]))
+    egos = [pair[0] for pair in pairs]
+    cars = [car for pair in pairs for car in (pair[0], pair[2])]
 
     def place():
         for vehicle in libsumo.vehicle.getIDList():
             libsumo.vehicle.remove(vehicle)
-        for vehicle, route, pos in (("ego", ego_route, "10"), ("other", other_route, "40" if other_route != ego_route else "80")):
-            libsumo.vehicle.add(vehicle, route, departPos=pos, departSpeed="10")
-            libsumo.vehicle.setParameter(vehicle, "insertionChecks", "none")
-            libsumo.vehicle.setSpeedMode(vehicle, 32)
+        for ego, ego_route, other, other_route in pairs:
+            for vehicle, route, pos in ((ego, ego_route, "10"), (other, other_route, "40" if other_route != ego_route else "80")):
+                libsumo.vehicle.add(vehicle, route, departPos=pos, departSpeed="10")
+                libsumo.vehicle.setParameter(vehicle, "insertionChecks", "none")
+                libsumo.vehicle.setSpeedMode(vehicle, 32)
         libsumo.simulationStep()
 
     place()
+    rounds = max(1, steps // copies)
     start = time.perf_counter()
-    for i in range(steps):
+    for i in range(rounds):
         if i % 50 == 49:  # an episode boundary every 5 s, as in the environments
             place()
-        libsumo.vehicle.setAcceleration("ego", -0.5, 0.1)
+        for ego in egos:
+            libsumo.vehicle.setAcceleration(ego, -0.5, 0.1)
         libsumo.simulationStep()
-        for vehicle in ("ego", "other"):  # plain getters: cheaper than subscriptions in libsumo
+        for vehicle in cars:  # plain getters: cheaper than subscriptions in libsumo
             position(vehicle), speed(vehicle), angle(vehicle)
-    rate = steps / (time.perf_counter() - start)
+    rate = rounds * copies / (time.perf_counter() - start)
     libsumo.close()
     return rate
 
@@ -117,10 +137,14 @@ def _vector_env(net: str, steps: int, copies: int) -> float:
     return rate
 
 
-def _in_subprocess(name: str, *args) -> float:
+def _in_subprocess_text(name: str, *args) -> str:
     code = f"import tools.bench as b; print(b.{name}(*{args!r}))"  # run from ROOT: tools/ is a package there
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
-    return float(out.stdout.strip().splitlines()[-1])
+    return out.stdout.strip().splitlines()[-1]
+
+
+def _in_subprocess(name: str, *args) -> float:
+    return float(_in_subprocess_text(name, *args))
 
 
 def _shield_cost(net: str, steps: int) -> str:
@@ -158,66 +182,157 @@ def _shield_cost(net: str, steps: int) -> str:
                       | {"shield_rate": overrides / steps})
 
 
-def measure_shield(options) -> dict:
-    """The safety filter's cost beside the step it guards (the lowest of --repeats runs per figure)."""
-    runs = []
-    for _ in range(options.repeats):
-        code = f"import tools.bench as b; print(b._shield_cost({options.net!r}, {options.steps}))"
-        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
-        runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    return {key: min(run[key] for run in runs) for key in runs[0]}
+# -- the jobs: each a measurement in a fresh subprocess and how its --repeats samples reduce to figures --
+
+def _fastest(name: str):
+    return lambda samples: {name: max(samples)}  # a noisy machine only ever slows a run down
 
 
-def measure_env(options) -> dict:
-    figures = {}
-    figures["bare_libsumo_steps_per_s"] = best_rate(lambda n: _in_subprocess("_bare_loop", options.net, n), options.steps, options.repeats)
-    figures["env_steps_per_s"] = best_rate(lambda n: _in_subprocess("_single_env", options.net, n), options.steps, options.repeats)
+def _quietest(prefix: str, key: str):
+    """The figures of the sample with the lowest ``key``, whole: its figures side by side."""
+    return lambda samples: {f"{prefix}_{k}": v for k, v in min(samples, key=lambda run: run[key]).items()}
+
+
+def _lowest_each(prefix: str = ""):
+    return lambda samples: {f"{prefix}{k}": min(run[k] for run in samples) for k in samples[0]}
+
+
+def _json_job(name: str, *args):
+    return lambda: json.loads(_in_subprocess_text(name, *args))
+
+
+def env_jobs(options) -> dict:
+    net, steps = options.net, options.steps
+    jobs = {"bare": (lambda: _in_subprocess("_bare_loop", net, steps), _fastest("bare_libsumo_steps_per_s")),
+            "env": (lambda: _in_subprocess("_single_env", net, steps), _fastest("env_steps_per_s"))}
     for k in options.copies:
-        figures[f"vector_env_K{k}_scenario_steps_per_s"] = best_rate(
-            lambda n, k=k: _in_subprocess("_vector_env", options.net, n, k), options.steps, options.repeats)
-    return figures
+        jobs[f"bare K{k}"] = (lambda k=k: _in_subprocess("_bare_loop", net, steps, k),
+                              _fastest(f"bare_libsumo_K{k}_scenario_steps_per_s"))
+        jobs[f"vector K{k}"] = (lambda k=k: _in_subprocess("_vector_env", net, steps, k),
+                                _fastest(f"vector_env_K{k}_scenario_steps_per_s"))
+    return jobs
 
 
-def _update_rate(updates: int, preset_name: str = "paper") -> float:
-    """Pure updates per second of a preset's agent (paper: DDPG; td3: TD3) on the paper's networks, no environment."""
+def shield_jobs(options) -> dict:
+    """The safety filter's cost beside the step it guards (the lowest of the samples per figure)."""
+    return {"shield": (_json_job("_shield_cost", options.net, options.steps), _lowest_each())}
+
+
+def update_flops(config, obs_dim: int, batch_size: int) -> float:
+    """FLOPs (2 per multiply-add) of the matrix products in one update, the actor's share averaged over the
+    policy delay: the target pass, each critic's forward and backward, and the actor step through critic 0."""
+    def layers(in_dim):
+        dims = [in_dim, *config.hidden, config.action_dim]
+        return list(zip(dims[:-1], dims[1:]))
+
+    def products(shapes, input_columns=0):  # forward, or a backward's d input (layer 0: only input_columns)
+        return sum(2 * batch_size * i * o for i, o in shapes[1:]) + 2 * batch_size * input_columns * shapes[0][1]
+
+    actor, critic = layers(obs_dim), layers(obs_dim + config.action_dim)
+    forward = {"actor": products(actor, obs_dim), "critic": products(critic, obs_dim + config.action_dim)}
+    target = forward["actor"] + config.critics * forward["critic"]
+    critic_step = config.critics * (2 * forward["critic"] + products(critic))  # forward, dW, d input (not layer 0)
+    actor_step = (forward["actor"] + forward["critic"] + products(critic, config.action_dim)
+                  + forward["actor"] + products(actor))
+    return target + critic_step + actor_step / config.policy_delay
+
+
+def _best_us(fn, calls: int, repeats: int = 5) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        best = min(best, (time.perf_counter() - start) / calls * 1e6)
+    return best
+
+
+def _update_costs(preset_name: str = "paper", updates: int = 1000, threads: int = 1) -> str:
+    """One update of a preset's agent on the paper's networks (minibatch 16, one thread), by hand and through
+    autograd, beside its floors: the matrix products' FLOPs at the measured matmul rate, and the time of the
+    memory-bound kernels alone (fused Adam of both groups, soft update of both targets; JSON, microseconds)."""
     import numpy as np
     import torch
 
+    from abts.backprop import adam_step
     from abts.config import preset
-    from abts.replay import ReplayBuffer
     from abts.ddpg import DDPG
+    from abts.replay import ReplayBuffer
 
     config = preset(preset_name)
-    torch.set_num_threads(config.torch_threads)  # as the trainer does: 2 threads on 2 busy cores spin-wait badly
+    torch.set_num_threads(threads)  # the floor's matmul rate is measured at the same count
     torch.manual_seed(0)
-    agent = DDPG(config.observation_scale(10), config.agent_config())
-    buffer = ReplayBuffer(config.buffer_size, 40, 1, config.batch_size, np.random.default_rng(0))
+    agent = DDPG(config.observation_scale(10), config.agent_config(), config.batch_size)
+    obs_dim = agent.actor.obs_dim
+    buffer = ReplayBuffer(config.buffer_size, obs_dim, 1, config.batch_size, np.random.default_rng(0))
     rng = np.random.default_rng(1)
     for _ in range(2000):
-        buffer.add(rng.normal(size=40), rng.uniform(-1, 1, 1), 0.5, rng.normal(size=40), False)
-    for _ in range(200):  # warm-up
-        agent.update(buffer.sample())
-    start = time.perf_counter()
-    for _ in range(updates):
-        agent.update(buffer.sample())
-    return updates / (time.perf_counter() - start)
+        buffer.add(rng.normal(size=obs_dim), rng.uniform(-1, 1, 1), 0.5, rng.normal(size=obs_dim), False)
+    costs = {}
+    for name, update in (("update_us", agent.update), ("autograd_update_us", agent.update_autograd)):
+        for _ in range(100):  # warm-up
+            update(buffer.sample())
+        costs[name] = _best_us(lambda: update(buffer.sample()), updates // 5)
+    costs["sample_us"] = _best_us(buffer.sample, 2000)
+    # the matmul rate: the paper's widest product, 16×400 · 400×200, weights stored (in, out) as the update does
+    x, w, out = torch.randn(config.batch_size, 400), torch.randn(400, 200), torch.empty(config.batch_size, 200)
+    product_us = _best_us(lambda: torch.mm(x, w, out=out), 5000)
+    costs["matmul_gflop_per_s"] = 2 * config.batch_size * 400 * 200 / product_us / 1e3
+    costs["update_mflop"] = update_flops(agent.config, obs_dim, config.batch_size) / 1e6
+    costs["matmul_floor_us"] = costs["update_mflop"] / costs["matmul_gflop_per_s"] * 1e3
+    delay = agent.config.policy_delay
+    critic_adam = _best_us(lambda: adam_step(agent.critic_optimizer), 2000)
+    actor_adam = _best_us(lambda: adam_step(agent.actor_optimizer), 2000)
+    targets = agent._target_critic_flat.data, agent._critic_flat.data, agent._target_actor_flat.data, agent._actor_flat.data
+    soft = _best_us(lambda: (targets[0].lerp_(targets[1], 1e-3), targets[2].lerp_(targets[3], 1e-3)), 2000)
+    costs["memory_floor_us"] = critic_adam + (actor_adam + soft) / delay
+    floats = agent._critic_flat.data.numel() + agent._actor_flat.data.numel() / delay  # Adam: p, g, m, v in; p, m, v out
+    moved = 7 * 4 * floats + 3 * 4 * (agent._target_critic_flat.data.numel() + agent._target_actor_flat.data.numel()) / delay
+    costs["memory_gb_per_s"] = moved / costs["memory_floor_us"] / 1e3
+    return json.dumps(costs)
 
 
-def _trainer_rate(net: str, episodes: int, envs: int) -> float:
+def _stacked_costs(seeds: int = 3, threads: int = 1) -> str:
+    """A critic's forward pass for ``seeds`` agents at once: their weights stacked, one ``baddbmm`` per layer,
+    against one ``addmm`` per layer and seed (paper networks, minibatch 16; JSON, microseconds): what stacking
+    the seeds of one process would gain on the products."""
+    import torch
+
+    from abts.networks import PAPER_HIDDEN
+
+    torch.set_num_threads(threads)
+    dims = [41, *PAPER_HIDDEN, 1]
+    shapes = list(zip(dims[:-1], dims[1:]))
+    one = [(torch.randn(o), torch.randn(16, i), torch.randn(i, o), torch.empty(16, o)) for i, o in shapes] * seeds
+    stacked = [(torch.randn(seeds, 1, o), torch.randn(seeds, 16, i), torch.randn(seeds, i, o), torch.empty(seeds, 16, o))
+               for i, o in shapes]
+
+    def separate():
+        for bias, x, w, out in one:
+            torch.addmm(bias, x, w, out=out)
+
+    def together():
+        for bias, x, w, out in stacked:
+            torch.baddbmm(bias, x, w, out=out)
+
+    return json.dumps({"separate_us": _best_us(separate, 2000), "stacked_us": _best_us(together, 2000)})
+
+
+def _trainer_rate(net: str, episodes: int, envs: int, threads: int = 1) -> float:
     """Environment steps per second of a real ``abts-train`` run (paper preset), from its metrics.csv."""
     import csv
     import tempfile
 
     with tempfile.TemporaryDirectory() as out:
         cmd = [sys.executable, "-m", "abts.train", "--net", net, "--episodes", str(episodes), "--seed", "0",
-               "--out", f"{out}/run", "--envs", str(envs), "--eval-every", "0"]
+               "--out", f"{out}/run", "--envs", str(envs), "--eval-every", "0", "--torch-threads", str(threads)]
         subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
         rows = list(csv.DictReader(open(f"{out}/run/metrics.csv")))
     steps = sum(int(r["steps"]) for r in rows)
     return steps / float(rows[-1]["wall_clock_s"])
 
 
-def _sb3_rate(net: str, steps: int) -> float:
+def _sb3_rate(net: str, steps: int, threads: int = 1) -> float:
     """Stable-Baselines3's DDPG on the same abts environment, networks, buffer and minibatch."""
     import torch
     from stable_baselines3 import DDPG as SB3DDPG
@@ -227,7 +342,7 @@ def _sb3_rate(net: str, steps: int) -> float:
 
     import numpy as np
 
-    torch.set_num_threads(1)
+    torch.set_num_threads(threads)
     env = AbtsEnv(net=net)
     hidden = [400, 200, 100, 200, 400]
     model = SB3DDPG("MlpPolicy", env, learning_rate=5e-5, buffer_size=20_000, batch_size=16, gamma=0.99, tau=0.001,
@@ -259,28 +374,45 @@ def _highway_rate(seconds: float) -> float:
     return steps / policy_hz / (time.perf_counter() - start)
 
 
-def measure_train(options) -> dict:
-    figures = {f"{name}_updates_per_s (no env)": best_rate(lambda n, p=preset_name: _in_subprocess("_update_rate", n, p), 3000,
-                                                          options.repeats)
-               for name, preset_name in (("ddpg", "paper"), ("td3", "td3"))}
-    for envs in (1, 8):
-        try:
-            figures[f"trainer_K{envs}_env_steps_per_s"] = _in_subprocess("_trainer_rate", options.net, options.train_episodes, envs)
-        except subprocess.CalledProcessError as err:
-            print(f"trainer with --envs {envs}: not measured ({err.stderr.strip().splitlines()[-1] if err.stderr else err})")
-    return figures
+def train_jobs(options) -> dict:
+    jobs = {f"update {name}": (_json_job("_update_costs", preset_name, 1000, threads), _quietest(name, "update_us"))
+            for name, preset_name, threads in (("paper", "paper", 1), ("td3", "td3", 1), ("paper_t2", "paper", 2))}
+    for threads in (1, 2):
+        jobs[f"stacked t{threads}"] = (_json_job("_stacked_costs", 3, threads), _lowest_each(f"critic_pass_3_seeds_t{threads}_"))
+    for envs, threads in ((1, 1), (1, 2), (8, 1)):
+        jobs[f"abts-train K{envs} t{threads}"] = (
+            lambda envs=envs, threads=threads: _in_subprocess("_trainer_rate", options.net, options.train_episodes, envs, threads),
+            _fastest(f"trainer_K{envs}_t{threads}_env_steps_per_s"))
+    return jobs
 
 
-def measure_peers(options) -> dict:
+def peer_jobs(options) -> dict:
+    """Stable-Baselines3 and highway-env, from the ``bench`` extra (left out, with a note, when missing)."""
+    jobs = {}
+    for module, what in (("stable_baselines3", "Stable-Baselines3"), ("highway_env", "highway-env")):
+        if importlib.util.find_spec(module) is None:
+            print(f"{what}: not measured (pip install -e '.[bench]')")
+    if importlib.util.find_spec("stable_baselines3") is not None:
+        for threads in (1, 2):
+            jobs[f"sb3 t{threads}"] = (lambda threads=threads: _in_subprocess("_sb3_rate", options.net, 2000, threads),
+                                       _fastest(f"sb3_ddpg_t{threads}_env_steps_per_s"))
+    if importlib.util.find_spec("highway_env") is not None:
+        jobs["highway-env"] = (lambda: _in_subprocess("_highway_rate", 10.0),
+                               _fastest("highway_env_intersection_sim_s_per_wall_s"))
+    return jobs
+
+
+def measure(jobs: dict, repeats: int) -> dict:
+    """Every job once per round, ``repeats`` rounds: each figure's samples are spread over the whole run, so
+    that the figures a ratio compares met the same spells of a noisy machine."""
+    samples: dict[str, list] = {name: [] for name in jobs}
+    for round_ in range(repeats):
+        for name, (job, _) in jobs.items():
+            print(f"round {round_ + 1}/{repeats}: {name}", file=sys.stderr, flush=True)
+            samples[name].append(job())
     figures = {}
-    try:
-        figures["sb3_ddpg_env_steps_per_s"] = _in_subprocess("_sb3_rate", options.net, 2000)
-    except subprocess.CalledProcessError as err:
-        print(f"Stable-Baselines3: not measured (pip install -e '.[bench]'): {err.stderr.strip().splitlines()[-1]}")
-    try:
-        figures["highway_env_intersection_sim_s_per_wall_s"] = _in_subprocess("_highway_rate", 10.0)
-    except subprocess.CalledProcessError as err:
-        print(f"highway-env: not measured (pip install -e '.[bench]'): {err.stderr.strip().splitlines()[-1]}")
+    for name, (_, reduce) in jobs.items():
+        figures |= reduce(samples[name])
     return figures
 
 
@@ -288,13 +420,23 @@ def ratios(figures: dict) -> dict:
     bare = figures.get("bare_libsumo_steps_per_s")
     out = {}
     if bare:
-        for key in ("env_steps_per_s", *[k for k in figures if k.startswith("vector_env")]):
+        for key in ("env_steps_per_s", *[k for k in figures if k.startswith(("vector_env", "bare_libsumo_K"))]):
             if key in figures:
                 out[f"{key.removesuffix('_steps_per_s').removesuffix('_scenario')} / bare"] = figures[key] / bare
-    sb3 = figures.get("sb3_ddpg_env_steps_per_s")
-    for key in ("trainer_K1_env_steps_per_s", "trainer_K8_env_steps_per_s"):
-        if sb3 and key in figures:
-            out[f"{key.removesuffix('_env_steps_per_s')} / sb3_ddpg"] = figures[key] / sb3
+    for preset_name in ("paper", "td3", "paper_t2"):
+        if f"{preset_name}_update_us" in figures:
+            update, floor = figures[f"{preset_name}_update_us"], figures[f"{preset_name}_matmul_floor_us"]
+            out[f"{preset_name} update / matmul floor"] = update / floor
+            out[f"{preset_name} update / (matmul + memory floor)"] = update / (floor + figures[f"{preset_name}_memory_floor_us"])
+            out[f"{preset_name} autograd update / update"] = figures[f"{preset_name}_autograd_update_us"] / update
+    for threads in (1, 2):
+        if f"critic_pass_3_seeds_t{threads}_stacked_us" in figures:
+            out[f"3 seeds stacked / separate, t{threads}"] = (figures[f"critic_pass_3_seeds_t{threads}_stacked_us"]
+                                                            / figures[f"critic_pass_3_seeds_t{threads}_separate_us"])
+    for key in ("trainer_K1_t1", "trainer_K1_t2", "trainer_K8_t1"):
+        sb3 = figures.get(f"sb3_ddpg_{key[-2:]}_env_steps_per_s")  # at the same torch threads
+        if sb3 and f"{key}_env_steps_per_s" in figures:
+            out[f"{key} / sb3_ddpg_{key[-2:]}"] = figures[f"{key}_env_steps_per_s"] / sb3
     if "shield_us_per_step" in figures:
         out["shield / env step"] = figures["shield_us_per_step"] / figures["env_us_per_step"]
         out["shield / (env step + policy)"] = figures["shield_us_per_step"] / (figures["env_us_per_step"]
@@ -307,21 +449,29 @@ def ratios(figures: dict) -> dict:
 
 
 def machine() -> dict:
+    import torch
+
+    model = next((line.split(":", 1)[1].strip() for line in _read("/proc/cpuinfo").splitlines()
+                  if line.startswith("model name")), platform.processor() or platform.machine())
     return {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count(),
-            "processor": platform.processor() or platform.machine()}
+            "processor": model, "torch": torch.__version__, "blas": "mkl" if torch.backends.mkl.is_available() else "other"}
+
+
+def _read(path: str) -> str:
+    try:
+        return Path(path).read_text()
+    except OSError:
+        return ""
 
 
 def main(options) -> int:
     groups = set(options.only or ["env", "train", "peers", "shield"])
-    figures: dict = {}
-    if "env" in groups:
-        figures |= measure_env(options)
-    if "train" in groups:
-        figures |= measure_train(options)
-    if "peers" in groups:
-        figures |= measure_peers(options)
-    if "shield" in groups:
-        figures |= measure_shield(options)
+    builders = {"env": env_jobs, "train": train_jobs, "peers": peer_jobs, "shield": shield_jobs}
+    jobs = {}
+    for group, build in builders.items():
+        if group in groups:
+            jobs |= build(options)
+    figures = measure(jobs, options.repeats)
     print(f"machine: {json.dumps(machine())}")
     print(f"network: {options.net}")
     width = max(len(k) for k in figures) if figures else 10

@@ -33,9 +33,14 @@ from abts.results.runs import RunError, grid, train_command
 MAX_RETRIES = 3  # a worker death is retried this often; a trainer that fails (non-zero exit) is not
 
 
+# Looked up here, not in the forked child, where a multi-threaded worker must not load libraries.
+_PRCTL = ctypes.CDLL(None, use_errno=True).prctl if sys.platform.startswith("linux") else None
+_PR_SET_PDEATHSIG, _SIGKILL = 1, int(signal.SIGKILL)
+
+
 def _die_with_parent() -> None:  # in the child, before exec: Linux kills it when the worker dies
-    if sys.platform.startswith("linux"):
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    if _PRCTL is not None:
+        _PRCTL(_PR_SET_PDEATHSIG, _SIGKILL)
 
 
 def train_run(options, scenario: str, preset: str, seed: int) -> str:
