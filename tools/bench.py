@@ -248,9 +248,10 @@ def _best_us(fn, calls: int, repeats: int = 5) -> float:
 
 
 def _update_costs(preset_name: str = "paper", updates: int = 1000, threads: int = 1) -> str:
-    """One update of a preset's agent on the paper's networks (minibatch 16, one thread), by hand and through
-    autograd, beside its floors: the matrix products' FLOPs at the measured matmul rate, and the time of the
-    memory-bound kernels alone (fused Adam of both groups, soft update of both targets; JSON, microseconds)."""
+    """One update of a preset's agent on the paper's networks (minibatch 16, ``threads`` torch threads), by hand
+    and through autograd, beside its floors: the matrix products' FLOPs at the matmul rate measured here, and
+    the time of the memory-bound kernels alone (fused Adam of both groups, soft update of both targets; JSON,
+    microseconds)."""
     import numpy as np
     import torch
 
