@@ -110,7 +110,6 @@ class Layers:
         self._weights_t = [w.t() for w in self.weights]
         self._layer_inputs_t = [inputs.t(), *(out.t() for out in self.outputs[:-1])]
         self._layer_inputs = [inputs, *self.outputs[:-1]]
-        self._input_grad_weights: dict[tuple[int, int], torch.Tensor] = {}
 
     def forward(self) -> torch.Tensor:
         """The network's output for the rows of ``inputs`` (a buffer; overwritten by the next forward)."""
@@ -138,10 +137,7 @@ class Layers:
             g = upstream
         if input_columns is None:
             return None
-        key = (input_columns.start, input_columns.stop)
-        if key not in self._input_grad_weights:
-            self._input_grad_weights[key] = self.weights[0][input_columns].t()
-        return torch.mm(g, self._input_grad_weights[key])
+        return torch.mm(g, self.weights[0][input_columns].t())
 
 
 def tanh_backward(grad_output: torch.Tensor, tanh_output: torch.Tensor, out: torch.Tensor) -> torch.Tensor:

@@ -92,16 +92,10 @@ def test_a_grid_on_ray_is_a_local_grid_and_survives_a_dead_worker(tmp_path, monk
 
 
 def test_ray_without_ray_installed_is_one_line(tmp_path, monkeypatch, capsys):
-    import builtins
+    import importlib.util
 
-    real_import = builtins.__import__
-
-    def no_ray(name, *args, **kwargs):
-        if name == "ray":
-            raise ImportError(name)
-        return real_import(name, *args, **kwargs)
-
-    monkeypatch.setattr(builtins, "__import__", no_ray)
+    real_find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "ray" else real_find_spec(name, *a))
     with pytest.raises(SystemExit) as exit_info:
         options(tmp_path, "--ray")
     assert exit_info.value.code == 2

@@ -30,6 +30,7 @@ policies/<scenario>.pt and docs/results.md with its figures, are written only wi
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import subprocess
 import sys
 import time
@@ -109,11 +110,8 @@ def check(options) -> None:
         positive(flag, value)
     if options.episodes is not None:
         positive("--episodes", options.episodes)
-    if options.ray is not None:
-        try:
-            import ray  # noqa: F401
-        except ImportError:
-            raise ValueError("--ray needs Ray: pip install 'abts[ray]'") from None
+    if options.ray is not None and importlib.util.find_spec("ray") is None:
+        raise ValueError("--ray needs Ray: pip install 'abts[ray]'")
     unknown = [preset for preset in options.presets if preset not in PRESETS]
     if unknown:
         raise ValueError(f"--presets: {', '.join(unknown)} is not a preset of abts-train ({', '.join(sorted(PRESETS))})")
