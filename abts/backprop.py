@@ -13,9 +13,9 @@ tensor, gradients likewise, so that one fused Adam call and one ``lerp_`` (the s
 cover a whole group.  A weight is stored as its transpose, (in, out): an Intel machine's MKL
 ran the forward ``x @ W`` about 1.7× faster with that layout than through a transposed view
 (this AMD one runs both alike), and the forward runs more often than the input-gradient
-product, which then pays for it.  The
-``nn.Linear`` modules keep working unchanged (their ``weight`` is the (out, in) view), so
-``state_dict``, policy files and ``module(x)`` see exactly the tensors they always did.
+product, which then pays for it.  The ``nn.Linear`` modules keep working unchanged (their
+``weight`` is the (out, in) view), so ``state_dict``, policy files and ``module(x)`` see
+exactly the tensors they always did.
 """
 
 from __future__ import annotations
