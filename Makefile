@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 NET ?= sumo_nets/intersection.net.xml
 ARGS ?=
 
-.PHONY: install train test test-fast bench nets check-nets results clean
+.PHONY: install train test test-fast lint format bench nets check-nets results clean
 
 install: $(STAMP)
 
@@ -27,6 +27,15 @@ test: $(STAMP)
 
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow" $(ARGS)
+
+# ruff (pyproject.toml [tool.ruff]): lint and the formatter's check; `make format` rewrites in place.
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: $(STAMP)
+	$(BIN)/ruff check --fix .
+	$(BIN)/ruff format .
 
 nets: $(STAMP)
 	$(BIN)/python tools/make_nets.py

@@ -23,8 +23,8 @@ def register_envs() -> None:
         if env_id not in gymnasium.registry:
             gymnasium.register(
                 id=env_id,
-                entry_point="abts.env:AbtsEnv",
-                vector_entry_point="abts.vector:AbtsVectorEnv",
+                entry_point="abts.envs.env:AbtsEnv",
+                vector_entry_point="abts.envs.vector:AbtsVectorEnv",
                 kwargs={"default_name": name},
                 disable_env_checker=False,
             )

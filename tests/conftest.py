@@ -6,10 +6,12 @@ from pathlib import Path
 
 import pytest
 
+from abts.world.scenario import KINDS
+
 ROOT = Path(__file__).resolve().parent.parent
 NETS = ROOT / "sumo_nets"
 SCENARIOS = ROOT / "scenarios"
-NAMES = ("static_obstacle", "stop_sign", "intersection")
+NAMES = KINDS
 
 
 def net_path(name: str) -> Path:
@@ -19,7 +21,7 @@ def net_path(name: str) -> Path:
 @pytest.fixture
 def make_env():
     """Build AbtsEnv instances and close them after the test (one libsumo simulation per process)."""
-    from abts.env import AbtsEnv
+    from abts.envs.env import AbtsEnv
 
     made = []
 

@@ -1,4 +1,4 @@
-"""An agent's flat Adam state (abts.backprop.FlatParameters) as the per-parameter state a plain torch Adam
+"""An agent's flat Adam state (abts.agent.backprop.FlatParameters) as the per-parameter state a plain torch Adam
 over ``module.parameters()`` holds: what the reference updates load, and what checkpoints of older abts hold."""
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ def per_parameter_adam_state(optimizer, flat) -> dict:
     per_parameter = {}
     if moments:
         unpacked = {key: flat.unpack(moments[key]) for key in ("exp_avg", "exp_avg_sq")}
-        per_parameter = {i: {"step": moments["step"].clone(), **{key: unpacked[key][i] for key in unpacked}}
-                         for i in range(count)}
+        per_parameter = {
+            i: {"step": moments["step"].clone(), **{key: unpacked[key][i] for key in unpacked}} for i in range(count)
+        }
     return {"state": per_parameter, "param_groups": [dict(state["param_groups"][0], params=list(range(count)))]}

@@ -19,12 +19,24 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from abts.family import drop_stamp, run_netconvert
+from abts.world.family import drop_stamp, run_netconvert
 
 SOURCES = Path(__file__).resolve().parent / "nets"
 COMMON = ["--no-turnarounds", "true"]
-OSM_OPTIONS = ["--geometry.remove", "true", "--roundabouts.guess", "true", "--junctions.join", "true",
-               "--tls.guess-signals", "true", "--remove-edges.isolated", "true", "--keep-edges.by-vclass", "passenger"]
+OSM_OPTIONS = [
+    "--geometry.remove",
+    "true",
+    "--roundabouts.guess",
+    "true",
+    "--junctions.join",
+    "true",
+    "--tls.guess-signals",
+    "true",
+    "--remove-edges.isolated",
+    "true",
+    "--keep-edges.by-vclass",
+    "passenger",
+]
 
 
 def _plain(stem: str) -> tuple[list[str], list[str]]:

@@ -18,11 +18,11 @@ import numpy as np
 import pytest
 import sumo
 import sumolib
+from conftest import ROOT
 
 import abts  # noqa: F401  (registers the environments)
-from abts import sites_cli
+from abts.envs import sites_cli
 from abts.evaluate import cli as eval_cli
-from conftest import ROOT
 
 CROSS = Path(sumo.SUMO_HOME) / "tools" / "game" / "cross" / "cross.net.xml"
 A10KW = Path(sumo.SUMO_HOME) / "tools" / "game" / "A10KW" / "osm.net.xml"  # an OSM import, 232 junctions
@@ -67,11 +67,41 @@ def test_abts_sites_sumocfg_opens_with_the_two_cars(tmp_path):
 
 def test_abts_eval_on_a_foreign_network_names_each_site(tmp_path):
     out = tmp_path / "eval"
-    assert eval_cli.main(["--net", str(CROSS), "--policy", "pretrained", "--policy", "ttc-aeb", "--episodes", "4",
-                          "--workers", "1", "--fcd-cases", "1", "--plots", "1", "--out", str(out)]) == 0
+    assert (
+        eval_cli.main(
+            [
+                "--net",
+                str(CROSS),
+                "--policy",
+                "pretrained",
+                "--policy",
+                "ttc-aeb",
+                "--episodes",
+                "4",
+                "--workers",
+                "1",
+                "--fcd-cases",
+                "1",
+                "--plots",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     rows = list(csv.DictReader((out / "episodes.csv").open()))
-    assert list(rows[0])[:9] == ["junction", "ego_from", "ego_to", "foe_from", "foe_to", "ego_speed", "foe_speed",
-                                 "ego_distance", "foe_distance"]
+    assert list(rows[0])[:9] == [
+        "junction",
+        "ego_from",
+        "ego_to",
+        "foe_from",
+        "foe_to",
+        "ego_speed",
+        "foe_speed",
+        "ego_distance",
+        "foe_distance",
+    ]
     assert len(rows) == 8 and all(r["junction"] == "0" for r in rows)
     # A row replays: its case columns as a cases CSV give the same outcome.
     replay = tmp_path / "replay.csv"
@@ -80,8 +110,25 @@ def test_abts_eval_on_a_foreign_network_names_each_site(tmp_path):
         writer = csv.DictWriter(handle, fieldnames=keys)
         writer.writeheader()
         writer.writerows({k: r[k] for k in keys} for r in rows if r["policy"] == "ttc-aeb")
-    assert eval_cli.main(["--net", str(CROSS), "--policy", "ttc-aeb", "--cases", str(replay), "--workers", "1",
-                          "--plots", "0", "--out", str(tmp_path / "again")]) == 0
+    assert (
+        eval_cli.main(
+            [
+                "--net",
+                str(CROSS),
+                "--policy",
+                "ttc-aeb",
+                "--cases",
+                str(replay),
+                "--workers",
+                "1",
+                "--plots",
+                "0",
+                "--out",
+                str(tmp_path / "again"),
+            ]
+        )
+        == 0
+    )
     again = list(csv.DictReader((tmp_path / "again" / "episodes.csv").open()))
     assert [r["outcome"] for r in again] == [r["outcome"] for r in rows if r["policy"] == "ttc-aeb"]
     fcd = sorted((out / "fcd").glob("*.fcd.xml"))
@@ -93,21 +140,36 @@ def test_abts_eval_on_a_foreign_network_names_each_site(tmp_path):
 
 def test_abts_eval_refuses_a_case_at_an_unknown_site(tmp_path, capsys):
     cases = tmp_path / "cases.csv"
-    cases.write_text("junction,ego_from,ego_to,foe_from,foe_to,ego_speed,foe_speed,ego_distance,foe_distance\n"
-                     "0,1si,2o,nope,3o,15,15,45,45\n")
-    assert eval_cli.main(["--net", str(CROSS), "--policy", "ttc-aeb", "--cases", str(cases), "--out", str(tmp_path / "o")]) == 2
+    cases.write_text(
+        "junction,ego_from,ego_to,foe_from,foe_to,ego_speed,foe_speed,ego_distance,foe_distance\n"
+        "0,1si,2o,nope,3o,15,15,45,45\n"
+    )
+    assert (
+        eval_cli.main(["--net", str(CROSS), "--policy", "ttc-aeb", "--cases", str(cases), "--out", str(tmp_path / "o")]) == 2
+    )
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"abts-eval: error: {cases}: row 2:") and "foe_from='nope'" in err
     cases.write_text("ego_speed,foe_speed,ego_distance,foe_distance\n15,15,45,45\n")
-    assert eval_cli.main(["--net", str(CROSS), "--policy", "ttc-aeb", "--cases", str(cases), "--out", str(tmp_path / "o")]) == 2
+    assert (
+        eval_cli.main(["--net", str(CROSS), "--policy", "ttc-aeb", "--cases", str(cases), "--out", str(tmp_path / "o")]) == 2
+    )
     assert "must name its site" in capsys.readouterr().err
 
 
 def test_gz_network_loads_like_the_plain_one(tmp_path):
     packed = tmp_path / "cross.net.xml.gz"
     packed.write_bytes(gzip.compress(CROSS.read_bytes()))
-    case = {"junction": "0", "ego_from": "1si", "ego_to": "2o", "foe_from": "2si", "foe_to": "3o",
-            "ego_speed": 15.0, "foe_speed": 12.0, "ego_distance": 45.0, "foe_distance": 45.0}
+    case = {
+        "junction": "0",
+        "ego_from": "1si",
+        "ego_to": "2o",
+        "foe_from": "2si",
+        "foe_to": "3o",
+        "ego_speed": 15.0,
+        "foe_speed": 12.0,
+        "ego_distance": 45.0,
+        "foe_distance": 45.0,
+    }
     first = []
     for net in (CROSS, packed):
         env = gym.make("abts/Intersection-v0", net=str(net))
@@ -137,15 +199,32 @@ def test_k_copies_on_one_network_play_at_sites_apart():
 
 @pytest.mark.slow
 def test_train_over_a_folder_of_networks(tmp_path):
-    from abts import train
+    from abts.training import train
 
     folder = tmp_path / "nets"
     folder.mkdir()
     for name in ("x045_l1_pri", "x120_l1_tls"):
         shutil.copy(FAMILY / f"{name}.net.xml", folder)
     out = tmp_path / "run"
-    assert train.main(["--net", str(folder), "--scenario", str(ROOT / "scenarios" / "family" / "intersection.toml"),
-                       "--episodes", "6", "--eval-every", "3", "--eval-cases", "4", "--out", str(out)]) == 0
+    assert (
+        train.main(
+            [
+                "--net",
+                str(folder),
+                "--scenario",
+                str(ROOT / "scenarios" / "family" / "intersection.toml"),
+                "--episodes",
+                "6",
+                "--eval-every",
+                "3",
+                "--eval-cases",
+                "4",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     config = json.loads((out / "config.json").read_text())
     assert config["net"] == [str((folder / f"{n}.net.xml").resolve()) for n in ("x045_l1_pri", "x120_l1_tls")]
     assert (out / "last.pt").is_file() and len((out / "eval.csv").read_text().splitlines()) == 3
@@ -163,10 +242,11 @@ def test_each_site_drives_its_own_route():
         for ego_to in [*exits, exits[0]]:
             site = next(s for s in sites if (s.ego_from, s.ego_to) == (ego_from, ego_to))
             case = dict(zip(("junction", "ego_from", "ego_to", "foe_from", "foe_to"), site.key))
-            env.reset(options={"case": {**case, "ego_speed": 15.0, "foe_speed": 12.0, "ego_distance": 45.0,
-                                        "foe_distance": 45.0}})
+            env.reset(
+                options={"case": {**case, "ego_speed": 15.0, "foe_speed": 12.0, "ego_distance": 45.0, "foe_distance": 45.0}}
+            )
             route = tuple(libsumo.vehicle.getRoute("ego.0"))
-            assert route == site.ego.edges[-len(route):] and route[0] != ego_from and ego_to in route
+            assert route == site.ego.edges[-len(route) :] and route[0] != ego_from and ego_to in route
     finally:
         env.close()
 

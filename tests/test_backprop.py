@@ -1,4 +1,4 @@
-"""The hand-written update (abts.backprop) against the autograd update it replaces, at the paper's sizes."""
+"""The hand-written update (abts.agent.backprop) against the autograd update it replaces, at the paper's sizes."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import copy
 
 import pytest
 import torch
-
-from abts.ddpg import DDPG, DDPGConfig
-from abts.replay import Batch
 from flat_state import per_parameter_adam_state
+
+from abts.agent.ddpg import DDPG, DDPGConfig
+from abts.agent.replay_buffer import Batch
 
 OBS = 40  # the paper's observation: 10 steps × 4 values
 N = 16  # the paper's minibatch
@@ -27,23 +27,35 @@ def make_agent(config: DDPGConfig, seed: int = 0) -> DDPG:
 
 def minibatch(g: torch.Generator, n: int = N) -> Batch:
     obs = torch.randn(n, OBS, generator=g) * torch.tensor(SCALE)
-    return Batch(obs, torch.rand(n, 1, generator=g) * 2 - 1, torch.randn(n, 1, generator=g),
-                 obs + torch.randn(n, OBS, generator=g), (torch.rand(n, 1, generator=g) < 0.1).float())
+    return Batch(
+        obs,
+        torch.rand(n, 1, generator=g) * 2 - 1,
+        torch.randn(n, 1, generator=g),
+        obs + torch.randn(n, OBS, generator=g),
+        (torch.rand(n, 1, generator=g) < 0.1).float(),
+    )
 
 
 def weights(agent: DDPG) -> dict[str, torch.Tensor]:
-    return {name: torch.cat([p.detach().reshape(-1) for p in getattr(agent, name).parameters()])
-            for name in agent.network_names()}
+    return {
+        name: torch.cat([p.detach().reshape(-1) for p in getattr(agent, name).parameters()]) for name in agent.network_names()
+    }
 
 
 def moments(agent: DDPG) -> list[torch.Tensor]:
-    return [state[key] for opt in (agent.actor_optimizer, agent.critic_optimizer)
-            for state in opt.state.values() for key in ("exp_avg", "exp_avg_sq")]
+    return [
+        state[key]
+        for opt in (agent.actor_optimizer, agent.critic_optimizer)
+        for state in opt.state.values()
+        for key in ("exp_avg", "exp_avg_sq")
+    ]
 
 
 def assert_close(a: DDPG, b: DDPG, **tolerance) -> None:
     for name, value in weights(a).items():
-        torch.testing.assert_close(value, weights(b)[name], **(tolerance or TOLERANCE), msg=lambda m: f"{name}: {m}")
+        torch.testing.assert_close(
+            value, weights(b)[name], **(tolerance or TOLERANCE), msg=lambda m, name=name: f"{name}: {m}"
+        )
 
 
 @pytest.mark.parametrize("config", [PAPER, TD3], ids=["paper", "td3"])

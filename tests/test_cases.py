@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from abts.cases import (CaseError, case_from_mapping, case_ttc_s, read_cases_csv, sample_case, sample_cases,
-                        check_fast_share, sample_training_case)
-from abts.scenario import load_scenario
 from conftest import SCENARIOS
+
+from abts.envs.cases import check_fast_share, read_cases_csv, sample_case, sample_cases, sample_training_case
+from abts.world.case import CaseError, case_from_mapping, case_ttc_s
+from abts.world.scenario import load_scenario
 
 
 @pytest.fixture(params=["static_obstacle", "intersection"])

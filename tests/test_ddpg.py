@@ -6,10 +6,10 @@ import copy
 
 import pytest
 import torch
-
-from abts.ddpg import DDPG, DDPGConfig
-from abts.replay import Batch
 from flat_state import per_parameter_adam_state
+
+from abts.agent.ddpg import DDPG, DDPGConfig
+from abts.agent.replay_buffer import Batch
 
 OBS = 6
 HIDDEN = (8, 8)
@@ -23,8 +23,13 @@ def agent(seed=0, gamma=0.9, tau=0.1):
 
 def batch(terminated: float, seed=1, n=5) -> Batch:
     g = torch.Generator().manual_seed(seed)
-    return Batch(torch.randn(n, OBS, generator=g), torch.rand(n, 1, generator=g) * 2 - 1,
-                 torch.randn(n, 1, generator=g), torch.randn(n, OBS, generator=g), torch.full((n, 1), terminated))
+    return Batch(
+        torch.randn(n, OBS, generator=g),
+        torch.rand(n, 1, generator=g) * 2 - 1,
+        torch.randn(n, 1, generator=g),
+        torch.randn(n, OBS, generator=g),
+        torch.full((n, 1), terminated),
+    )
 
 
 def params(module):
@@ -45,7 +50,10 @@ def reference_update(ag: DDPG, b: Batch):
     actor_opt.load_state_dict(per_parameter_adam_state(ag.actor_optimizer, ag._actor_flat))
     critic_opt.load_state_dict(per_parameter_adam_state(ag.critic_optimizer, ag._critic_flat))
     with torch.no_grad():
-        target = b.rewards.flatten() + ag.config.gamma * (1 - b.terminated.flatten()) * target_critic(b.next_obs, target_actor(b.next_obs)).flatten()
+        target = (
+            b.rewards.flatten()
+            + ag.config.gamma * (1 - b.terminated.flatten()) * target_critic(b.next_obs, target_actor(b.next_obs)).flatten()
+        )
     loss = ((critic(b.obs, b.actions).flatten() - target) ** 2).mean()
     critic_opt.zero_grad()
     loss.backward()
@@ -162,14 +170,28 @@ def test_state_dict_round_trip():
 
 def td3_agent(seed=0, target_noise=0.2, policy_delay=2):
     torch.manual_seed(seed)
-    return DDPG(SCALE, DDPGConfig(hidden=HIDDEN, actor_lr=1e-2, critic_lr=1e-2, gamma=0.9, tau=0.1, critics=2,
-                                  target_noise=target_noise, target_noise_clip=0.5, policy_delay=policy_delay))
+    return DDPG(
+        SCALE,
+        DDPGConfig(
+            hidden=HIDDEN,
+            actor_lr=1e-2,
+            critic_lr=1e-2,
+            gamma=0.9,
+            tau=0.1,
+            critics=2,
+            target_noise=target_noise,
+            target_noise_clip=0.5,
+            policy_delay=policy_delay,
+        ),
+    )
 
 
 def reference_td3_update(ag: DDPG, b: Batch, update_actor: bool):
     """Fujimoto et al.'s TD3 update written plainly, on deep copies (the noise drawn from the same torch generator)."""
-    nets = {n: copy.deepcopy(getattr(ag, n)) for n in ("actor", "critic", "critic2", "target_actor", "target_critic",
-                                                      "target_critic2")}
+    nets = {
+        n: copy.deepcopy(getattr(ag, n))
+        for n in ("actor", "critic", "critic2", "target_actor", "target_critic", "target_critic2")
+    }
     actor_opt = torch.optim.Adam(nets["actor"].parameters(), lr=1e-2)
     critic_opt = torch.optim.Adam([*nets["critic"].parameters(), *nets["critic2"].parameters()], lr=1e-2)
     actor_opt.load_state_dict(per_parameter_adam_state(ag.actor_optimizer, ag._actor_flat))
@@ -179,7 +201,9 @@ def reference_td3_update(ag: DDPG, b: Batch, update_actor: bool):
         a2 = (nets["target_actor"](b.next_obs) + noise).clamp(-1, 1)
         q_next = torch.min(nets["target_critic"](b.next_obs, a2), nets["target_critic2"](b.next_obs, a2))
         target = b.rewards + ag.config.gamma * (1 - b.terminated) * q_next
-    loss = ((nets["critic"](b.obs, b.actions) - target) ** 2).mean() + ((nets["critic2"](b.obs, b.actions) - target) ** 2).mean()
+    loss = ((nets["critic"](b.obs, b.actions) - target) ** 2).mean() + (
+        (nets["critic2"](b.obs, b.actions) - target) ** 2
+    ).mean()
     critic_opt.zero_grad()
     loss.backward()
     critic_opt.step()
@@ -248,14 +272,15 @@ def test_td3_state_dict_round_trip_continues_the_delay():
 def test_pre_activation_penalty_is_added_to_the_actor_loss():
     plain = agent()
     torch.manual_seed(0)
-    penalised = DDPG(SCALE, DDPGConfig(hidden=HIDDEN, actor_lr=1e-2, critic_lr=1e-2, gamma=0.9, tau=0.1,
-                                        pre_activation_weight=0.5))
+    penalised = DDPG(
+        SCALE, DDPGConfig(hidden=HIDDEN, actor_lr=1e-2, critic_lr=1e-2, gamma=0.9, tau=0.1, pre_activation_weight=0.5)
+    )
     b = batch(0.0)
     plain.update(b)
     penalised.update(b)
     assert_same(params(plain.critic), params(penalised.critic))  # the critic step is the same
     probe = copy.deepcopy(agent().actor)  # the actor before the update
     pre = probe.pre_activation(b.obs)
-    loss = -penalised.critic(b.obs, torch.tanh(pre)).mean() + 0.5 * (pre ** 2).mean()
+    loss = -penalised.critic(b.obs, torch.tanh(pre)).mean() + 0.5 * (pre**2).mean()
     assert penalised.read_losses()[0] == pytest.approx(loss.item(), rel=1e-5)
     assert not torch.allclose(params(plain.actor)[0], params(penalised.actor)[0])

@@ -8,7 +8,7 @@ of a family the registry does not know fails, so a new kind of command cannot go
 unchecked.
 
 The check parses a command with its real parser and validates it without doing the long
-work: ``abts-train`` through ``abts.train.build_parser`` and ``abts.train.prepare``,
+work: ``abts-train`` through ``abts.training.train.build_parser`` and ``abts.training.train.prepare``,
 ``abts-eval`` through ``abts.evaluate.cli``'s own option, case and policy checks, a tool
 through its ``get_options``, ``make`` against the Makefile's targets (and the recipe's
 command, when its family is checked here).  Commands run in a scratch workspace that
@@ -36,9 +36,9 @@ import sys
 import tomllib
 import traceback
 import unittest.mock
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
-from typing import Callable
 
 import pytest
 
@@ -226,7 +226,7 @@ class Made:
 
 def scenario_kind(name: str | None) -> str | None:
     """The kind of the project's scenario file called ``name`` (a policy plays any scenario of its kind)."""
-    from abts.scenario import load_scenario
+    from abts.world.scenario import load_scenario
 
     kinds = {spec.name: spec.kind for spec in map(load_scenario, sorted((ROOT / "scenarios").rglob("*.toml")))}
     return kinds.get(name)
@@ -266,7 +266,7 @@ class World:
                 self.results.append(None)
             except Failure as err:
                 self.results.append(str(err))
-            except Exception:  # noqa: BLE001 - the report names the command and shows why
+            except Exception:
                 self.results.append(traceback.format_exc(limit=6))
         return self.results[index]
 
@@ -338,8 +338,11 @@ def parse_with(parse: Callable, argv) -> object:
         return original(self, *args, **kwargs)
 
     try:
-        with contextlib.redirect_stderr(stderr), contextlib.redirect_stdout(io.StringIO()), \
-                unittest.mock.patch.object(argparse.ArgumentParser, "parse_known_args", recording):
+        with (
+            contextlib.redirect_stderr(stderr),
+            contextlib.redirect_stdout(io.StringIO()),
+            unittest.mock.patch.object(argparse.ArgumentParser, "parse_known_args", recording),
+        ):
             parsed = parse(list(argv))
     except SystemExit as err:
         if err.code in (0, None):
@@ -354,8 +357,8 @@ def parse_with(parse: Callable, argv) -> object:
 
 
 def check_train(world: World, command: Command, index: int, argv) -> None:
-    from abts import train
-    from abts.env import load_world, network_files
+    from abts.envs.env import load_world, network_files
+    from abts.training import train
 
     args = parse_with(train.build_parser().parse_args, argv[1:])
     if args is None:
@@ -402,7 +405,7 @@ def _eval_labels(cli, options) -> list[str]:
 
 
 def check_eval(world: World, command: Command, index: int, argv) -> None:
-    from abts.env import load_world
+    from abts.envs.env import load_world
     from abts.evaluate import cli
 
     # --gui asks for a display; the docs' command is for a desktop, this check runs anywhere.
@@ -424,7 +427,7 @@ def check_eval(world: World, command: Command, index: int, argv) -> None:
             raise Failure(f"abts-eval refuses it: {err}") from None
     policies = []
     for spec in options.policy:
-        name, wrapper = cli.baselines.split_filter(spec)  # P+shield: P behind the safety filter
+        name, wrapper = cli.wrappers.split_filter(spec)  # P+shield: P behind the safety filter
         suffix = "" if wrapper is None else f"+{wrapper}"
         if name in cli.baselines.BUILTINS or name in (cli.PRETRAINED, cli.UNIFIED) or not looks_like_path(name):
             policies.append(spec)
@@ -462,7 +465,7 @@ def _a_run_policy(made: Made, relative: PurePosixPath) -> bool:
     if made.kind == "run":
         folder = made.path
     elif made.kind == "results" and len(relative.parts) > len(made.path.parts) + 2:
-        folder = PurePosixPath(*relative.parts[:len(made.path.parts) + 2])  # results/runs/<run>
+        folder = PurePosixPath(*relative.parts[: len(made.path.parts) + 2])  # results/runs/<run>
     else:
         return False
     return relative != folder and RUN_FILE.fullmatch(relative.relative_to(folder).as_posix()) is not None
@@ -478,7 +481,7 @@ def check_view(world: World, command: Command, index: int, argv) -> None:
             made = world.need(word, index)
             if made is not None and made.kind == "folder" and word.endswith(".fcd.xml"):
                 _check_fcd_name(world, made, normalise(word))
-    parser = getattr(module, "get_options", None) or getattr(module, "build_parser")().parse_args
+    parser = getattr(module, "get_options", None) or module.build_parser().parse_args
     with world.inside():
         try:
             parse_with(parser, argv[1:])
@@ -487,7 +490,7 @@ def check_view(world: World, command: Command, index: int, argv) -> None:
 
 
 def check_sites(world: World, command: Command, index: int, argv) -> None:
-    from abts import sites_cli
+    from abts.envs import sites_cli
 
     options = parse_with(sites_cli.get_options, argv[1:])
     if options is None:
@@ -502,8 +505,8 @@ def check_sites(world: World, command: Command, index: int, argv) -> None:
 
 def _check_fcd_name(world: World, made: Made, relative: PurePosixPath) -> None:
     """An FCD file named in the docs is one the evaluation that makes it writes."""
-    from abts.cases import read_cases_csv, sample_cases
-    from abts.env import load_world
+    from abts.envs.cases import read_cases_csv, sample_cases
+    from abts.envs.env import load_world
     from abts.evaluate import cli
 
     with unittest.mock.patch.dict(os.environ, {"DISPLAY": os.environ.get("DISPLAY") or ":0"}):
@@ -548,23 +551,40 @@ def check_tool(world: World, command: Command, index: int, argv) -> None:
         if in_repository(relative):  # a folder the repository holds (sumo_nets/, docs/): nothing new is made
             continue
         if stem == "results" and dest == "work_dir":
-            world.makes(Made(relative, index, command, "results", argv=tuple(argv),
-                             build=lambda wanted, work=relative, index=index: _results_run(world, work, wanted, index)))
+            world.makes(
+                Made(
+                    relative,
+                    index,
+                    command,
+                    "results",
+                    argv=tuple(argv),
+                    build=lambda wanted, work=relative, index=index: _results_run(world, work, wanted, index),
+                )
+            )
         else:
             world.makes(Made(relative, index, command, "file" if dest == "json" else "folder", argv=tuple(argv)))
 
 
 def _results_run(world: World, work: PurePosixPath, relative: PurePosixPath, index: int) -> None:
     """A run folder of the results pipeline (``work``/runs/<run>), made as abts-train makes it (one episode)."""
-    from abts import train
+    from abts.training import train
 
     inside = relative.relative_to(work).parts
     match = RUN_NAME.fullmatch(inside[1]) if len(inside) > 1 and inside[0] == "runs" else None
     if match is None:
         raise Failure(f"needs {relative} on disk; only the pipeline's run folders ({work}/runs/…) can be made here")
     folder = work / "runs" / inside[1]
-    argv = ["--net", f"sumo_nets/{match['scenario']}.net.xml", "--preset", match["preset"], "--seed", match["seed"],
-            "--out", str(folder), *TINY_RUN]
+    argv = [
+        "--net",
+        f"sumo_nets/{match['scenario']}.net.xml",
+        "--preset",
+        match["preset"],
+        "--seed",
+        match["seed"],
+        "--out",
+        str(folder),
+        *TINY_RUN,
+    ]
     with world.inside():
         status = train.main(argv)
     if status != 0:
@@ -579,7 +599,7 @@ def makefile() -> tuple[dict[str, str], dict[str, list[str]]]:
         match = re.match(r"^([\w.-]+)\s*:(?!=)", line)
         if match:
             recipe = []
-            for following in lines[number + 1:]:
+            for following in lines[number + 1 :]:
                 if not following.startswith("\t"):
                     break
                 recipe.append(following[1:].lstrip("@-"))
@@ -646,8 +666,13 @@ def check_shell(world: World, command: Command, index: int, argv) -> None:
         sources, targets = (words[-1:] if tool == "sed" else []), [command.redirect]
     made = [world.need(source, index, on_disk=True) for source in sources]
     written = [world.writable(target) for target in targets]
-    done = subprocess.run(["bash", "-c", command.text if argv == command.argv else shlex.join(argv)],
-                          cwd=world.ws, capture_output=True, text=True, timeout=60)
+    done = subprocess.run(
+        ["bash", "-c", command.text if argv == command.argv else shlex.join(argv)],
+        cwd=world.ws,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     if done.returncode != 0:
         raise Failure(f"{tool} failed: {done.stderr.strip()}")
     if tool == "sed" and (world.ws / written[0]).read_bytes() == (world.ws / sources[0]).read_bytes():
@@ -658,19 +683,18 @@ def check_shell(world: World, command: Command, index: int, argv) -> None:
             scenario = source.scenario_of(normalise(sources[0]))
             world.makes(Made(relative, index, command, "run", scenario, argv=tuple(argv)))
         else:
-            world.makes(Made(relative, index, command, "folder" if tool in ("mkdir", "cp") else "file",
-                             argv=tuple(argv)))
+            world.makes(Made(relative, index, command, "folder" if tool in ("mkdir", "cp") else "file", argv=tuple(argv)))
 
 
 CHECKS: dict[str, Callable[[World, Command, int, tuple], None]] = {
-    "abts-train": check_train,      # build_parser, then prepare: validates everything, writes nothing
-    "abts-eval": check_eval,        # get_options, then the scenario, the cases and the policies
-    "abts-view": check_view,        # its parser; an FCD file must be one an earlier evaluation writes
-    "abts-sites": check_sites,      # its parser; the network must be in the repository
+    "abts-train": check_train,  # build_parser, then prepare: validates everything, writes nothing
+    "abts-eval": check_eval,  # get_options, then the scenario, the cases and the policies
+    "abts-view": check_view,  # its parser; an FCD file must be one an earlier evaluation writes
+    "abts-sites": check_sites,  # its parser; the network must be in the repository
     "python tools/*.py": check_tool,  # the tool's get_options
-    "make": check_make,             # the target exists; its recipe's command is checked when known here
-    "sumo-gui": check_sumo_gui,     # installed, and its -c file is a SUMO configuration
-    "mkdir": check_shell,           # run in the workspace
+    "make": check_make,  # the target exists; its recipe's command is checked when known here
+    "sumo-gui": check_sumo_gui,  # installed, and its -c file is a SUMO configuration
+    "mkdir": check_shell,  # run in the workspace
     "cp": check_shell,
     "sed": check_shell,
     "printf": check_shell,
@@ -747,8 +771,7 @@ def test_the_quickstart_runs_as_written(tmp_path):
     """README's quickstart commands run for real, shortened, in a scratch folder; then its Python examples."""
     for entry in ("sumo_nets", "scenarios", "policies"):
         (tmp_path / entry).symlink_to(ROOT / entry)
-    env = {**os.environ, "PATH": f"{VENV_BIN}{os.pathsep}{os.environ.get('PATH', '')}",
-           "ABTS_CACHE": str(tmp_path / "cache")}
+    env = {**os.environ, "PATH": f"{VENV_BIN}{os.pathsep}{os.environ.get('PATH', '')}", "ABTS_CACHE": str(tmp_path / "cache")}
     commands = [c for c in COMMANDS if c.doc == "README.md" and c.section == QUICKSTART and not c.inline]
     for command in commands:
         assert command.family in SHORTER, f"{command}: no shortened form in SHORTER to run it with"
@@ -762,6 +785,5 @@ def test_the_quickstart_runs_as_written(tmp_path):
             written = list((out / "fcd").glob("*.fcd.xml"))
             assert len(written) == min(limit, episodes) * argv.count("--policy"), sorted(p.name for p in written)
     for line, code in READ["README.md"].blocks.get("python", []):
-        done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
-                              timeout=300)
+        done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, f"README.md:{line}: the Python example fails\n{done.stderr[-3000:]}"

@@ -6,16 +6,16 @@ import math
 
 import gymnasium as gym
 import numpy as np
-import sumolib
 import pytest
+import sumolib
+from conftest import ROOT
 from gymnasium.utils.env_checker import check_env
 
 import abts
-from abts.cases import CaseError
-from abts.scenario import load_scenario
-from abts.vehicle import hold_speed_action, resistance_mps2
+from abts.world.case import CaseError
+from abts.world.scenario import load_scenario
+from abts.world.vehicle import hold_speed_action, resistance_mps2
 from abts.xp import scalar
-from conftest import ROOT
 
 STATIC = {"ego_speed": 20.0, "obstacle_distance": 60.0}
 
@@ -46,11 +46,14 @@ def test_gymnasium_env_checker(env_id):
         env.close()
 
 
-@pytest.mark.parametrize("name,case", [
-    ("static_obstacle", {"ego_speed": 23.4, "obstacle_distance": 47.0}),
-    ("stop_sign", {"ego_speed": 11.0, "obstacle_distance": 33.3}),
-    ("intersection", {"ego_speed": 17.0, "foe_speed": 22.0, "ego_distance": 41.0, "foe_distance": 30.5}),
-])
+@pytest.mark.parametrize(
+    "name,case",
+    [
+        ("static_obstacle", {"ego_speed": 23.4, "obstacle_distance": 47.0}),
+        ("stop_sign", {"ego_speed": 11.0, "obstacle_distance": 33.3}),
+        ("intersection", {"ego_speed": 17.0, "foe_speed": 22.0, "ego_distance": 41.0, "foe_distance": 30.5}),
+    ],
+)
 def test_first_observation_shows_requested_speed_and_distance(make_env, name, case):
     env = make_env(name)
     obs, info = env.reset(options={"case": case})
@@ -65,8 +68,9 @@ def test_first_observation_shows_requested_speed_and_distance(make_env, name, ca
         # ego front at its stop line (the end of its approach lane) minus ego_distance; the foe's likewise
         ego_front_y = net.getLane("ego_in_0").getShape()[-1][1] - case["ego_distance"]
         foe_front_x = net.getLane("foe_in_0").getShape()[-1][0] - case["foe_distance"]
-        np.testing.assert_allclose(history[-1], [0.0 - ego_front_y, 0.0 - foe_front_x, -case["ego_speed"], -case["foe_speed"]],
-                                   atol=1e-4)
+        np.testing.assert_allclose(
+            history[-1], [0.0 - ego_front_y, 0.0 - foe_front_x, -case["ego_speed"], -case["foe_speed"]], atol=1e-4
+        )
         assert info["gap_m"] == pytest.approx(case["ego_distance"] - env.scenario.episode.safety_distance_m, abs=1e-4)
 
 
@@ -113,8 +117,11 @@ def test_stopping_40_m_short_is_an_early_stop(make_env):
 
 def test_crawling_far_from_the_obstacle_is_an_early_stop_at_the_time_limit(make_env):
     env = make_env("static_obstacle")
+
     # brake to a crawl above the stopped threshold, then hold it: never "stopped", never arrives
-    policy = lambda info: -1.0 if info["ego_speed"] > 2.0 else hold_speed_action(env.scenario.vehicle, info["ego_speed"], scalar)  # noqa: E731
+    def policy(info):
+        return -1.0 if info["ego_speed"] > 2.0 else hold_speed_action(env.scenario.vehicle, info["ego_speed"], scalar)
+
     infos, _, _ = run(env, policy, {"ego_speed": 14.0, "obstacle_distance": 60.0})
     assert infos[-1]["outcome"] == "early_stop"
     assert infos[-1]["time_s"] == pytest.approx(env.scenario.episode.time_limit_s)
@@ -184,7 +191,7 @@ def test_a_thousand_episodes_leave_no_stray_vehicles(make_env):
     env.reset(seed=0)
     start_time = env.core.stepper.simulation_time_s()
     steps = 0
-    for episode in range(1000):
+    for _episode in range(1000):
         env.reset()
         for _ in range(3):
             env.step(np.array([0.5], np.float32))
@@ -211,14 +218,14 @@ def test_environments_take_net_and_scenario_paths(tmp_path):
         assert env.unwrapped.scenario.kind == "stop_sign"
     finally:
         env.close()
-    from abts.network import NetworkError
+    from abts.world.network import NetworkError
 
     with pytest.raises(NetworkError, match="built for kind 'stop_sign'"):
         gym.make("abts/Intersection-v0", net=str(NETS / "stop_sign.net.xml"), scenario=str(SCENARIOS / "intersection.toml"))
 
 
 def test_a_second_environment_takes_the_simulation_over(make_env):
-    from abts.sumo_stepper import SimulationTakenOver
+    from abts.world.stepper import SimulationTakenOver
 
     first = make_env("static_obstacle")
     first.reset(options={"case": STATIC})
@@ -299,7 +306,7 @@ def test_comfort_speed_power_charges_braking_by_speed_and_nothing_at_rest(make_e
 def test_peak_decel_charges_each_rise_of_the_episode_peak_once_and_sums_to_the_peak(make_env):
     env = make_env("static_obstacle", reward={"peak_decel": 10.0})
     max_brake = env.scenario.vehicle.max_brake_mps2
-    for episode in range(2):  # the second episode's peak starts from zero again
+    for _episode in range(2):  # the second episode's peak starts from zero again
         env.reset(options={"case": {"ego_speed": 27.0, "obstacle_distance": 60.0}})
         peak, total = 0.0, 0.0
         for brake in (0.3, 0.6, 0.6, 0.4, 0.8, 0.5, 0.8):
@@ -333,7 +340,7 @@ def test_progress_pays_for_speed_once_the_crossing_car_has_passed_and_nothing_in
 
 
 def test_reward_overrides_are_checked(make_env):
-    from abts.scenario import ScenarioError
+    from abts.world.scenario import ScenarioError
 
     with pytest.raises(ScenarioError, match="unknown key 'comfort'"):
         make_env("static_obstacle", reward={"comfort": 1.0})

@@ -6,13 +6,14 @@ import math
 
 import numpy as np
 import pytest
-
-from abts.cases import Case, sample_cases
-from abts.evaluate import baselines
-from abts.evaluate.runner import play
-from abts.scenario import load_scenario
-from abts.vehicle import action_for_acceleration, commanded_mps2
 from conftest import SCENARIOS
+
+from abts.control import baselines
+from abts.envs.cases import sample_cases
+from abts.evaluate.runner import play
+from abts.world.case import Case
+from abts.world.scenario import load_scenario
+from abts.world.vehicle import action_for_acceleration, commanded_mps2
 
 STATIC = load_scenario(SCENARIOS / "static_obstacle.toml")
 
@@ -29,7 +30,13 @@ def euler_full_brake_gap(scenario, speed: float, distance: float) -> float:
 
 def test_idm_uses_published_parameters_and_free_road_law():
     idm = baselines.Idm(STATIC)
-    assert (idm.TIME_HEADWAY_S, idm.JAM_DISTANCE_M, idm.MAX_ACCEL_MPS2, idm.COMFORT_DECEL_MPS2, idm.EXPONENT) == (1.6, 2.0, 0.73, 1.67, 4.0)
+    assert (idm.TIME_HEADWAY_S, idm.JAM_DISTANCE_M, idm.MAX_ACCEL_MPS2, idm.COMFORT_DECEL_MPS2, idm.EXPONENT) == (
+        1.6,
+        2.0,
+        0.73,
+        1.67,
+        4.0,
+    )
     idm.reset(Case(ego_speed=20.0, obstacle_distance=60.0), {})
     far = {"ego_speed": 10.0, "gap_m": 1e9}
     assert idm.acceleration_mps2(far, None) == pytest.approx(0.73 * (1 - (10 / 20) ** 4), rel=1e-6)
@@ -113,7 +120,8 @@ def test_intersection_constant_policies_and_time_to_clear(make_env):
     assert trace.ego_rear_to_clear_m[0] > trace.gap_m[0] + env.scenario.vehicle.length_m
     assert cleared[0] == pytest.approx(math.ceil(trace.ego_rear_to_clear_m[0] / 15.0 / 0.1 - 1e-9) * 0.1, abs=1e-6)
     # Full braking from 10 m/s stops about 6 m on, far before the box: an early stop.
-    outcome, trace = play(env, Case(ego_speed=10.0, foe_speed=9.0, ego_distance=45.0, foe_distance=45.0, case="d"),
-                          baselines.Constant(-1.0))
+    outcome, trace = play(
+        env, Case(ego_speed=10.0, foe_speed=9.0, ego_distance=45.0, foe_distance=45.0, case="d"), baselines.Constant(-1.0)
+    )
     assert outcome == "early_stop"
     assert trace.gap_m[-1] > env.scenario.episode.early_stop_gap_m

@@ -10,11 +10,11 @@ import sys
 import numpy as np
 import pytest
 import sumolib
+from conftest import ROOT, SCENARIOS, net_path
 
 from abts.evaluate.cli import main
 from abts.evaluate.metrics import episode_columns
-from abts.scenario import load_scenario
-from conftest import ROOT, SCENARIOS, net_path
+from abts.world.scenario import load_scenario
 
 STATIC_NET = str(net_path("static_obstacle"))
 CROSS_NET = str(net_path("intersection"))
@@ -33,8 +33,8 @@ def run_ok(argv, capsys=None):
 
 
 def save_policy(path, scenario_name: str):
-    from abts.networks import Actor
-    from abts.policy import Policy, describe_scenario, save
+    from abts.agent.actor_critic import Actor
+    from abts.control.policy import Policy, describe_scenario, save
 
     scenario = load_scenario(SCENARIOS / f"{scenario_name}.toml")
     policy = Policy(Actor(np.ones(40)), scenario=describe_scenario(scenario), config={})
@@ -45,9 +45,30 @@ def save_policy(path, scenario_name: str):
 def test_outputs_and_fcd_match_episodes(tmp_path, capsys):
     out = tmp_path / "out"
     checkpoint = save_policy(tmp_path / "learned.pt", "static_obstacle")
-    printed = run_ok(["--policy", "hold-speed", "--policy", "ttc-aeb", "--policy", "full-brake", "--policy", str(checkpoint),
-                      "--net", STATIC_NET, "--episodes", "6", "--seed", "4", "--workers", "1", "--fcd", "--out", str(out)],
-                     capsys).out
+    printed = run_ok(
+        [
+            "--policy",
+            "hold-speed",
+            "--policy",
+            "ttc-aeb",
+            "--policy",
+            "full-brake",
+            "--policy",
+            str(checkpoint),
+            "--net",
+            STATIC_NET,
+            "--episodes",
+            "6",
+            "--seed",
+            "4",
+            "--workers",
+            "1",
+            "--fcd",
+            "--out",
+            str(out),
+        ],
+        capsys,
+    ).out
     scenario = load_scenario(SCENARIOS / "static_obstacle.toml")
     rows = read_csv(out / "episodes.csv")
     assert list(rows[0]) == episode_columns(scenario)
@@ -58,9 +79,20 @@ def test_outputs_and_fcd_match_episodes(tmp_path, capsys):
     assert all(r["avoidable"] == "True" for r in rows)  # full braking never hits in scenario 1's range
 
     summary = json.loads((out / "summary.json").read_text())
-    for key in ("episodes", "collision_rate", "avoidable_collision_rate", "early_stop_rate", "high_speed_rate",
-                "success_rate", "jerk_rms", "max_decel_p95", "max_decel_median", "final_gap_median",
-                "cleared_rate", "time_to_clear_median"):
+    for key in (
+        "episodes",
+        "collision_rate",
+        "avoidable_collision_rate",
+        "early_stop_rate",
+        "high_speed_rate",
+        "success_rate",
+        "jerk_rms",
+        "max_decel_p95",
+        "max_decel_median",
+        "final_gap_median",
+        "cleared_rate",
+        "time_to_clear_median",
+    ):
         assert key in summary["policies"]["ttc-aeb"]
     assert summary["policies"]["hold-speed"]["collision_rate"] == 1.0
     assert summary["policies"]["ttc-aeb"]["avoidable_collision_rate"] == 0.0
@@ -95,8 +127,29 @@ def test_outputs_and_fcd_match_episodes(tmp_path, capsys):
 
 def cross_run(tmp_path, name, workers, extra=(), monkeypatch=None):
     out = tmp_path / name
-    run_ok(["--policy", "idm", "--policy", "ttc-aeb", "--policy", "hold-speed", "--net", CROSS_NET, "--episodes", "12",
-            "--seed", "5", "--workers", str(workers), "--plots", "0", "--out", str(out), *extra])
+    run_ok(
+        [
+            "--policy",
+            "idm",
+            "--policy",
+            "ttc-aeb",
+            "--policy",
+            "hold-speed",
+            "--net",
+            CROSS_NET,
+            "--episodes",
+            "12",
+            "--seed",
+            "5",
+            "--workers",
+            str(workers),
+            "--plots",
+            "0",
+            "--out",
+            str(out),
+            *extra,
+        ]
+    )
     return (out / "episodes.csv").read_text()
 
 
@@ -127,16 +180,27 @@ def _cases_file(tmp_path, text):
 
 
 BAD_INPUTS = {
-    "unknown column": (lambda t: ["--cases", _cases_file(t, "ego_speed,obstacle_distance,speed_kmh\n20,60,72\n")],
-                       "unknown column 'speed_kmh'"),
+    "unknown column": (
+        lambda t: ["--cases", _cases_file(t, "ego_speed,obstacle_distance,speed_kmh\n20,60,72\n")],
+        "unknown column 'speed_kmh'",
+    ),
     "missing column": (lambda t: ["--cases", _cases_file(t, "case,ego_speed\na,20\n")], "missing column 'obstacle_distance'"),
-    "out of range": (lambda t: ["--cases", _cases_file(t, "ego_speed,obstacle_distance\n20,60\n95,60\n")],
-                     "row 3: ego_speed=95.0"),
-    "not a number": (lambda t: ["--cases", _cases_file(t, "ego_speed,obstacle_distance\nfast,60\n")], "row 2: ego_speed='fast'"),
-    "cases and episodes": (lambda t: ["--cases", _cases_file(t, "ego_speed,obstacle_distance\n20,60\n"), "--episodes", "3"],
-                           "either --cases or --episodes"),
-    "other scenario's checkpoint": (lambda t: ["--policy", str(save_policy(t / "cross.pt", "intersection"))],
-                                    "trained for intersection"),
+    "out of range": (
+        lambda t: ["--cases", _cases_file(t, "ego_speed,obstacle_distance\n20,60\n95,60\n")],
+        "row 3: ego_speed=95.0",
+    ),
+    "not a number": (
+        lambda t: ["--cases", _cases_file(t, "ego_speed,obstacle_distance\nfast,60\n")],
+        "row 2: ego_speed='fast'",
+    ),
+    "cases and episodes": (
+        lambda t: ["--cases", _cases_file(t, "ego_speed,obstacle_distance\n20,60\n"), "--episodes", "3"],
+        "either --cases or --episodes",
+    ),
+    "other scenario's checkpoint": (
+        lambda t: ["--policy", str(save_policy(t / "cross.pt", "intersection"))],
+        "trained for intersection",
+    ),
     "unknown built-in": (lambda t: ["--policy", "brake-hard"], "--policy brake-hard: unknown built-in policy"),
     "missing checkpoint": (lambda t: ["--policy", str(t / "nope.pt")], "policy file not found"),
     "unwritable output": (lambda t: ["--out", str(_cases_file(t, "x") + "/sub")], "cannot write to the output folder"),
@@ -159,7 +223,7 @@ def test_bad_input_is_one_line_before_any_work(tmp_path, capsys, problem):
     for flag in ("--policy", "--net", "--out"):
         if flag in extra:  # the case's own value replaces the default one
             i = argv.index(flag)
-            del argv[i:i + 2]
+            del argv[i : i + 2]
     code = main(argv + extra)
     err = capsys.readouterr().err
     assert code == 2
@@ -169,7 +233,7 @@ def test_bad_input_is_one_line_before_any_work(tmp_path, capsys, problem):
 
 
 def test_pretrained_without_a_shipped_policy_is_a_clear_error(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr("abts.env.PROJECT_ROOT", tmp_path)  # a checkout whose policies/ holds none
+    monkeypatch.setattr("abts.data.POLICIES_DIR", tmp_path / "policies")  # an install whose policies/ holds none
     code = main(["--policy", "pretrained", "--net", str(net_path("stop_sign")), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1
@@ -177,23 +241,65 @@ def test_pretrained_without_a_shipped_policy_is_a_clear_error(tmp_path, capsys, 
 
 
 def test_pretrained_is_the_default_policy(tmp_path):
-    code = main(["--net", str(net_path("stop_sign")), "--cases", _cases_file(tmp_path, "ego_speed,obstacle_distance\n20,60\n"),
-                 "--workers", "1", "--plots", "0", "--out", str(tmp_path / "out")])
+    code = main(
+        [
+            "--net",
+            str(net_path("stop_sign")),
+            "--cases",
+            _cases_file(tmp_path, "ego_speed,obstacle_distance\n20,60\n"),
+            "--workers",
+            "1",
+            "--plots",
+            "0",
+            "--out",
+            str(tmp_path / "out"),
+        ]
+    )
     assert code == 0
     assert list(json.loads((tmp_path / "out" / "summary.json").read_text())["policies"]) == ["pretrained"]
 
 
 def test_console_script_error_has_no_traceback(tmp_path):
     cases = _cases_file(tmp_path, "ego_speed,foe_speed\n20,20\n")
-    done = subprocess.run([sys.executable, "-m", "abts.evaluate.cli", "--policy", "idm", "--net", CROSS_NET,
-                           "--cases", cases, "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=60)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "abts.evaluate.cli",
+            "--policy",
+            "idm",
+            "--net",
+            CROSS_NET,
+            "--cases",
+            cases,
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert done.returncode == 2
     assert done.stderr.strip().splitlines() == [f"abts-eval: error: {cases}: missing column 'ego_distance'"]
 
 
 def test_fcd_cases_records_only_the_first_cases(tmp_path):
-    common = ["--policy", "ttc-aeb", "--policy", "idm", "--net", STATIC_NET, "--episodes", "5", "--seed", "2",
-              "--workers", "2", "--plots", "0"]
+    common = [
+        "--policy",
+        "ttc-aeb",
+        "--policy",
+        "idm",
+        "--net",
+        STATIC_NET,
+        "--episodes",
+        "5",
+        "--seed",
+        "2",
+        "--workers",
+        "2",
+        "--plots",
+        "0",
+    ]
     run_ok([*common, "--fcd-cases", "2", "--out", str(tmp_path / "some")])
     run_ok([*common, "--out", str(tmp_path / "none")])
     written = sorted(p.name for p in (tmp_path / "some" / "fcd").iterdir())
@@ -202,11 +308,14 @@ def test_fcd_cases_records_only_the_first_cases(tmp_path):
     assert json.loads((tmp_path / "some" / "summary.json").read_text())["fcd"] is True  # --fcd-cases implies --fcd
 
 
-@pytest.mark.parametrize("extra, expected", [
-    ([], "--gui: sumo-gui needs a display and DISPLAY is not set"),
-    (["--episodes", "11"], "--gui shows at most 10 cases, got 11"),
-    (["--cases", "eleven"], "--gui shows at most 10 cases, got 11"),
-])
+@pytest.mark.parametrize(
+    "extra, expected",
+    [
+        ([], "--gui: sumo-gui needs a display and DISPLAY is not set"),
+        (["--episodes", "11"], "--gui shows at most 10 cases, got 11"),
+        (["--cases", "eleven"], "--gui shows at most 10 cases, got 11"),
+    ],
+)
 def test_gui_limits_are_one_line_errors(tmp_path, capsys, monkeypatch, extra, expected):
     monkeypatch.setattr(sys, "platform", "linux")
     monkeypatch.delenv("DISPLAY", raising=False)  # the case count is checked first
@@ -222,25 +331,51 @@ def test_policy_files_of_one_name_are_labelled_by_their_run(tmp_path):
     import shutil
 
     from abts.evaluate.cli import InputError, resolve_policies
-    from abts.scenario import load_scenario
+    from abts.world.scenario import load_scenario
 
     scenario = load_scenario(ROOT / "scenarios" / "intersection.toml")
     for run in ("run_a", "run_b"):
         (tmp_path / run / "evals").mkdir(parents=True)
         shutil.copy(ROOT / "policies" / "intersection.pt", tmp_path / run / "best.pt")
         shutil.copy(ROOT / "policies" / "intersection.pt", tmp_path / run / "evals" / "ep01600.pt")
-    names = [str(tmp_path / "run_a" / "best.pt"), str(tmp_path / "run_b" / "best.pt"),
-             str(tmp_path / "run_a" / "evals" / "ep01600.pt"), str(tmp_path / "run_b" / "evals" / "ep01600.pt"), "ttc-aeb"]
+    names = [
+        str(tmp_path / "run_a" / "best.pt"),
+        str(tmp_path / "run_b" / "best.pt"),
+        str(tmp_path / "run_a" / "evals" / "ep01600.pt"),
+        str(tmp_path / "run_b" / "evals" / "ep01600.pt"),
+        "ttc-aeb",
+    ]
     assert [label for label, _ in resolve_policies(names, scenario)] == [
-        "run_a_best", "run_b_best", "run_a_ep01600", "run_b_ep01600", "ttc-aeb"]
+        "run_a_best",
+        "run_b_best",
+        "run_a_ep01600",
+        "run_b_ep01600",
+        "ttc-aeb",
+    ]
     with pytest.raises(InputError, match="given twice"):
         resolve_policies([names[0], names[0]], scenario)
 
 
 def test_impact_speed_is_the_collision_steps_speed(tmp_path):
     out = tmp_path / "eval"
-    run_ok(["--net", str(net_path("static_obstacle")), "--policy", "full-throttle", "--policy", "full-brake",
-            "--episodes", "6", "--workers", "1", "--plots", "0", "--out", str(out)])
+    run_ok(
+        [
+            "--net",
+            str(net_path("static_obstacle")),
+            "--policy",
+            "full-throttle",
+            "--policy",
+            "full-brake",
+            "--episodes",
+            "6",
+            "--workers",
+            "1",
+            "--plots",
+            "0",
+            "--out",
+            str(out),
+        ]
+    )
     rows = read_csv(out / "episodes.csv")
     for row in rows:
         if row["outcome"] == "collision":

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
+from conftest import net_path
 
 from abts.evaluate.cli import main
-from conftest import net_path
 
 ray = pytest.importorskip("ray")
 pytestmark = pytest.mark.slow  # a local Ray starts in seconds
@@ -13,8 +13,22 @@ pytestmark = pytest.mark.slow  # a local Ray starts in seconds
 
 def test_ray_matches_local_workers(tmp_path, monkeypatch):
     monkeypatch.delenv("RAY_ADDRESS", raising=False)  # a local Ray, whatever the machine says
-    common = ["--policy", "ttc-aeb", "--policy", "full-throttle", "--net", str(net_path("intersection")),
-              "--episodes", "8", "--seed", "2", "--plots", "0", "--workers", "2"]
+    common = [
+        "--policy",
+        "ttc-aeb",
+        "--policy",
+        "full-throttle",
+        "--net",
+        str(net_path("intersection")),
+        "--episodes",
+        "8",
+        "--seed",
+        "2",
+        "--plots",
+        "0",
+        "--workers",
+        "2",
+    ]
     assert main([*common, "--out", str(tmp_path / "local")]) == 0
     assert main([*common, "--ray", "--fcd", "--out", str(tmp_path / "ray")]) == 0
     assert (tmp_path / "ray" / "episodes.csv").read_text() == (tmp_path / "local" / "episodes.csv").read_text()

@@ -1,4 +1,4 @@
-"""The generated junction family (abts.family, sumo_nets/family/) and the foreign test networks (tests/nets/)."""
+"""The generated junction family (abts.world.family, sumo_nets/family/) and the foreign test networks (tests/nets/)."""
 
 from __future__ import annotations
 
@@ -6,14 +6,14 @@ import gzip
 import math
 from pathlib import Path
 
+import foreign_nets
 import pytest
 import sumolib
+from conftest import NETS, ROOT, SCENARIOS
 from lxml import etree
 
-import foreign_nets
-from abts import family
-from abts.scenario import load_scenario
-from conftest import NETS, ROOT, SCENARIOS
+from abts.world import family
+from abts.world.scenario import load_scenario
 from tools import make_family
 
 FAMILY = NETS / "family"
@@ -128,7 +128,11 @@ def test_family_scenario_loads():
     assert scenario.name == "intersection_family" and scenario.kind == "intersection"
     assert scenario.cases.ego_distance == scenario.cases.foe_distance == (20.0, 80.0)
     assert (scenario.vehicle, scenario.episode, scenario.reward, scenario.road) == (
-        base.vehicle, base.episode, base.reward, base.road)
+        base.vehicle,
+        base.episode,
+        base.reward,
+        base.road,
+    )
 
 
 # -- the foreign test networks ----------------------------------------------------------------------
@@ -202,7 +206,7 @@ def test_skew60(foreign):
     # The gzipped copy is the same network.
     gz = _text(foreign["skew60_gz"])
     plain = foreign["skew60"].read_text(encoding="utf-8")
-    assert gz[gz.index("<net "):] == plain[plain.index("<net "):]
+    assert gz[gz.index("<net ") :] == plain[plain.index("<net ") :]
 
 
 def test_tls4_and_rbl(foreign):

@@ -2,16 +2,13 @@
 
 from __future__ import annotations
 
-
 import pytest
-
 from conftest import net_path
 
+from abts.control.baselines import ORACLE, TargetSpeed, make_builtin
+from abts.envs.env import AbtsEnv
+from abts.world.case import Case
 from tools import feasibility
-
-from abts.cases import Case  # noqa: E402
-from abts.env import AbtsEnv  # noqa: E402
-from abts.evaluate.baselines import ORACLE, TargetSpeed, make_builtin  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -30,10 +27,17 @@ def constants(env):
     return [make_builtin(name, env.scenario) for name in ORACLE]
 
 
-@pytest.mark.parametrize("ego, foe, expected", [
-    (12.0, 12.0, "safe"),        # arrival times matched: yield, then go
-    (27.6, 21.7, "only unsafely"),   # cannot stop short of the box before the crossing car is in it, nor slow to 60 km/h and clear it first
-])
+@pytest.mark.parametrize(
+    "ego, foe, expected",
+    [
+        (12.0, 12.0, "safe"),  # arrival times matched: yield, then go
+        (
+            27.6,
+            21.7,
+            "only unsafely",
+        ),  # cannot stop short of the box before the crossing car is in it, nor slow to 60 km/h and clear it first
+    ],
+)
 def test_classes_of_known_cases(env, ego, foe, expected):
     case = Case(ego_speed=ego, foe_speed=foe, ego_distance=45.0, foe_distance=45.0, case="probe")
     assert feasibility.classify(env, case, plans(env), constants(env)) == expected
@@ -42,8 +46,7 @@ def test_classes_of_known_cases(env, ego, foe, expected):
 def test_a_case_only_a_rule_based_controller_drives_safely_counts_as_drivable(env):
     # Fast ego, fast crossing car: no target speed gets through, ttc-aeb's "brake hard, then go gently" does
     # (validation case s12345_016).
-    case = Case(ego_speed=26.447853740483517, foe_speed=22.41974965962887, ego_distance=45.0, foe_distance=45.0,
-                case="probe")
+    case = Case(ego_speed=26.447853740483517, foe_speed=22.41974965962887, ego_distance=45.0, foe_distance=45.0, case="probe")
     assert feasibility.classify(env, case, plans(env), constants(env)) == "only unsafely"
     rules = [make_builtin(name, env.scenario) for name in feasibility.RULE_BASED]
     assert feasibility.classify(env, case, plans(env) + rules, constants(env)) == "safe"
@@ -54,9 +57,9 @@ def test_a_safe_plan_yields_and_resumes(env):
 
     case = Case(ego_speed=12.0, foe_speed=12.0, ego_distance=45.0, foe_distance=45.0, case="probe")
     outcomes = {u: play(env, case, TargetSpeed(env.scenario, u, 16.0))[0] for u in (0.0, 4.0, 16.0)}
-    assert outcomes[4.0] == "safe"            # slow down, let it pass, go on
-    assert outcomes[0.0] == "early_stop"      # stopping dead 45 m out is farther than 15 m before the box
-    assert outcomes[16.0] == "collision"      # keeping on at the junction speed meets the crossing car
+    assert outcomes[4.0] == "safe"  # slow down, let it pass, go on
+    assert outcomes[0.0] == "early_stop"  # stopping dead 45 m out is farther than 15 m before the box
+    assert outcomes[16.0] == "collision"  # keeping on at the junction speed meets the crossing car
 
 
 def test_static_scenario_is_refused():

@@ -15,19 +15,20 @@ import libsumo
 import numpy as np
 import pytest
 import sumolib
-
-from abts.cases import CaseError, sample_cases
-from abts.env import AbtsEnv
-from abts.evaluate import baselines
-from abts.evaluate.runner import make_policy, play
-from abts.network import DEFAULT_FOREIGN_SCENARIO, NetworkError
-from abts.rules import OUTCOMES
-from abts.scenario import load_scenario
-from abts.sites import SITE_COLUMNS, derive_sites, needs_of
-from abts.vehicle import hold_speed_action
-from abts.xp import scalar
 from conftest import SCENARIOS
 from foreign_nets import MAIN_JUNCTION, NAMES, build
+
+from abts.control import baselines
+from abts.envs.cases import sample_cases
+from abts.envs.env import AbtsEnv
+from abts.envs.rules import OUTCOMES
+from abts.evaluate.runner import make_policy, play
+from abts.world.case import CaseError
+from abts.world.network import DEFAULT_FOREIGN_SCENARIO, NetworkError
+from abts.world.scenario import load_scenario
+from abts.world.sites import SITE_COLUMNS, derive_sites, needs_of
+from abts.world.vehicle import hold_speed_action
+from abts.xp import scalar
 
 SAME_ARRIVAL = {"ego_speed": 15.0, "foe_speed": 15.0, "ego_distance": 45.0, "foe_distance": 45.0}
 
@@ -100,24 +101,35 @@ def via_chain(net, connection) -> list[str]:
 
 
 def passenger_connections(node):
-    return [c for c in node.getConnections()
-            if c.getFrom().getFunction() == "" and c.getTo().getFunction() == "" and c.getDirection() != "t"
-            and c.getFromLane().allows("passenger") and c.getToLane().allows("passenger")]
+    return [
+        c
+        for c in node.getConnections()
+        if c.getFrom().getFunction() == ""
+        and c.getTo().getFunction() == ""
+        and c.getDirection() != "t"
+        and c.getFromLane().allows("passenger")
+        and c.getToLane().allows("passenger")
+    ]
 
 
 def connection_of(node, path) -> object:
     """The junction connection a site's path takes: from its approach lane to its lane on the next edge."""
     a = path.approach
-    found = [c for c in node.getConnections()
-             if c.getFromLane().getID() == lane_id(path, a) and c.getToLane().getID() == lane_id(path, a + 1)]
+    found = [
+        c
+        for c in node.getConnections()
+        if c.getFromLane().getID() == lane_id(path, a) and c.getToLane().getID() == lane_id(path, a + 1)
+    ]
     assert len(found) == 1, (path.edges, path.lanes, found)
     return found[0]
 
 
 # -- 1. sites are libsumo's conflicts ------------------------------------------------------------
 
-@pytest.mark.parametrize("name,junction", [(n, MAIN_JUNCTION[n]) for n in ("skew60", "tls4", "rbl", "osm_small")]
-                         + [("osm_small", "5")])
+
+@pytest.mark.parametrize(
+    "name,junction", [(n, MAIN_JUNCTION[n]) for n in ("skew60", "tls4", "rbl", "osm_small")] + [("osm_small", "5")]
+)
 def test_sites_are_exactly_the_conflicts_libsumo_reports(nets, name, junction):
     path = nets[name]
     needs = needs_of(load_scenario(DEFAULT_FOREIGN_SCENARIO))
@@ -165,12 +177,16 @@ def test_sites_are_exactly_the_conflicts_libsumo_reports(nets, name, junction):
 
 # -- 2. exact placement ----------------------------------------------------------------------------
 
-@pytest.mark.parametrize("name,key,roads", [
-    ("skew60", ("C", "S_in", "N_out", "W_in", "E_out"), ("S_up", "W_up")),  # curved S approach × 60° minor road
-    ("skew60", ("C", "E_in", "W_out", "S_in", "N_out"), ("E_up", "S_up")),
-    ("tls4", ("C", "W_in", "E_out", "S_in", "N_out"), ("W_in", "S_in")),
-    ("rbl", ("C", "W_in", "E_out", "N_in", "S_out"), ("W_in", "N_in")),  # 20 and 25 m/s on an 8.33 m/s street
-])
+
+@pytest.mark.parametrize(
+    "name,key,roads",
+    [
+        ("skew60", ("C", "S_in", "N_out", "W_in", "E_out"), ("S_up", "W_up")),  # curved S approach × 60° minor road
+        ("skew60", ("C", "E_in", "W_out", "S_in", "N_out"), ("E_up", "S_up")),
+        ("tls4", ("C", "W_in", "E_out", "S_in", "N_out"), ("W_in", "S_in")),
+        ("rbl", ("C", "W_in", "E_out", "N_in", "S_out"), ("W_in", "N_in")),  # 20 and 25 m/s on an 8.33 m/s street
+    ],
+)
 def test_cars_start_exactly_where_and_how_fast_the_case_says(open_env, name, key, roads):
     env = open_env(name)
     case = site_case(key, ego_speed=20.0, foe_speed=25.0, ego_distance=45.0, foe_distance=45.0)
@@ -196,6 +212,7 @@ def test_cars_start_exactly_where_and_how_fast_the_case_says(open_env, name, key
 
 
 # -- 3. path following ------------------------------------------------------------------------------
+
 
 def test_the_ego_follows_its_site_path_and_its_route_coordinate_is_sumos(open_env):
     env = open_env("skew60")
@@ -227,12 +244,14 @@ def test_the_ego_follows_its_site_path_and_its_route_coordinate_is_sumos(open_en
             break
         assert steps <= env.scenario.max_steps
     assert before > 10 and info["outcome"] == "safe"
-    visited = [edge for edge, _ in itertools.groupby(":" if lane.startswith(":") else libsumo.lane.getEdgeID(lane)
-                                                      for lane in lanes)]
+    visited = [
+        edge for edge, _ in itertools.groupby(":" if lane.startswith(":") else libsumo.lane.getEdgeID(lane) for lane in lanes)
+    ]
     assert visited == ["S_up", ":", "S_in", ":", "N_out"]  # through node S1 and junction C, onto the exit
 
 
 # -- 4. the foe runs its red light ------------------------------------------------------------------
+
 
 def drive_to_sumo_collision(env, site, speed: float, action: float = 0.0):
     """Step with a constant action; return (episode's last info, info of SUMO's first collision report, collisions).
@@ -275,11 +294,15 @@ def test_the_foe_runs_its_red_light_into_the_ego(open_env):
 
 # -- 5. right of way ignored --------------------------------------------------------------------------
 
-@pytest.mark.parametrize("name,key,foe_must_yield", [
-    ("skew60", ("C", "S_in", "N_out", "W_in", "E_out"), True),    # ego on the major road, foe on the minor
-    ("skew60", ("C", "W_in", "E_out", "S_in", "N_out"), False),   # the other way round
-    ("rbl", ("C", "W_in", "E_out", "N_in", "S_out"), True),       # the ego comes from the foe's right
-])
+
+@pytest.mark.parametrize(
+    "name,key,foe_must_yield",
+    [
+        ("skew60", ("C", "S_in", "N_out", "W_in", "E_out"), True),  # ego on the major road, foe on the minor
+        ("skew60", ("C", "W_in", "E_out", "S_in", "N_out"), False),  # the other way round
+        ("rbl", ("C", "W_in", "E_out", "N_in", "S_out"), True),  # the ego comes from the foe's right
+    ],
+)
 def test_the_foe_ignores_the_right_of_way(open_env, nets, name, key, foe_must_yield):
     node = sumolib.net.readNet(str(nets[name]), withInternal=True).getNode("C")
     connection = {(c.getFrom().getID(), c.getTo().getID()): c for c in passenger_connections(node)}
@@ -294,13 +317,15 @@ def test_the_foe_ignores_the_right_of_way(open_env, nets, name, key, foe_must_yi
 
 # -- 6. gzipped networks -------------------------------------------------------------------------------
 
+
 def test_a_gzipped_network_plays_like_the_plain_one(open_env):
-    case = site_case(("C", "S_in", "N_out", "W_in", "E_out"), ego_speed=17.0, foe_speed=22.0, ego_distance=41.0,
-                     foe_distance=30.5)
+    case = site_case(
+        ("C", "S_in", "N_out", "W_in", "E_out"), ego_speed=17.0, foe_speed=22.0, ego_distance=41.0, foe_distance=30.5
+    )
     observations, keys = [], []
     for name in ("skew60", "skew60_gz"):
         env = open_env(name)
-        obs, info = env.reset(options={"case": case})
+        obs, _info = env.reset(options={"case": case})
         observations.append(obs)
         keys.append([s.key for s in env.core.network.sites])
         env.close()
@@ -309,6 +334,7 @@ def test_a_gzipped_network_plays_like_the_plain_one(open_env):
 
 
 # -- 7. baselines and the oracle ---------------------------------------------------------------------
+
 
 def test_baselines_and_the_oracle_play_sampled_cases_on_a_foreign_network(open_env):
     env = open_env("tls4")
@@ -328,15 +354,18 @@ def test_baselines_and_the_oracle_play_sampled_cases_on_a_foreign_network(open_e
 RBL_SITE = ("C", "W_in", "E_out", "S_in", "N_out")
 
 
-@pytest.mark.parametrize("change,words", [
-    ({"junction": "Z9"}, ["junction", "'Z9'"]),
-    ({"ego_from": "nope"}, ["ego_from", "'nope'"]),
-    ({"foe_from": "E_in", "foe_to": "W_out"}, ["W_in→E_out", "E_in→W_out", "do not conflict"]),  # opposite straights
-    ({"ego_distance": 5000.0}, ["ego_distance", "run-up"]),
-    ({"foe_distance": 5000.0}, ["foe_distance", "run-up"]),
-    ({"ego_to": None, "foe_from": None, "foe_to": None}, ["ego_to", "foe_from", "foe_to"]),
-    ({column: None for column in SITE_COLUMNS}, ["must name its site"]),
-])
+@pytest.mark.parametrize(
+    "change,words",
+    [
+        ({"junction": "Z9"}, ["junction", "'Z9'"]),
+        ({"ego_from": "nope"}, ["ego_from", "'nope'"]),
+        ({"foe_from": "E_in", "foe_to": "W_out"}, ["W_in→E_out", "E_in→W_out", "do not conflict"]),  # opposite straights
+        ({"ego_distance": 5000.0}, ["ego_distance", "run-up"]),
+        ({"foe_distance": 5000.0}, ["foe_distance", "run-up"]),
+        ({"ego_to": None, "foe_from": None, "foe_to": None}, ["ego_to", "foe_from", "foe_to"]),
+        ({column: None for column in SITE_COLUMNS}, ["must name its site"]),
+    ],
+)
 def test_bad_cases_on_a_foreign_network_name_the_key_at_fault(open_env, change, words):
     env = open_env("rbl")
     case = {k: v for k, v in {**site_case(RBL_SITE, **SAME_ARRIVAL), **change}.items() if v is not None}
@@ -357,6 +386,7 @@ def test_an_unknown_junction_is_refused_by_name(nets):
 
 
 # -- 9. the static kinds -----------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("kind", ["stop_sign", "static_obstacle"])
 def test_static_kinds_sample_a_site_and_start_at_the_case_distance(open_env, kind):
@@ -389,6 +419,7 @@ def test_static_kinds_sample_a_site_and_start_at_the_case_distance(open_env, kin
 
 
 # -- 10. seeded sampling ---------------------------------------------------------------------------
+
 
 def test_sampling_on_a_foreign_network_is_seeded_and_draws_its_sites(open_env):
     first, second = open_env("osm_small"), open_env("osm_small")

@@ -7,14 +7,14 @@ import json
 
 import libsumo
 import pytest
-
-from abts.cases import CaseError, case_from_mapping
-from abts.env import AbtsEnv
-from abts.evaluate import cli as eval_cli
-from abts.evaluate.baselines import make_builtin
-from abts.evaluate.runner import play
-from abts.scenario import load_scenario
 from conftest import SCENARIOS, net_path
+
+from abts.control.baselines import make_builtin
+from abts.envs.env import AbtsEnv
+from abts.evaluate import cli as eval_cli
+from abts.evaluate.runner import play
+from abts.world.case import CaseError, case_from_mapping
+from abts.world.scenario import load_scenario
 
 
 def stop_distance_m(scenario_file, friction: float) -> float:
@@ -37,7 +37,9 @@ def test_stop_distances_follow_the_grip(tmp_path):
     assert stop_distance_m(SCENARIOS / "static_obstacle.toml", 1.0) == pytest.approx(23.4, abs=1.0)
     # With a brake stronger than the tyres, the grip binds: 20.4 − 1.0 m at μ 1.0.
     strong = tmp_path / "strong_brake.toml"
-    strong.write_text((SCENARIOS / "static_obstacle.toml").read_text().replace("max_brake_mps2 = 8.0", "max_brake_mps2 = 12.0"))
+    strong.write_text(
+        (SCENARIOS / "static_obstacle.toml").read_text().replace("max_brake_mps2 = 8.0", "max_brake_mps2 = 12.0")
+    )
     assert stop_distance_m(strong, 1.0) == pytest.approx(19.4, abs=1.0)
 
 
@@ -65,8 +67,29 @@ def test_a_friction_range_is_sampled_and_needs_explicit_cases_to_say(tmp_path):
 
 def test_abts_eval_friction_replays_the_same_cases_on_ice(tmp_path, capsys):
     out = tmp_path / "ice"
-    assert eval_cli.main(["--net", str(net_path("static_obstacle")), "--policy", "ttc-aeb", "--policy", "hold-speed",
-                          "--episodes", "5", "--workers", "1", "--plots", "0", "--friction", "0.1", "--out", str(out)]) == 0
+    assert (
+        eval_cli.main(
+            [
+                "--net",
+                str(net_path("static_obstacle")),
+                "--policy",
+                "ttc-aeb",
+                "--policy",
+                "hold-speed",
+                "--episodes",
+                "5",
+                "--workers",
+                "1",
+                "--plots",
+                "0",
+                "--friction",
+                "0.1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     rows = list(csv.DictReader((out / "episodes.csv").open()))
     assert {r["friction"] for r in rows} == {"0.1"}
     assert "friction 0.1 for every case" in json.loads((out / "summary.json").read_text())["cases_source"]
@@ -77,8 +100,8 @@ def test_abts_eval_friction_replays_the_same_cases_on_ice(tmp_path, capsys):
 def test_an_agent_that_observes_friction_gets_it_after_the_papers_40():
     import numpy as np
 
-    from abts.networks import Actor
-    from abts.policy import Policy, describe_scenario
+    from abts.agent.actor_critic import Actor
+    from abts.control.policy import Policy, describe_scenario
 
     case = {"ego_speed": 20.0, "obstacle_distance": 60.0, "friction": 0.4}
     plain, seeing = (AbtsEnv(net=net_path("static_obstacle"), observe_friction=flag) for flag in (False, True))
@@ -99,14 +122,51 @@ def test_an_agent_that_observes_friction_gets_it_after_the_papers_40():
 
 @pytest.mark.slow
 def test_train_observing_friction_and_evaluate_beside_a_plain_policy(tmp_path):
-    from abts import train
+    from abts.training import train
 
     out = tmp_path / "run"
-    assert train.main(["--net", str(net_path("static_obstacle")), "--observe-friction", "true", "--episodes", "4",
-                       "--eval-every", "2", "--eval-cases", "3", "--out", str(out)]) == 0
-    assert eval_cli.main(["--net", str(net_path("static_obstacle")), "--policy", str(out / "best.pt"),
-                          "--policy", "pretrained", "--episodes", "3", "--workers", "1", "--plots", "0",
-                          "--friction", "0.4", "--out", str(tmp_path / "eval")]) == 0
+    assert (
+        train.main(
+            [
+                "--net",
+                str(net_path("static_obstacle")),
+                "--observe-friction",
+                "true",
+                "--episodes",
+                "4",
+                "--eval-every",
+                "2",
+                "--eval-cases",
+                "3",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    assert (
+        eval_cli.main(
+            [
+                "--net",
+                str(net_path("static_obstacle")),
+                "--policy",
+                str(out / "best.pt"),
+                "--policy",
+                "pretrained",
+                "--episodes",
+                "3",
+                "--workers",
+                "1",
+                "--plots",
+                "0",
+                "--friction",
+                "0.4",
+                "--out",
+                str(tmp_path / "eval"),
+            ]
+        )
+        == 0
+    )
     with pytest.raises(SystemExit) as stop:  # argparse's own one-line error, as for every flag
         train.main(["--net", str(net_path("static_obstacle")), "--observe-friction", "maybe", "--out", str(tmp_path / "bad")])
     assert stop.value.code == 2

@@ -12,17 +12,18 @@ import sys
 
 import pytest
 import sumolib
+from conftest import NAMES, NETS, SCENARIOS, net_path
 
 from abts.evaluate import view
 from abts.evaluate.cli import main as eval_main
-from abts.network import read_network
-from abts.scenario import load_scenario
-from abts.sumo_stepper import SumoStepper
-from conftest import NAMES, NETS, SCENARIOS, net_path
+from abts.world.network import read_network
+from abts.world.scenario import load_scenario
+from abts.world.stepper import SumoStepper
 
 XVFB = shutil.which("xvfb-run")
-needs_display = pytest.mark.skipif(XVFB is None, reason="xvfb-run not found (Debian package xvfb): no virtual display "
-                                                        "for sumo-gui")
+needs_display = pytest.mark.skipif(
+    XVFB is None, reason="xvfb-run not found (Debian package xvfb): no virtual display for sumo-gui"
+)
 EVAL = [sys.executable, "-m", "abts.evaluate.cli"]
 VIEW = [sys.executable, "-m", "abts.evaluate.view"]
 
@@ -34,14 +35,29 @@ def under_xvfb(command, **kwargs):
 
 def positions(fcd_path):
     """{(time, vehicle or person): (x, y)} of an FCD file, to 2 decimals as SUMO writes them."""
-    return {(step.time, v.id): (v.x, v.y) for step in sumolib.xml.parse(str(fcd_path), "timestep")
-            for v in [*(step.vehicle or []), *(step.person or [])]}
+    return {
+        (step.time, v.id): (v.x, v.y)
+        for step in sumolib.xml.parse(str(fcd_path), "timestep")
+        for v in [*(step.vehicle or []), *(step.person or [])]
+    }
 
 
 @needs_display
 def test_eval_gui_plays_the_same_episodes_as_headless(tmp_path):
-    common = ["--policy", "pretrained", "--policy", "ttc-aeb", "--net", str(net_path("intersection")), "--episodes", "2",
-              "--seed", "4", "--plots", "0"]
+    common = [
+        "--policy",
+        "pretrained",
+        "--policy",
+        "ttc-aeb",
+        "--net",
+        str(net_path("intersection")),
+        "--episodes",
+        "2",
+        "--seed",
+        "4",
+        "--plots",
+        "0",
+    ]
     done = under_xvfb([*EVAL, *common, "--gui", "--gui-delay", "0", "--out", str(tmp_path / "gui")])
     assert done.returncode == 0, done.stderr[-2000:]
     assert eval_main([*common, "--workers", "1", "--out", str(tmp_path / "headless")]) == 0
@@ -51,12 +67,32 @@ def test_eval_gui_plays_the_same_episodes_as_headless(tmp_path):
 
 
 @needs_display
-@pytest.mark.parametrize("name", [*NAMES, "pedestrian"])
+@pytest.mark.parametrize("name", NAMES)
 def test_view_replays_what_abts_eval_recorded(tmp_path, name):
-    """Persons too: abts-view replays the pedestrian as a pedestrian-shaped vehicle (sumo-gui 1.28 crashes on a replayed person)."""
+    """Persons too: abts-view replays the pedestrian as a pedestrian-shaped vehicle (sumo-gui 1.28 crashes on a
+    replayed person)."""
     out = tmp_path / "eval"
-    assert eval_main(["--policy", "ttc-aeb", "--net", str(net_path(name)), "--episodes", "3", "--fcd-cases", "1",
-                      "--workers", "1", "--plots", "0", "--out", str(out)]) == 0
+    assert (
+        eval_main(
+            [
+                "--policy",
+                "ttc-aeb",
+                "--net",
+                str(net_path(name)),
+                "--episodes",
+                "3",
+                "--fcd-cases",
+                "1",
+                "--workers",
+                "1",
+                "--plots",
+                "0",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     recorded = out / "fcd" / "s0_0__ttc-aeb.fcd.xml"
     replayed = tmp_path / "replayed.fcd.xml"
     # The network comes from the file's own header; arguments after -- go to sumo-gui.
@@ -65,14 +101,19 @@ def test_view_replays_what_abts_eval_recorded(tmp_path, name):
     got, wanted = positions(replayed), positions(recorded)
     assert got.keys() == wanted.keys()  # every car and person at every recorded step, and nothing else
     for key, (x, y) in wanted.items():  # cars exactly; a person on a walking area may land up to 0.5 m off its spot
-        assert (got[key] == (x, y)) if not key[1].startswith("pedestrian") else \
-            abs(float(got[key][0]) - float(x)) + abs(float(got[key][1]) - float(y)) < 0.5, key
+        assert (
+            (got[key] == (x, y))
+            if not key[1].startswith("pedestrian")
+            else abs(float(got[key][0]) - float(x)) + abs(float(got[key][1]) - float(y)) < 0.5
+        ), key
 
 
 def test_view_bad_input_is_one_line(tmp_path, capsys):
     fcd = tmp_path / "x.fcd.xml"
-    fcd.write_text('<fcd-export><timestep time="0.00"><vehicle id="ego.0" x="0" y="0" type="ego_type" '
-                   'lane="road_0"/></timestep></fcd-export>\n')
+    fcd.write_text(
+        '<fcd-export><timestep time="0.00"><vehicle id="ego.0" x="0" y="0" type="ego_type" '
+        'lane="road_0"/></timestep></fcd-export>\n'
+    )
     not_xml = tmp_path / "notes.txt"
     not_xml.write_text("hello\n")
     problems = {
@@ -89,13 +130,14 @@ def test_view_bad_input_is_one_line(tmp_path, capsys):
         assert err.count("\n") == 1 and err.startswith("abts-view: error: ") and expected in err, err
 
 
-@pytest.mark.parametrize("display, expected", [(None, "DISPLAY is not set"),
-                                               (":4242", "no X server runs on DISPLAY=:4242")])
+@pytest.mark.parametrize("display, expected", [(None, "DISPLAY is not set"), (":4242", "no X server runs on DISPLAY=:4242")])
 def test_view_needs_a_display(tmp_path, capsys, monkeypatch, display, expected):
     # sumo-gui's toolkit would end the process itself: the display is checked before it starts.
     fcd = tmp_path / "x.fcd.xml"
-    fcd.write_text('<fcd-export><timestep time="0.00"><vehicle id="ego.0" x="0" y="0" type="ego_type" '
-                   'lane="road_0"/></timestep></fcd-export>\n')
+    fcd.write_text(
+        '<fcd-export><timestep time="0.00"><vehicle id="ego.0" x="0" y="0" type="ego_type" '
+        'lane="road_0"/></timestep></fcd-export>\n'
+    )
     monkeypatch.setattr(sys, "platform", "linux")
     if display is None:
         monkeypatch.delenv("DISPLAY", raising=False)

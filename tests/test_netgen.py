@@ -8,11 +8,11 @@ import sys
 
 import pytest
 import sumolib
-
-from abts.netgen import netconvert_binary
-from abts.network import NetworkError, read_network, scenario_path_for
-from abts.scenario import load_scenario
 from conftest import NAMES, NETS, ROOT, SCENARIOS, net_path
+
+from abts.world.generate import netconvert_binary
+from abts.world.network import NetworkError, read_network, scenario_path_for
+from abts.world.scenario import load_scenario
 
 
 def test_committed_networks_match_a_fresh_build():
@@ -26,7 +26,11 @@ def test_outputs_record_what_made_them():
     assert "generated on" not in text  # netconvert's time stamp is dropped: builds are deterministic
     for generated in ("rou.xml", "scene.rou.xml", "view.xml", "con.xml", "sumocfg"):
         assert "tools/make_nets.py" in (NETS / f"intersection.{generated}").read_text()
-    assert scenario_path_for(NETS / "intersection.net.xml") == SCENARIOS / "intersection.toml"
+    assert scenario_path_for(NETS / "intersection.net.xml").resolve() == (SCENARIOS / "intersection.toml").resolve()
+
+
+#: The kinds whose scenes hold only cars (the pedestrian street's scene: tests/test_pedestrian.py).
+CAR_NAMES = [name for name in NAMES if name != "pedestrian"]
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -40,7 +44,7 @@ def net_length(name: str, lane: str) -> float:
     return sumolib.net.readNet(str(net_path(name))).getLane(lane).getLength()
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", CAR_NAMES)
 def test_geometry_fits_the_scenario(name):
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
     network = read_network(net_path(name), scenario)
@@ -90,8 +94,12 @@ def test_bad_networks_give_one_line_errors(tmp_path):
 def test_make_nets_reports_bad_scenarios(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text((SCENARIOS / "intersection.toml").read_text().replace("time_limit_s = 7.5", "time_limit_s = -1"))
-    result = subprocess.run([sys.executable, "tools/make_nets.py", "--scenario", str(bad), "--out-dir", str(tmp_path)],
-                            cwd=ROOT, capture_output=True, text=True)
+    result = subprocess.run(
+        [sys.executable, "tools/make_nets.py", "--scenario", str(bad), "--out-dir", str(tmp_path)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert result.returncode == 1
     assert result.stderr.strip().splitlines() == [f"Error: {bad}: [episode] time_limit_s: must be > 0, got -1.0"]
     assert not list(tmp_path.glob("*.net.xml"))
@@ -129,15 +137,16 @@ libsumo.close()
 def open_sumocfg(name: str) -> dict:
     import json
 
-    done = subprocess.run([sys.executable, "-c", _OPEN_SUMOCFG, str(NETS / f"{name}.sumocfg")], capture_output=True,
-                          text=True, timeout=60)
+    done = subprocess.run(
+        [sys.executable, "-c", _OPEN_SUMOCFG, str(NETS / f"{name}.sumocfg")], capture_output=True, text=True, timeout=60
+    )
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout)
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", CAR_NAMES)
 def test_sumocfg_opens_with_the_representative_case(name):
-    from abts.netgen import representative_case
+    from abts.world.generate import representative_case
 
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
     site = read_network(net_path(name), scenario).sites[0]
@@ -148,12 +157,14 @@ def test_sumocfg_opens_with_the_representative_case(name):
     if name == "static_obstacle":
         assert set(first) == {"ego.0", "obstacle.0"}
         assert first["obstacle.0"] == pytest.approx([site.target_xy[0] + scenario.vehicle.length_m, 0.0, 0.0], abs=0.01)
-        assert first["ego.0"] == pytest.approx([site.target_xy[0] - case["obstacle_distance"], 0.0, case["ego_speed"]],
-                                               abs=0.01)
+        assert first["ego.0"] == pytest.approx(
+            [site.target_xy[0] - case["obstacle_distance"], 0.0, case["ego_speed"]], abs=0.01
+        )
     elif name == "stop_sign":
         assert set(first) == {"ego.0"}
-        assert first["ego.0"] == pytest.approx([0.0, site.target_xy[1] - case["obstacle_distance"], case["ego_speed"]],
-                                               abs=0.01)
+        assert first["ego.0"] == pytest.approx(
+            [0.0, site.target_xy[1] - case["obstacle_distance"], case["ego_speed"]], abs=0.01
+        )
     else:
         assert set(first) == {"ego.0", "foe.0"}
         net = sumolib.net.readNet(str(net_path(name)))
@@ -163,7 +174,7 @@ def test_sumocfg_opens_with_the_representative_case(name):
 
 
 def test_sumocfg_cars_behave_as_in_the_scenario():
-    from abts.netgen import representative_case
+    from abts.world.generate import representative_case
 
     scenario = load_scenario(SCENARIOS / "static_obstacle.toml")
     static = open_sumocfg("static_obstacle")  # SUMO's driver stops behind the stopped car, at the safety distance

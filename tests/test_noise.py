@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from abts.noise import OrnsteinUhlenbeckNoise
+from abts.agent.noise import OrnsteinUhlenbeckNoise
 
 
 def ou(seed=0, theta=0.15, sigma=0.2, dt=1.0, mu=0.0):

@@ -9,20 +9,20 @@ import gymnasium as gym
 import libsumo
 import numpy as np
 import pytest
-
-import abts  # noqa: F401  (registers the environments)
-from abts import pedestrian
-from abts.cases import CaseError, case_from_mapping, sample_cases
-from abts.evaluate import cli as eval_cli
-from abts.evaluate.baselines import make_builtin
-from abts.evaluate.protocols import PROTOCOLS, protocol_cases
-from abts.evaluate.runner import play
-from abts.scenario import load_scenario
 from conftest import SCENARIOS, net_path
 
+import abts  # noqa: F401  (registers the environments)
+from abts.control.baselines import make_builtin
+from abts.envs.cases import sample_cases
+from abts.envs.protocols import PROTOCOLS, protocol_cases
+from abts.evaluate import cli as eval_cli
+from abts.evaluate.runner import play
+from abts.world import pedestrian
+from abts.world.case import CaseError, case_from_mapping
+from abts.world.scenario import load_scenario
+
 #: Euro NCAP's CPNA-50 at 40 km/h: an adult walking from the near side, hit mid-car at constant speeds.
-CPNA50 = {"ego_speed": 11.11, "ego_distance": 62.34, "pedestrian_speed": 1.39, "pedestrian_side": "near",
-          "impact_offset": 0.5}
+CPNA50 = {"ego_speed": 11.11, "ego_distance": 62.34, "pedestrian_speed": 1.39, "pedestrian_side": "near", "impact_offset": 0.5}
 
 
 @pytest.fixture
@@ -153,15 +153,18 @@ def test_sampled_cases_keep_the_euro_ncap_ranges_and_start_on_a_footpath():
         assert not case.occluded or case.pedestrian_side == "near"
 
 
-@pytest.mark.parametrize("key, value, message", [
-    ("pedestrian_side", "left", "pedestrian_side='left' is not one of \\['near', 'far'\\]"),
-    ("impact_offset", 1.2, "impact_offset=1.2 is outside \\[0, 1\\]"),
-    ("impact_offset", -0.1, "impact_offset=-0.1 is outside"),
-    ("friction", 0.0, "friction=0.0 is outside"),
-    ("friction", 1.6, "friction=1.6 is outside"),
-    ("occluded", "maybe", "occluded='maybe' is not true or false"),
-    ("ego_distance", 10.0, "would start .* inside the street"),
-])
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        ("pedestrian_side", "left", "pedestrian_side='left' is not one of \\['near', 'far'\\]"),
+        ("impact_offset", 1.2, "impact_offset=1.2 is outside \\[0, 1\\]"),
+        ("impact_offset", -0.1, "impact_offset=-0.1 is outside"),
+        ("friction", 0.0, "friction=0.0 is outside"),
+        ("friction", 1.6, "friction=1.6 is outside"),
+        ("occluded", "maybe", "occluded='maybe' is not true or false"),
+        ("ego_distance", 10.0, "would start .* inside the street"),
+    ],
+)
 def test_bad_pedestrian_cases_name_the_key(key, value, message):
     scenario = load_scenario(SCENARIOS / "pedestrian.toml")
     with pytest.raises(CaseError, match=message):
@@ -173,8 +176,9 @@ def test_bad_pedestrian_cases_name_the_key(key, value, message):
 def test_bad_cases_file_is_one_line_and_exit_2(tmp_path, capsys):
     cases = tmp_path / "cases.csv"
     cases.write_text("ego_speed,ego_distance,pedestrian_speed,pedestrian_side,impact_offset\n11.11,62.34,1.39,left,0.5\n")
-    code = eval_cli.main(["--net", str(net_path("pedestrian")), "--policy", "hold-speed", "--cases", str(cases),
-                          "--out", str(tmp_path / "out")])
+    code = eval_cli.main(
+        ["--net", str(net_path("pedestrian")), "--policy", "hold-speed", "--cases", str(cases), "--out", str(tmp_path / "out")]
+    )
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and "row 2" in err and "pedestrian_side" in err
     assert not (tmp_path / "out").exists()
@@ -186,21 +190,41 @@ def test_protocol_grids_are_euro_ncaps(tmp_path):
     assert [len(grids[n]) for n in ("euro-ncap-cpna", "euro-ncap-cpfa", "euro-ncap-cpnc")] == [22, 11, 11]
     speeds_kmh = sorted({round(c.ego_speed * 3.6) for c in grids["euro-ncap-cpna"]})
     assert speeds_kmh == list(range(10, 61, 5))
-    assert {(c.pedestrian_side, round(c.pedestrian_speed * 3.6), c.impact_offset, c.occluded) for c in grids["euro-ncap-cpfa"]} \
-        == {("far", 8, 0.5, False)}
+    assert {
+        (c.pedestrian_side, round(c.pedestrian_speed * 3.6), c.impact_offset, c.occluded) for c in grids["euro-ncap-cpfa"]
+    } == {("far", 8, 0.5, False)}
     assert all(c.occluded for c in grids["euro-ncap-cpnc"])
     for case in (c for grid in grids.values() for c in grid):  # the car reaches the line as the pedestrian the point
-        walked = abs(pedestrian.impact_lateral_m(scenario, case.pedestrian_side, case.impact_offset)
-                     - pedestrian.start_lateral_m(scenario, case))
+        walked = abs(
+            pedestrian.impact_lateral_m(scenario, case.pedestrian_side, case.impact_offset)
+            - pedestrian.start_lateral_m(scenario, case)
+        )
         assert walked / case.pedestrian_speed == pytest.approx(case.ego_distance / case.ego_speed, rel=1e-3)
         assert pedestrian.start_problem(scenario, case) is None
 
 
 def test_abts_eval_protocol_with_fcd_of_the_person(tmp_path):
     out = tmp_path / "ped"
-    code = eval_cli.main(["--net", str(net_path("pedestrian")), "--policy", "ttc-aeb", "--policy", "hold-speed",
-                          "--protocol", "euro-ncap-cpfa", "--fcd-cases", "1", "--workers", "1", "--plots", "1",
-                          "--out", str(out)])
+    code = eval_cli.main(
+        [
+            "--net",
+            str(net_path("pedestrian")),
+            "--policy",
+            "ttc-aeb",
+            "--policy",
+            "hold-speed",
+            "--protocol",
+            "euro-ncap-cpfa",
+            "--fcd-cases",
+            "1",
+            "--workers",
+            "1",
+            "--plots",
+            "1",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["cases"] == 11 and summary["cases_source"] == "protocol euro-ncap-cpfa"
@@ -208,7 +232,8 @@ def test_abts_eval_protocol_with_fcd_of_the_person(tmp_path):
     assert summary["policies"]["ttc-aeb"]["avoidable_collision_rate"] == 0.0
     assert summary["policies"]["hold-speed"]["impact_speed_mean_mps"] == pytest.approx(
         np.mean([c.ego_speed for c in protocol_cases(load_scenario(SCENARIOS / "pedestrian.toml"), "euro-ncap-cpfa")]),
-        abs=0.05)
+        abs=0.05,
+    )
     fcd = (out / "fcd" / "cpfa-50_10kmh__hold-speed.fcd.xml").read_text()
     assert '<person id="pedestrian.0"' in fcd
     with pytest.raises(eval_cli.InputError, match="invalid choice: 'euro-ncap-cpxx'"):
@@ -216,8 +241,18 @@ def test_abts_eval_protocol_with_fcd_of_the_person(tmp_path):
 
 
 def test_protocol_needs_the_pedestrian_scenario(tmp_path, capsys):
-    code = eval_cli.main(["--net", str(net_path("static_obstacle")), "--policy", "hold-speed",
-                          "--protocol", "euro-ncap-cpna", "--out", str(tmp_path / "o")])
+    code = eval_cli.main(
+        [
+            "--net",
+            str(net_path("static_obstacle")),
+            "--policy",
+            "hold-speed",
+            "--protocol",
+            "euro-ncap-cpna",
+            "--out",
+            str(tmp_path / "o"),
+        ]
+    )
     assert code == 2 and "--protocol" in capsys.readouterr().err
 
 
@@ -227,7 +262,7 @@ def test_copies_in_one_simulation_each_have_their_pedestrian():
         obs, info = envs.reset(seed=4)
         assert obs.shape == (3, 40) and len(libsumo.person.getIDList()) == 3
         for _ in range(30):
-            obs, reward, terminated, truncated, info = envs.step(np.zeros((3, 1)))
+            obs, _reward, _terminated, _truncated, info = envs.step(np.zeros((3, 1)))
         assert np.all(np.isfinite(obs)) and info["visible"].shape == (3,)
     finally:
         envs.close()
@@ -250,14 +285,47 @@ def test_a_short_real_training_run_on_the_pedestrian_street(tmp_path):
     import sys
 
     out = tmp_path / "run"
-    done = subprocess.run([sys.executable, "-m", "abts.train", "--net", str(net_path("pedestrian")), "--episodes", "12",
-                           "--envs", "2", "--eval-every", "6", "--eval-cases", "4", "--out", str(out)],
-                          capture_output=True, text=True, timeout=600)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "abts.training.train",
+            "--net",
+            str(net_path("pedestrian")),
+            "--episodes",
+            "12",
+            "--envs",
+            "2",
+            "--eval-every",
+            "6",
+            "--eval-cases",
+            "4",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stderr[-2000:]
     rows = (out / "metrics.csv").read_text().splitlines()
     assert len(rows) == 13 and json.loads((out / "config.json").read_text())["scenario_name"] == "pedestrian"
-    code = eval_cli.main(["--net", str(net_path("pedestrian")), "--policy", str(out / "best.pt"), "--protocol",
-                          "euro-ncap-cpnc", "--workers", "1", "--plots", "0", "--out", str(tmp_path / "eval")])
+    code = eval_cli.main(
+        [
+            "--net",
+            str(net_path("pedestrian")),
+            "--policy",
+            str(out / "best.pt"),
+            "--protocol",
+            "euro-ncap-cpnc",
+            "--workers",
+            "1",
+            "--plots",
+            "0",
+            "--out",
+            str(tmp_path / "eval"),
+        ]
+    )
     assert code == 0
     summary = json.loads((tmp_path / "eval" / "summary.json").read_text())
     assert summary["cases"] == 11 and set(summary["policies"]) == {"best"}
@@ -266,16 +334,25 @@ def test_a_short_real_training_run_on_the_pedestrian_street(tmp_path):
 def test_over_the_crossing_above_the_streets_limit_is_high_speed():
     from types import SimpleNamespace
 
-    from abts import rules
+    from abts.envs import rules
     from abts.xp import scalar
 
     scenario = load_scenario(SCENARIOS / "pedestrian.toml")
     frame = rules.WalkFrame(origin_x=0.0, origin_y=-1.6, along_x=1.0, along_y=0.0, line_m=150.0, sign=-1.0, occluded=False)
 
     def outcome(front_m, speed_mps):
-        readings = SimpleNamespace(ego_x=front_m - 150.0, ego_y=-1.6, ego_speed=speed_mps, ego_heading=0.0, other_x=0.3,
-                                   other_y=22.0, other_speed=1.39, other_heading=-math.pi / 2, sumo_collision=False,
-                                   ego_route_m=front_m)
+        readings = SimpleNamespace(
+            ego_x=front_m - 150.0,
+            ego_y=-1.6,
+            ego_speed=speed_mps,
+            ego_heading=0.0,
+            other_x=0.3,
+            other_y=22.0,
+            other_speed=1.39,
+            other_heading=-math.pi / 2,
+            sumo_collision=False,
+            ego_route_m=front_m,
+        )
         sit = rules.situation(scenario, readings, frame, scalar)
         return rules.OUTCOMES[rules.outcomes(scenario, sit, speed_mps, False, False, 0, scalar)]
 

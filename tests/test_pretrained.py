@@ -8,28 +8,32 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from abts import policy as policies
-from abts.cases import Case
-from abts.env import PROJECT_ROOT, AbtsEnv
-from abts.evaluate.baselines import Constant, HoldSpeed, Learned
-from abts.evaluate.runner import play
 from conftest import NAMES, net_path
+
+from abts.control import policy as policies
+from abts.control.baselines import Constant, HoldSpeed
+from abts.control.wrappers import Learned
+from abts.data import POLICIES_DIR
+from abts.envs.env import AbtsEnv
+from abts.evaluate.runner import play
+from abts.world.case import Case
 
 SPEEDS = (9.0, 12.5, 16.0, 20.0, 24.0, 27.5)
 
 
 def cases(name):
     if name == "intersection":
-        return [{"ego_speed": e, "foe_speed": f, "ego_distance": 45.0, "foe_distance": 45.0}
-                for e in SPEEDS[::2] for f in SPEEDS[1::2]] + [{"ego_speed": 15.0, "foe_speed": 15.0, "ego_distance": 45.0,
-                                                                   "foe_distance": 45.0}]
+        return [
+            {"ego_speed": e, "foe_speed": f, "ego_distance": 45.0, "foe_distance": 45.0}
+            for e in SPEEDS[::2]
+            for f in SPEEDS[1::2]
+        ] + [{"ego_speed": 15.0, "foe_speed": 15.0, "ego_distance": 45.0, "foe_distance": 45.0}]
     return [{"ego_speed": v, "obstacle_distance": 60.0} for v in SPEEDS]
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_shipped_policy_avoids_avoidable_collisions_and_early_stops(name):
-    path = PROJECT_ROOT / "policies" / f"{name}.pt"
+    path = POLICIES_DIR / f"{name}.pt"
     env = AbtsEnv(net=net_path(name))
     try:
         shipped = policies.load(path, env.scenario)
@@ -45,16 +49,17 @@ def test_shipped_policy_avoids_avoidable_collisions_and_early_stops(name):
 
 
 def test_policies_refuse_another_scenario():
-    from abts.scenario import load_scenario
     from conftest import SCENARIOS
 
+    from abts.world.scenario import load_scenario
+
     with pytest.raises(policies.PolicyError, match="trained for intersection"):
-        policies.load(PROJECT_ROOT / "policies" / "intersection.pt", load_scenario(SCENARIOS / "static_obstacle.toml"))
+        policies.load(POLICIES_DIR / "intersection.pt", load_scenario(SCENARIOS / "static_obstacle.toml"))
     batch = np.zeros((3, 40), np.float32)
-    assert policies.load(PROJECT_ROOT / "policies" / "intersection.pt")(batch).shape == (3, 1)
+    assert policies.load(POLICIES_DIR / "intersection.pt")(batch).shape == (3, 1)
 
 
-@pytest.mark.parametrize("name", [*NAMES, "pedestrian"])
+@pytest.mark.parametrize("name", NAMES)
 @pytest.mark.parametrize("friction", ["0.9", "0.7"])
 def test_shipped_policy_behind_the_filter_collides_on_no_avoidable_case(name, friction, tmp_path):
     """The revised bar's first point on a small sample, dry and wet: abts-eval's own oracle and accounting."""
@@ -63,8 +68,27 @@ def test_shipped_policy_behind_the_filter_collides_on_no_avoidable_case(name, fr
     from abts.evaluate.cli import main
 
     out = tmp_path / "eval"
-    assert main(["--policy", "pretrained+shield", "--net", str(net_path(name)), "--episodes", "40", "--seed", "99",
-                 "--friction", friction, "--plots", "0", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "--policy",
+                "pretrained+shield",
+                "--net",
+                str(net_path(name)),
+                "--episodes",
+                "40",
+                "--seed",
+                "99",
+                "--friction",
+                friction,
+                "--plots",
+                "0",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert summary["avoidable_cases"] > 30
     assert summary["policies"]["pretrained+shield"]["avoidable_collision_rate"] == 0.0

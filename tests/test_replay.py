@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from abts.replay import ReplayBuffer
+from abts.agent.replay_buffer import ReplayBuffer
 
 
 def buffer(capacity=5, batch=4, seed=0, obs_dim=3):
@@ -34,8 +34,13 @@ def test_add_batch_wraps_like_single_adds():
     fill(a, 4, start=3)
     fill(b, 3)
     rows = np.arange(3, 7)
-    b.add_batch(np.repeat(rows[:, None], 3, 1).astype(np.float32), rows[:, None] / 100, rows.astype(float),
-                np.repeat(rows[:, None] + 0.5, 3, 1), rows % 2 == 0)
+    b.add_batch(
+        np.repeat(rows[:, None], 3, 1).astype(np.float32),
+        rows[:, None] / 100,
+        rows.astype(float),
+        np.repeat(rows[:, None] + 0.5, 3, 1),
+        rows % 2 == 0,
+    )
     for name in ("obs", "actions", "rewards", "next_obs", "terminated"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     assert (a.position, a.size) == (b.position, b.size)

@@ -6,9 +6,9 @@ import subprocess
 import sys
 
 import pytest
+from conftest import ROOT
 
 from abts.results import cli
-from conftest import ROOT
 
 BAD = [
     (["--ship-candidates", "0"], "--ship-candidates must be at least 1, got 0"),
@@ -32,8 +32,12 @@ def test_a_bad_value_is_one_line_and_exit_2(args, message, capsys):
 
 
 def test_the_script_is_a_thin_entry_point_to_the_package():
-    done = subprocess.run([sys.executable, str(ROOT / "tools" / "results.py"), "--ship-candidates", "0"],
-                          capture_output=True, text=True, cwd=ROOT)
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "results.py"), "--ship-candidates", "0"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
     assert (done.returncode, done.stdout) == (2, "")
     assert done.stderr == "tools/results.py: error: --ship-candidates must be at least 1, got 0\n"
 

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import pytest
 import torch
+from conftest import ROOT as PROJECT
 
-from abts import policy
+from abts.control import policy
 from abts.results import cli, shipping
 from abts.results.folders import ROOT
-from conftest import ROOT as PROJECT
 
 SCENARIO, PRESET, SEED = "static_obstacle", "td3", 1
 LABEL = f"{PRESET}-s{SEED}.{SCENARIO}"
@@ -39,23 +39,42 @@ def finished_run(run: Path, episodes: int = 3) -> None:
     torch.save({"episodes_done": episodes}, run / "last.pt")
     shipped = torch.load(io.BytesIO(COMMITTED), map_location="cpu", weights_only=False)
     torch.save({"best": {"episode": episodes}, "policy": shipped}, run / "best.pt")
-    write_csv(run / "metrics.csv", [{"episode": e, "return": 10.0 * e, "wall_clock_s": 0.5 * e}
-                                    for e in range(1, episodes + 1)])
+    write_csv(
+        run / "metrics.csv", [{"episode": e, "return": 10.0 * e, "wall_clock_s": 0.5 * e} for e in range(1, episodes + 1)]
+    )
     write_csv(run / "eval.csv", [{"episode": episodes, "success_rate": 1.0, "collision_rate": 0.0, "mean_return": 55.0}])
 
 
 def stats(**more) -> dict:
-    return {"avoidable_collision_rate": 0.0, "collision_rate": 0.0, "early_stop_rate": 0.0, "high_speed_rate": 0.0,
-            "success_rate": 1.0, "jerk_rms": 4.0, "max_decel_p95": 7.0, "max_decel_median": 5.0,
-            "final_gap_median": 8.0, "cleared_rate": None, "time_to_clear_median": None, "mean_return": 60.0, **more}
+    return {
+        "avoidable_collision_rate": 0.0,
+        "collision_rate": 0.0,
+        "early_stop_rate": 0.0,
+        "high_speed_rate": 0.0,
+        "success_rate": 1.0,
+        "jerk_rms": 4.0,
+        "max_decel_p95": 7.0,
+        "max_decel_median": 5.0,
+        "final_gap_median": 8.0,
+        "cleared_rate": None,
+        "time_to_clear_median": None,
+        "mean_return": 60.0,
+        **more,
+    }
 
 
 def evaluation(folder: Path, policies: dict) -> None:
     """An abts-eval output folder: its summary and episodes."""
     folder.mkdir(parents=True)
     (folder / "summary.json").write_text(json.dumps({"cases": 2, "avoidable_cases": 2, "policies": policies}))
-    write_csv(folder / "episodes.csv", [{"case": case, "policy": name, "outcome": "safe", "time_to_clear_s": ""}
-                                        for case in ("c1", "c2") for name in policies])
+    write_csv(
+        folder / "episodes.csv",
+        [
+            {"case": case, "policy": name, "outcome": "safe", "time_to_clear_s": ""}
+            for case in ("c1", "c2")
+            for name in policies
+        ],
+    )
 
 
 @pytest.fixture
@@ -73,16 +92,33 @@ def project(tmp_path) -> Path:
 def work(tmp_path) -> Path:
     work = tmp_path / "results"
     finished_run(work / "runs" / f"{SCENARIO}__{PRESET}__s{SEED}")
-    evaluation(work / "eval" / SCENARIO / "test",
-               {SCENARIO: stats(), LABEL: stats(), "ttc-aeb": stats(jerk_rms=6.6, max_decel_p95=6.8)})
+    evaluation(
+        work / "eval" / SCENARIO / "test",
+        {SCENARIO: stats(), LABEL: stats(), "ttc-aeb": stats(jerk_rms=6.6, max_decel_p95=6.8)},
+    )
     (work / "eval" / SCENARIO / "validation").mkdir(parents=True)
     (work / "eval" / SCENARIO / "validation" / "summary.json").write_text(json.dumps({"policies": {LABEL: stats()}}))
     return work
 
 
 def options(work: Path, project: Path, *more: str):
-    return cli.get_options(["--scenarios", SCENARIO, "--presets", PRESET, "--seeds", str(SEED), "--work-dir", str(work),
-                            "--policies-dir", str(project / "policies"), "--docs", str(project / "docs"), *more])
+    return cli.get_options(
+        [
+            "--scenarios",
+            SCENARIO,
+            "--presets",
+            PRESET,
+            "--seeds",
+            str(SEED),
+            "--work-dir",
+            str(work),
+            "--policies-dir",
+            str(project / "policies"),
+            "--docs",
+            str(project / "docs"),
+            *more,
+        ]
+    )
 
 
 def snapshot(folder: Path) -> dict:
@@ -97,7 +133,11 @@ def validated(monkeypatch):
 
 def test_publish_targets_default_to_the_checkouts_folders():
     folders = cli.get_options([]).folders
-    assert (folders.policies, folders.docs, folders.work) == (ROOT / "policies", ROOT / "docs", ROOT / "results")
+    assert (folders.policies.resolve(), folders.docs, folders.work) == (
+        (ROOT / "policies").resolve(),
+        ROOT / "docs",
+        ROOT / "results",
+    )
     assert not folders.publish and ROOT == PROJECT
 
 

@@ -23,8 +23,24 @@ WALL_CLOCK = ("wall_clock_s", "env_steps_per_s")  # the only columns a resumed r
 
 
 def options(work, *more):
-    return cli.get_options(["--stage", "train", "--scenarios", "intersection", "--presets", "paper",
-                            "--seeds", "1", "2", "--episodes", EPISODES, "--work-dir", str(work), *more])
+    return cli.get_options(
+        [
+            "--stage",
+            "train",
+            "--scenarios",
+            "intersection",
+            "--presets",
+            "paper",
+            "--seeds",
+            "1",
+            "2",
+            "--episodes",
+            EPISODES,
+            "--work-dir",
+            str(work),
+            *more,
+        ]
+    )
 
 
 def rows(run):
@@ -83,8 +99,9 @@ def test_a_grid_on_ray_is_a_local_grid_and_survives_a_dead_worker(tmp_path, monk
         assert rows(there) == rows(here)  # the resumed run is the run that was never stopped
     assert "resuming" in victim.with_suffix(".log").read_text()  # the retry resumed, not restarted
 
-    before = {seed: distributed.folders.run("intersection", "paper", seed).joinpath("last.pt").stat().st_mtime_ns
-              for seed in (1, 2)}
+    before = {
+        seed: distributed.folders.run("intersection", "paper", seed).joinpath("last.pt").stat().st_mtime_ns for seed in (1, 2)
+    }
     cluster.train(distributed)  # everything finished: every task skips
     for seed, mtime in before.items():
         assert distributed.folders.run("intersection", "paper", seed).joinpath("last.pt").stat().st_mtime_ns == mtime

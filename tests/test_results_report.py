@@ -4,8 +4,7 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
-from abts.evaluate import bar
-from abts.results import cli, report, shipping
+from abts.results import bar, cli, report, shipping
 
 
 def stats(safe, jerk, collisions=0.0, **more):
@@ -29,12 +28,14 @@ def test_fewer_avoidable_collisions_outrank_a_higher_success_rate():
 
 def test_spread_gives_each_presets_range_over_its_seeds():
     row = dict.fromkeys((key for key, _, _ in report.METRICS), 0.0)
-    summary = {"policies": {
-        "paper-s1.intersection": {**row, "success_rate": 0.90, "jerk_rms": 17.0},
-        "paper-s2.intersection": {**row, "success_rate": 0.92, "jerk_rms": 11.0},
-        "td3-s1.intersection": {**row, "success_rate": 0.93, "jerk_rms": 7.5},
-        "ttc-aeb": {**row, "success_rate": 0.76},
-    }}
+    summary = {
+        "policies": {
+            "paper-s1.intersection": {**row, "success_rate": 0.90, "jerk_rms": 17.0},
+            "paper-s2.intersection": {**row, "success_rate": 0.92, "jerk_rms": 11.0},
+            "td3-s1.intersection": {**row, "success_rate": 0.93, "jerk_rms": 7.5},
+            "ttc-aeb": {**row, "success_rate": 0.76},
+        }
+    }
     options = SimpleNamespace(presets=["paper", "td3", "tuned"], seeds=[1, 2, 3])
     lines = report.spread(options, "intersection", summary)
     assert len(lines) == 4  # header, rule, paper, td3 (tuned has no runs)
@@ -45,19 +46,23 @@ def test_spread_gives_each_presets_range_over_its_seeds():
 def test_time_to_clear_is_compared_on_the_cases_both_policies_cleared():
     from abts.evaluate.metrics import paired_time_to_clear
 
-    rows = [{"case": "c1", "policy": "intersection", "time_to_clear_s": "6.0"},
-            {"case": "c1", "policy": "ttc-aeb", "time_to_clear_s": "5.0"},
-            # ttc-aeb never cleared c2 (it sped, or the time ran out): c2 says nothing about who is quicker
-            {"case": "c2", "policy": "intersection", "time_to_clear_s": "7.0"},
-            {"case": "c2", "policy": "ttc-aeb", "time_to_clear_s": ""},
-            {"case": "c3", "policy": "intersection", "time_to_clear_s": "4.0"},
-            {"case": "c3", "policy": "ttc-aeb", "time_to_clear_s": "4.5"},
-            {"case": "c3", "policy": "idm", "time_to_clear_s": "1.0"}]
+    rows = [
+        {"case": "c1", "policy": "intersection", "time_to_clear_s": "6.0"},
+        {"case": "c1", "policy": "ttc-aeb", "time_to_clear_s": "5.0"},
+        # ttc-aeb never cleared c2 (it sped, or the time ran out): c2 says nothing about who is quicker
+        {"case": "c2", "policy": "intersection", "time_to_clear_s": "7.0"},
+        {"case": "c2", "policy": "ttc-aeb", "time_to_clear_s": ""},
+        {"case": "c3", "policy": "intersection", "time_to_clear_s": "4.0"},
+        {"case": "c3", "policy": "ttc-aeb", "time_to_clear_s": "4.5"},
+        {"case": "c3", "policy": "idm", "time_to_clear_s": "1.0"},
+    ]
     assert paired_time_to_clear(rows, "intersection", "ttc-aeb") == {"cases": 2, "intersection": 5.0, "ttc-aeb": 4.75}
     summary = {"policies": {name: policy_stats() for name in ("intersection", "intersection+shield", "ttc-aeb")}}
     checks = {name: (ok, value) for name, ok, value in bar.quality_bar("intersection", summary, rows)}
     assert checks["median time to clear at most 0.3 s behind ttc-aeb's, on the cases both cleared"] == (
-        True, "5.00 vs 4.75 s on 2 cases")
+        True,
+        "5.00 vs 4.75 s on 2 cases",
+    )
     rows[0]["time_to_clear_s"] = "7.0"
     checks = {name: ok for name, ok, _ in bar.quality_bar("intersection", summary, rows)}
     assert not checks["median time to clear at most 0.3 s behind ttc-aeb's, on the cases both cleared"]
@@ -65,25 +70,47 @@ def test_time_to_clear_is_compared_on_the_cases_both_policies_cleared():
 
 def policy_stats(**changes) -> dict:
     """One policy's summary as abts-eval writes it, with the figures a check reads."""
-    return {"avoidable_collision_rate": 0.0, "early_stop_rate": 0.0, "high_speed_rate": 0.0, "drivable_cases": 90,
-            "high_speed_rate_drivable": 0.0, "jerk_rms": 2.0, "max_decel_median": 4.0, "max_decel_p95": 7.0,
-            "final_gap_median": None, **changes}
+    return {
+        "avoidable_collision_rate": 0.0,
+        "early_stop_rate": 0.0,
+        "high_speed_rate": 0.0,
+        "drivable_cases": 90,
+        "high_speed_rate_drivable": 0.0,
+        "jerk_rms": 2.0,
+        "max_decel_median": 4.0,
+        "max_decel_p95": 7.0,
+        "final_gap_median": None,
+        **changes,
+    }
 
 
 def bar_checks(scenario, **changes) -> dict:
-    summary = {"policies": {scenario: policy_stats(**changes.get("me", {})),
-                            f"{scenario}+shield": policy_stats(**changes.get("shielded", {})),
-                            "ttc-aeb": policy_stats(jerk_rms=3.0, avoidable_collision_rate=0.01, max_decel_median=4.5,
-                                                    max_decel_p95=6.8, **changes.get("reference", {}))}}
+    summary = {
+        "policies": {
+            scenario: policy_stats(**changes.get("me", {})),
+            f"{scenario}+shield": policy_stats(**changes.get("shielded", {})),
+            "ttc-aeb": policy_stats(
+                jerk_rms=3.0,
+                avoidable_collision_rate=0.01,
+                max_decel_median=4.5,
+                max_decel_p95=6.8,
+                **changes.get("reference", {}),
+            ),
+        }
+    }
     for label, rate in changes.get("seeds", {}).items():
         summary["policies"][label] = policy_stats(avoidable_collision_rate=rate)
-    return {name: (ok, value) for name, ok, value in bar.quality_bar(scenario, summary, [], 5.0,
-                                                                     list(changes.get("seeds", {})))}
+    return {
+        name: (ok, value) for name, ok, value in bar.quality_bar(scenario, summary, [], 5.0, list(changes.get("seeds", {})))
+    }
 
 
 def test_the_revised_bar_asks_for_no_collision_behind_the_filter_and_no_more_than_ttc_aeb_alone():
-    checks = bar_checks("static_obstacle", me={"avoidable_collision_rate": 0.01, "final_gap_median": 8.0},
-                        shielded={"avoidable_collision_rate": 0.002})
+    checks = bar_checks(
+        "static_obstacle",
+        me={"avoidable_collision_rate": 0.01, "final_gap_median": 8.0},
+        shielded={"avoidable_collision_rate": 0.002},
+    )
     assert checks["with the safety filter, no collision on an avoidable case"] == (False, "0.2%")
     assert checks["alone, collisions on avoidable cases no more than ttc-aeb's"] == (True, "1.0% vs 1.0%")
     checks = bar_checks("static_obstacle", me={"avoidable_collision_rate": 0.011, "final_gap_median": 8.0})
@@ -92,16 +119,16 @@ def test_the_revised_bar_asks_for_no_collision_behind_the_filter_and_no_more_tha
 
 
 def test_the_revised_bar_checks_every_seed_and_reports_them_all():
-    checks = bar_checks("intersection", seeds={"td3-s1.intersection": 0.0, "td3-s2.intersection": 0.005,
-                                                "td3-s3.intersection": 0.006})
+    checks = bar_checks(
+        "intersection", seeds={"td3-s1.intersection": 0.0, "td3-s2.intersection": 0.005, "td3-s3.intersection": 0.006}
+    )
     assert checks["every seed alone ≤ 0.5 % collisions on avoidable cases"] == (False, "0.0%, 0.5%, 0.6% (3 of 3 seeds)")
     checks = bar_checks("intersection", seeds={"td3-s1.intersection": 0.0, "td3-s2.intersection": 0.005})
     assert checks["every seed alone ≤ 0.5 % collisions on avoidable cases"][0]
 
 
 def test_the_revised_bar_counts_high_speed_on_the_drivable_cases_and_its_comfort_points():
-    checks = bar_checks("intersection", me={"high_speed_rate": 0.05, "high_speed_rate_drivable": 0.01,
-                                            "max_decel_p95": 7.3})
+    checks = bar_checks("intersection", me={"high_speed_rate": 0.05, "high_speed_rate_drivable": 0.01, "max_decel_p95": 7.3})
     assert checks["high speed ≤ 1 % of the safely drivable cases"] == (True, "1.0% of 90")
     assert checks["p95 peak deceleration at most 0.5 m/s² above ttc-aeb's"] == (True, "7.30 vs 6.80")
     assert checks["(stretch) p95 peak deceleration no harsher than ttc-aeb's"] == (False, "7.30 vs 6.80")
@@ -184,22 +211,37 @@ def test_the_friction_table_reads_every_surface_of_every_scenario(tmp_path):
     from abts.results.folders import Folders
 
     options = SimpleNamespace(folders=Folders(tmp_path, tmp_path / "p", tmp_path / "d"), eval_episodes=10, eval_seed=7)
-    row = {"avoidable_collision_rate": 0.2, "collision_rate": 0.3, "impact_speed_mean_mps": 11.25, "early_stop_rate": 0.0,
-           "max_decel_median": 8.1}
-    summary_json(options.folders.evaluation("static_obstacle", "friction_0.3"), {"static_obstacle": row, "ttc-aeb": {
-        **row, "avoidable_collision_rate": None, "impact_speed_mean_mps": None}}, avoidable=0)
+    row = {
+        "avoidable_collision_rate": 0.2,
+        "collision_rate": 0.3,
+        "impact_speed_mean_mps": 11.25,
+        "early_stop_rate": 0.0,
+        "max_decel_median": 8.1,
+    }
+    summary_json(
+        options.folders.evaluation("static_obstacle", "friction_0.3"),
+        {"static_obstacle": row, "ttc-aeb": {**row, "avoidable_collision_rate": None, "impact_speed_mean_mps": None}},
+        avoidable=0,
+    )
     lines = report.friction_section(options, cli.SCENARIOS)
     assert lines[0] == "## Road friction" and "10 held-out test cases (seed 7)" in " ".join(lines)
     assert "| static_obstacle | 0.3 | static_obstacle | 0 | 20.0% | 30.0% | 11.2 | 0.0% | 8.10 |" in lines
     assert "| static_obstacle | 0.3 | ttc-aeb | 0 | – | 30.0% | – | 0.0% | 8.10 |" in lines
-    assert report.friction_section(SimpleNamespace(folders=Folders(tmp_path / "none", tmp_path, tmp_path),
-                                                   eval_episodes=1, eval_seed=1), cli.SCENARIOS) == []
+    assert (
+        report.friction_section(
+            SimpleNamespace(folders=Folders(tmp_path / "none", tmp_path, tmp_path), eval_episodes=1, eval_seed=1),
+            cli.SCENARIOS,
+        )
+        == []
+    )
 
 
 def test_a_scenario_without_runs_keeps_its_published_section(tmp_path):
     published = tmp_path / "results.md"
-    published.write_text("# Results\n\nintro\n\n## static_obstacle\n\nold static\n\n## intersection\n\nold inter\n"
-                         "\n## One intersection episode (the paper's Figure 4)\n\nvalley\n\n## What the paper reports\n\nx\n")
+    published.write_text(
+        "# Results\n\nintro\n\n## static_obstacle\n\nold static\n\n## intersection\n\nold inter\n"
+        "\n## One intersection episode (the paper's Figure 4)\n\nvalley\n\n## What the paper reports\n\nx\n"
+    )
     sections = report.published_sections(published)
     assert list(sections) == ["static_obstacle", "intersection", report.VALLEY_HEADING, "What the paper reports"]
     assert sections["intersection"] == ["## intersection", "", "old inter", ""]
@@ -207,8 +249,10 @@ def test_a_scenario_without_runs_keeps_its_published_section(tmp_path):
 
 
 def test_the_pedestrian_bar_asks_for_progress_and_no_final_gap():
-    rows = [{"case": "c1", "policy": "pedestrian", "time_to_clear_s": "6.0"},
-            {"case": "c1", "policy": "ttc-aeb", "time_to_clear_s": "6.5"}]
+    rows = [
+        {"case": "c1", "policy": "pedestrian", "time_to_clear_s": "6.0"},
+        {"case": "c1", "policy": "ttc-aeb", "time_to_clear_s": "6.5"},
+    ]
     summary = {"policies": {name: policy_stats() for name in ("pedestrian", "pedestrian+shield", "ttc-aeb")}}
     names = [check.name for check in bar.quality_bar("pedestrian", summary, rows)]
     assert not any("final gap" in name for name in names)

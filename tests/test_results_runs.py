@@ -51,5 +51,9 @@ def test_a_run_folder_of_another_preset_is_refused(tmp_path):
 
 def test_the_grid_is_scenario_by_preset_by_seed(tmp_path):
     options = grid_options(tmp_path, "--scenarios", "stop_sign", "--presets", "td3", "paper", "--seeds", "1", "2")
-    assert list(runs.grid(options)) == [("stop_sign", "td3", 1), ("stop_sign", "td3", 2),
-                                        ("stop_sign", "paper", 1), ("stop_sign", "paper", 2)]
+    assert list(runs.grid(options)) == [
+        ("stop_sign", "td3", 1),
+        ("stop_sign", "td3", 2),
+        ("stop_sign", "paper", 1),
+        ("stop_sign", "paper", 2),
+    ]

@@ -6,9 +6,7 @@ policies; ``tools/reward_readings.py`` prints the full table.
 
 from __future__ import annotations
 
-
 import pytest
-
 from conftest import net_path
 
 from tools import reward_readings
@@ -20,4 +18,6 @@ def test_stopping_beats_creeping_only_under_abts_rules(name):
     ours = {policy: values[0] for policy, values in results.items()}
     literal = {policy: values[2] for policy, values in results.items()}
     assert ours["idm"] > ours["crawl"] + 20 and ours["idm"] > ours["full-brake"] + 20
-    assert literal["crawl"] > literal["idm"]  # the literal reading teaches creeping (the kinematic probe's finding, here in SUMO)
+    assert (
+        literal["crawl"] > literal["idm"]
+    )  # the literal reading teaches creeping (the kinematic probe's finding, here in SUMO)

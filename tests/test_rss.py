@@ -1,4 +1,4 @@
-"""Responsibility-Sensitive Safety through ad-rss (abts.rss): the library as abts feeds it, the rss baseline and
+"""Responsibility-Sensitive Safety through ad-rss (abts.control.rss): the library as abts feeds it, the rss baseline and
 the +rss filter, in real libsumo episodes."""
 
 from __future__ import annotations
@@ -6,19 +6,18 @@ from __future__ import annotations
 import math
 
 import pytest
-
 from conftest import ROOT
 
-from abts.cases import Case
-from abts.evaluate.baselines import Constant, make_builtin
+from abts.control.baselines import Constant, make_builtin
+from abts.control.shield import Threat
 from abts.evaluate.runner import play
-from abts.scenario import load_scenario
-from abts.shield import Threat
+from abts.world.case import Case
+from abts.world.scenario import load_scenario
 
 pytest.importorskip("ad_rss")
 
-from abts.rss import DEFAULT_DYNAMICS, RssMonitor, RssShield  # noqa: E402
-from abts.shield import Shielded  # noqa: E402
+from abts.control.rss import DEFAULT_DYNAMICS, RssMonitor, RssShield
+from abts.control.wrappers import Shielded
 
 
 def rss_safe_distance_m(scenario, speed_mps: float) -> float:
@@ -59,8 +58,15 @@ def test_the_rss_filter_holds_full_throttle_off_the_static_obstacle(make_env):
 
 def test_rss_stops_for_a_pedestrian_in_its_path(make_env):
     env = make_env("pedestrian")
-    case = Case(ego_speed=15.17, ego_distance=72.29, pedestrian_speed=1.78, pedestrian_side="near", impact_offset=0.64,
-                occluded=False, case="probe")  # sampled case s3_00: holding speed hits the pedestrian
+    case = Case(
+        ego_speed=15.17,
+        ego_distance=72.29,
+        pedestrian_speed=1.78,
+        pedestrian_side="near",
+        impact_offset=0.64,
+        occluded=False,
+        case="probe",
+    )  # sampled case s3_00: holding speed hits the pedestrian
     assert play(env, case, make_builtin("hold-speed", env.scenario))[0] == "collision"
     assert play(env, case, make_builtin("rss", env.scenario))[0] != "collision"
 
@@ -77,12 +83,30 @@ def test_rss_yields_to_a_crossing_car_in_the_box(make_env):
 def test_eval_names_the_rss_filter_as_given(tmp_path):
     import json
 
-    from abts.evaluate.cli import main
     from conftest import net_path
 
+    from abts.evaluate.cli import main
+
     out = tmp_path / "eval"
-    assert main(["--policy", "rss", "--policy", "idm+rss", "--net", str(net_path("static_obstacle")),
-                 "--episodes", "6", "--seed", "3", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "--policy",
+                "rss",
+                "--policy",
+                "idm+rss",
+                "--net",
+                str(net_path("static_obstacle")),
+                "--episodes",
+                "6",
+                "--seed",
+                "3",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["policies"]) == {"rss", "idm+rss"}
     assert summary["policies"]["idm+rss"]["shield_rate"] is not None

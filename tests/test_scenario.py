@@ -5,12 +5,12 @@ from __future__ import annotations
 import tomllib
 
 import pytest
-
-from abts.scenario import ScenarioError, load_scenario, scenario_from_dict
 from conftest import NAMES, SCENARIOS
 
+from abts.world.scenario import ScenarioError, load_scenario, scenario_from_dict
 
-@pytest.mark.parametrize("name", NAMES)
+
+@pytest.mark.parametrize("name", [n for n in NAMES if n != "pedestrian"])  # the paper has no pedestrian
 def test_paper_numbers(name):
     s = load_scenario(SCENARIOS / f"{name}.toml")
     assert s.episode.step_s == 0.1 and s.episode.history_steps == 10
@@ -46,7 +46,10 @@ def raw(name="static_obstacle"):
         (lambda d: d["cases"].update(ego_speed=[-3.0, 10.0]), "[cases] ego_speed: must be > 0"),
         (lambda d: d["reward"].update(comfort_ref_speed_mps=0.0), "[reward] comfort_ref_speed_mps: must be > 0"),
         (lambda d: d["cases"].update(ego_speed=[20.0, 10.0]), "[cases] ego_speed: low 20.0 is above high 10.0"),
-        (lambda d: d["episode"].update(safety_distance_m=70.0), "[cases] obstacle_distance: low end 60.0 m is inside the safety distance"),
+        (
+            lambda d: d["episode"].update(safety_distance_m=70.0),
+            "[cases] obstacle_distance: low end 60.0 m is inside the safety distance",
+        ),
         (lambda d: d["cases"].update(ttc_s=[8.0, 9.0]), "[cases] ttc_s: window [8.0, 9.0] s admits no case"),
         (lambda d: d["episode"].pop("step_s"), "[episode] missing key 'step_s'"),
         (lambda d: d["episode"].update(history_steps=2.5), "[episode] history_steps: expected an integer"),

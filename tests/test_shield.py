@@ -1,4 +1,4 @@
-"""The safety filter (abts.shield): its forward model is the environment's, it saves what it promises to save,
+"""The safety filter (abts.control.shield): its forward model is the environment's, it saves what it promises to save,
 and it fails where its assumptions are broken.  Real libsumo simulations throughout."""
 
 from __future__ import annotations
@@ -9,30 +9,33 @@ import json
 import libsumo
 import numpy as np
 import pytest
-
 from conftest import ROOT, net_path
 
-from abts.cases import Case
-from abts.evaluate.baselines import Constant, make_builtin
+from abts.control.baselines import Constant, make_builtin
+from abts.control.shield import ESCAPES, Shield, escape_collides, threat_from_info
+from abts.control.wrappers import Shielded
 from abts.evaluate.runner import play
-from abts.shield import ESCAPES, Shield, Shielded, escape_collides, threat_from_info
+from abts.world.case import Case
 
 
 def _episode(env, case, action_of):
     """Play ``case`` with ``action_of(info) -> action``; the infos of every state, reset included."""
-    obs, info = env.reset(options={"case": case})
+    _obs, info = env.reset(options={"case": case})
     infos = [info]
     while True:
-        obs, _, terminated, truncated, info = env.step(np.array([action_of(info)]))
+        _obs, _, terminated, truncated, info = env.step(np.array([action_of(info)]))
         infos.append(info)
         if terminated or truncated:
             return infos
 
 
-@pytest.mark.parametrize("name, case", [
-    ("static_obstacle", Case(ego_speed=22.0, obstacle_distance=60.0, case="probe")),
-    ("intersection", Case(ego_speed=14.0, foe_speed=18.0, ego_distance=45.0, foe_distance=45.0, case="probe")),
-])
+@pytest.mark.parametrize(
+    "name, case",
+    [
+        ("static_obstacle", Case(ego_speed=22.0, obstacle_distance=60.0, case="probe")),
+        ("intersection", Case(ego_speed=14.0, foe_speed=18.0, ego_distance=45.0, foe_distance=45.0, case="probe")),
+    ],
+)
 def test_forward_model_predicts_the_simulation_step_by_step(make_env, name, case):
     env = make_env(name)
     shield = Shield(env.scenario)
@@ -52,7 +55,7 @@ def test_forward_model_predicts_the_simulation_step_by_step(make_env, name, case
 def test_forward_model_agrees_with_the_oracle_on_sampled_intersection_cases(make_env):
     env = make_env("intersection")
     shield = Shield(env.scenario)
-    from abts.cases import sample_cases
+    from abts.envs.cases import sample_cases
 
     checked = 0
     for case in sample_cases(env.scenario, 40, 11):
@@ -90,8 +93,15 @@ def test_the_filter_saves_hold_speed_at_the_intersection(make_env, ego, foe):
 
 def test_the_filter_saves_the_pedestrian_from_a_car_that_keeps_its_speed(make_env):
     env = make_env("pedestrian")
-    case = Case(ego_speed=15.17, ego_distance=72.29, pedestrian_speed=1.78, pedestrian_side="near", impact_offset=0.64,
-                occluded=False, case="probe")  # sampled case s3_00
+    case = Case(
+        ego_speed=15.17,
+        ego_distance=72.29,
+        pedestrian_speed=1.78,
+        pedestrian_side="near",
+        impact_offset=0.64,
+        occluded=False,
+        case="probe",
+    )  # sampled case s3_00
     hold = make_builtin("hold-speed", env.scenario)
     assert play(env, case, hold)[0] == "collision"
     assert play(env, case, Shielded(hold, env.scenario))[0] != "collision"
@@ -126,8 +136,15 @@ def test_a_crossing_car_that_speeds_up_defeats_it(make_env):
 def test_an_unseen_pedestrian_is_no_threat_to_it(make_env):
     """Assumption 3: the filter acts on what the sensor sees."""
     env = make_env("pedestrian")
-    case = Case(ego_speed=8.0, ego_distance=40.0, pedestrian_speed=1.39, pedestrian_side="near", impact_offset=0.5,
-                occluded=True, case="probe")
+    case = Case(
+        ego_speed=8.0,
+        ego_distance=40.0,
+        pedestrian_speed=1.39,
+        pedestrian_side="near",
+        impact_offset=0.5,
+        occluded=True,
+        case="probe",
+    )
     info = env.reset(options={"case": case})[1]
     assert info["visible"] is False
     assert threat_from_info(env.scenario, info) is None
@@ -158,16 +175,18 @@ def test_filter_batch_is_the_single_filter_copy_by_copy():
 
     venv = gym.make_vec("abts/Intersection-v0", num_envs=4)
     try:
-        cases = [Case(ego_speed=v, foe_speed=14.0, ego_distance=45.0, foe_distance=45.0, case=f"c{i}")
-                 for i, v in enumerate((8.0, 14.0, 20.0, 26.0))]
-        obs, info = venv.reset(options={"cases": cases})
+        cases = [
+            Case(ego_speed=v, foe_speed=14.0, ego_distance=45.0, foe_distance=45.0, case=f"c{i}")
+            for i, v in enumerate((8.0, 14.0, 20.0, 26.0))
+        ]
+        _obs, info = venv.reset(options={"cases": cases})
         shield = Shield(venv.unwrapped.scenario if hasattr(venv.unwrapped, "scenario") else venv.scenario)
         for _ in range(20):
             actions = np.ones((4, 1), np.float32)
             filtered, overridden = shield.filter_batch(actions, info)
             for i in range(4):
                 assert (filtered[i, 0], overridden[i]) == pytest.approx(shield.filter(1.0, info, i))
-            obs, _, _, _, info = venv.step(filtered)
+            _obs, _, _, _, info = venv.step(filtered)
     finally:
         venv.close()
 
@@ -176,8 +195,27 @@ def test_eval_writes_shield_rate_and_drivable(tmp_path):
     from abts.evaluate.cli import main
 
     out = tmp_path / "eval"
-    assert main(["--policy", "idm+shield", "--policy", "full-throttle+shield", "--policy", "ttc-aeb",
-                 "--net", str(net_path("intersection")), "--episodes", "12", "--seed", "3", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "--policy",
+                "idm+shield",
+                "--policy",
+                "full-throttle+shield",
+                "--policy",
+                "ttc-aeb",
+                "--net",
+                str(net_path("intersection")),
+                "--episodes",
+                "12",
+                "--seed",
+                "3",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["policies"]) == {"idm+shield", "full-throttle+shield", "ttc-aeb"}
     assert summary["policies"]["full-throttle+shield"]["shield_rate"] > 0.0
@@ -194,13 +232,26 @@ def test_eval_writes_shield_rate_and_drivable(tmp_path):
 def test_an_unknown_filter_is_a_clear_error(capsys):
     from abts.evaluate.cli import main
 
-    assert main(["--policy", "idm+shieldd", "--net", str(net_path("intersection")), "--episodes", "2",
-                 "--out", "/tmp/abts_never_written"]) == 2
+    assert (
+        main(
+            [
+                "--policy",
+                "idm+shieldd",
+                "--net",
+                str(net_path("intersection")),
+                "--episodes",
+                "2",
+                "--out",
+                "/tmp/abts_never_written",
+            ]
+        )
+        == 2
+    )
     assert "+shield" in capsys.readouterr().err
 
 
 def test_a_trained_policy_loads_behind_the_filter(make_env):
-    from abts.policy import load
+    from abts.control.policy import load
 
     env = make_env("static_obstacle")
     policy = load(ROOT / "policies" / "static_obstacle.pt", shield=True)
@@ -218,7 +269,7 @@ def test_a_trained_policy_loads_behind_the_filter(make_env):
 @pytest.mark.parametrize("friction", [0.9, 0.3])
 def test_the_closed_form_shortcut_is_sound(friction):
     """Where the filter skips the rollouts (far from the box), full braking after any action does stop short."""
-    from abts.scenario import load_scenario
+    from abts.world.scenario import load_scenario
 
     scenario = load_scenario(ROOT / "scenarios" / "static_obstacle.toml")
     shield = Shield(scenario)

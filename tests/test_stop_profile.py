@@ -1,17 +1,14 @@
-"""tools/stop_profile.py: the stop a preset's reward pays best, computed with abts.rules' own terms."""
+"""tools/stop_profile.py: the stop a preset's reward pays best, computed with abts.envs.rules' own terms."""
 
 from __future__ import annotations
 
-
 import pytest
 import torch
-
 from conftest import ROOT
 
+from abts.training.config import preset
+from abts.world.scenario import load_scenario, with_reward
 from tools import stop_profile
-
-from abts.config import preset  # noqa: E402
-from abts.scenario import load_scenario, with_reward  # noqa: E402
 
 SPEED_MPS, DISTANCE_M, STEPS = 27.5, 60.0, 80
 
@@ -63,11 +60,14 @@ def test_optimise_improves_on_its_starts_and_stops_outside_the_safety_distance()
     assert rows[0]["final_gap_m"] > scenario.episode.safety_distance_m - 0.3 and rows[0]["final_speed_mps"] < 0.3
 
 
-@pytest.mark.parametrize("argv, names", [
-    (["--scenario", str(ROOT / "scenarios" / "intersection.toml")], "intersection.toml"),
-    (["--distance", "4"], "--distance 4"),
-    (["--preset", "fast"], "--preset 'fast'"),
-])
+@pytest.mark.parametrize(
+    "argv, names",
+    [
+        (["--scenario", str(ROOT / "scenarios" / "intersection.toml")], "intersection.toml"),
+        (["--distance", "4"], "--distance 4"),
+        (["--preset", "fast"], "--preset 'fast'"),
+    ],
+)
 def test_bad_input_is_one_line_and_exit_2(argv, names, capsys):
     assert stop_profile.main(argv) == 2
     err = capsys.readouterr().err.strip()

@@ -18,21 +18,43 @@ from pathlib import Path
 import pytest
 import torch
 
-from abts.config import PRESETS, ConfigError, TrainConfig, preset
-from abts.run_folder import EVAL_COLUMNS, METRICS_COLUMNS, WALL_CLOCK_COLUMNS
-from abts.train import build_parser, main
+from abts.training.config import PRESETS, ConfigError, TrainConfig, preset
+from abts.training.run_folder import EVAL_COLUMNS, METRICS_COLUMNS, WALL_CLOCK_COLUMNS
+from abts.training.train import build_parser, main
 
 ROOT = Path(__file__).resolve().parent.parent
 NET = ROOT / "sumo_nets" / "intersection.net.xml"
 STATIC_NET = ROOT / "sumo_nets" / "static_obstacle.net.xml"
-SMALL = ["--net", str(NET), "--preset", "paper", "--hidden", "32,32", "--buffer-size", "2000", "--eval-every", "8", "--eval-cases", "3",
-         "--checkpoint-every", "3", "--seed", "7"]
+SMALL = [
+    "--net",
+    str(NET),
+    "--preset",
+    "paper",
+    "--hidden",
+    "32,32",
+    "--buffer-size",
+    "2000",
+    "--eval-every",
+    "8",
+    "--eval-cases",
+    "3",
+    "--checkpoint-every",
+    "3",
+    "--seed",
+    "7",
+]
 EPISODES = 20
 
 
 def train(args, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "abts.train", *map(str, args)], capture_output=True, text=True,
-                          cwd=kw.pop("cwd", ROOT), timeout=kw.pop("timeout", 120), **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "abts.training.train", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=kw.pop("cwd", ROOT),
+        timeout=kw.pop("timeout", 120),
+        **kw,
+    )
 
 
 def rows(run: Path, name="metrics.csv") -> list[dict]:
@@ -72,7 +94,7 @@ def reference(tmp_path_factory) -> Path:
 def test_every_reward_setting_names_a_reward_weight():
     import dataclasses
 
-    from abts.scenario import RewardWeights
+    from abts.world.scenario import RewardWeights
 
     weights = {f.name for f in dataclasses.fields(RewardWeights)}
     settings = [f.name for f in dataclasses.fields(TrainConfig) if f.name.startswith("reward_")]
@@ -85,7 +107,7 @@ def test_every_reward_setting_names_a_reward_weight():
 
 
 def test_the_agents_defaults_are_the_paper_presets():
-    from abts.ddpg import DDPGConfig
+    from abts.agent.ddpg import DDPGConfig
 
     assert TrainConfig().agent_config() == DDPGConfig()  # the two dataclasses cannot drift apart
     assert preset("td3").agent_config().critics == 2
@@ -95,13 +117,20 @@ def test_paper_preset_is_the_papers_table():
     c = preset("paper")
     assert c == TrainConfig() and PRESETS["paper"] == {}
     assert c.hidden == (400, 200, 100, 200, 400)
-    assert (c.actor_lr, c.critic_lr, c.buffer_size, c.batch_size, c.gamma, c.tau, c.episodes) == \
-        (5e-5, 5e-4, 20_000, 16, 0.99, 0.001, 2000)
+    assert (c.actor_lr, c.critic_lr, c.buffer_size, c.batch_size, c.gamma, c.tau, c.episodes) == (
+        5e-5,
+        5e-4,
+        20_000,
+        16,
+        0.99,
+        0.001,
+        2000,
+    )
     assert c.updates_per_step == 1 and c.noise_decay == 1.0
 
 
 def test_the_default_preset_is_td3_and_help_shows_the_papers_values_as_the_papers():
-    from abts.config import DEFAULT_PRESET, GROUPS, defaults_text
+    from abts.training.config import DEFAULT_PRESET, GROUPS, defaults_text
 
     assert DEFAULT_PRESET == "td3" and build_parser().parse_args(["--net", "x"]).preset == "td3"
     assert sorted(sum(GROUPS.values(), ())) == sorted(TrainConfig.__dataclass_fields__)  # each field in one group
@@ -114,9 +143,11 @@ def test_the_default_preset_is_td3_and_help_shows_the_papers_values_as_the_paper
 
 
 def test_configuration_doc_is_current():
-    from abts.config import markdown
+    from abts.training.config import markdown
 
-    assert (ROOT / "docs" / "configuration.md").read_text() == markdown() + "\n", "run: python -m abts.config > docs/configuration.md"
+    assert (ROOT / "docs" / "configuration.md").read_text() == markdown() + "\n", (
+        "run: python -m abts.training.config > docs/configuration.md"
+    )
 
 
 def test_every_field_is_a_flag_with_help():
@@ -129,15 +160,18 @@ def test_every_field_is_a_flag_with_help():
     assert (args.hidden, args.actor_lr, args.episodes) == ((64, 32), 1e-3, 5)
 
 
-@pytest.mark.parametrize("change, message", [
-    ({"actor_lr": -1.0}, "--actor-lr must be a positive number"),
-    ({"batch_size": 64, "buffer_size": 32}, "--batch-size 64 is larger than --buffer-size 32"),
-    ({"gamma": 1.5}, "--gamma must lie in [0, 1]"),
-    ({"tau": 0.0}, "--tau must lie in (0, 1]"),
-    ({"episodes": 0}, "--episodes must be at least 1"),
-    ({"hidden": ()}, "--hidden must be positive layer sizes"),
-    ({"fast_case_share": 1.5}, "--fast-case-share must lie in [0, 1]"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"actor_lr": -1.0}, "--actor-lr must be a positive number"),
+        ({"batch_size": 64, "buffer_size": 32}, "--batch-size 64 is larger than --buffer-size 32"),
+        ({"gamma": 1.5}, "--gamma must lie in [0, 1]"),
+        ({"tau": 0.0}, "--tau must lie in (0, 1]"),
+        ({"episodes": 0}, "--episodes must be at least 1"),
+        ({"hidden": ()}, "--hidden must be positive layer sizes"),
+        ({"fast_case_share": 1.5}, "--fast-case-share must lie in [0, 1]"),
+    ],
+)
 def test_config_errors_name_the_flag(change, message):
     with pytest.raises(ConfigError) as err:
         TrainConfig(**change)
@@ -162,15 +196,18 @@ def _error_line(capsys) -> str:
     return err[0]
 
 
-@pytest.mark.parametrize("args, words", [
-    (["--net", "sumo_nets/nope.net.xml"], "network file not found"),
-    (["--net", str(NET), "--scenario", "scenarios/nope.toml"], "scenario file not found"),
-    (["--net", str(NET), "--scenario", str(ROOT / "scenarios" / "static_obstacle.toml")], "built for kind"),
-    (["--net", str(NET), "--actor-lr", "-0.1"], "--actor-lr must be a positive number"),
-    (["--net", str(NET), "--batch-size", "64", "--buffer-size", "32"], "larger than --buffer-size"),
-    (["--net", str(NET), "--envs", "0"], "--envs must be at least 1"),
-    ([], "--net is required"),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--net", "sumo_nets/nope.net.xml"], "network file not found"),
+        (["--net", str(NET), "--scenario", "scenarios/nope.toml"], "scenario file not found"),
+        (["--net", str(NET), "--scenario", str(ROOT / "scenarios" / "static_obstacle.toml")], "built for kind"),
+        (["--net", str(NET), "--actor-lr", "-0.1"], "--actor-lr must be a positive number"),
+        (["--net", str(NET), "--batch-size", "64", "--buffer-size", "32"], "larger than --buffer-size"),
+        (["--net", str(NET), "--envs", "0"], "--envs must be at least 1"),
+        ([], "--net is required"),
+    ],
+)
 def test_bad_input_is_one_line_and_writes_nothing(args, words, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     out = tmp_path / "run"
@@ -239,9 +276,14 @@ def test_init_from_bad_sources_is_one_line_and_writes_nothing(reference, tmp_pat
     out = tmp_path / "fine"
     policy_only = sorted((reference / "evals").glob("ep*.pt"))[0]
     shorter = tmp_path / "intersection_5_steps.toml"  # the same task, observed over 5 steps instead of 10
-    shorter.write_text((ROOT / "scenarios" / "intersection.toml").read_text().replace("history_steps = 10", "history_steps = 5"))
+    shorter.write_text(
+        (ROOT / "scenarios" / "intersection.toml").read_text().replace("history_steps = 10", "history_steps = 5")
+    )
     for args, words in (
-        ([*SMALL, "--scenario", str(shorter), "--init-from", str(reference)], "observation layout history_steps=10 does not match intersection's 5"),
+        (
+            [*SMALL, "--scenario", str(shorter), "--init-from", str(reference)],
+            "observation layout history_steps=10 does not match intersection's 5",
+        ),
         ([*SMALL, "--init-from", str(tmp_path / "missing")], "no such checkpoint"),
         ([*SMALL, "--init-from", str(policy_only)], "holds no critics"),
         (["--net", str(NET), "--init-from", str(reference)], "it has --hidden (32, 32)"),  # the paper's networks
@@ -260,8 +302,9 @@ def test_init_from_bad_sources_is_one_line_and_writes_nothing(reference, tmp_pat
 def test_init_from_starts_a_new_run_from_the_sources_networks_and_resumes_as_its_own(reference, tmp_path):
     out = tmp_path / "fine"
     # No update in 2 episodes (learning starts later): the networks saved are the source's, unchanged.
-    done = train([*SMALL, "--episodes", 2, "--learning-starts", 100_000, "--reward-jerk", 1.0,
-                  "--init-from", reference, "--out", out])
+    done = train(
+        [*SMALL, "--episodes", 2, "--learning-starts", 100_000, "--reward-jerk", 1.0, "--init-from", reference, "--out", out]
+    )
     assert done.returncode == 0, done.stderr
     source, fine = weights(reference / "last.pt"), weights(out / "last.pt")
     assert source.keys() == fine.keys() and all(torch.equal(source[k], fine[k]) for k in source)
@@ -285,14 +328,16 @@ def test_init_from_starts_a_new_run_from_the_sources_networks_and_resumes_as_its
 @pytest.mark.slow
 def test_smoke_run_folder_contents(tmp_path):
     """A few dozen episodes of the paper preset (its networks) on the real simulation."""
-    from abts.env import load_world
-    from abts.policy import load
+    from abts.control.policy import load
+    from abts.envs.env import load_world
 
     done = train(["--net", NET, "--preset", "paper", "--episodes", 24, "--eval-every", 12, "--eval-cases", 5], cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     (run,) = (tmp_path / "runs").iterdir()
     assert run.name == "intersection__paper__s0"  # named after scenario, preset and seed
-    assert {"config.json", "metrics.csv", "eval.csv", "last.pt", "best.pt", "reward_curve.png", "tb"} <= {p.name for p in run.iterdir()}
+    assert {"config.json", "metrics.csv", "eval.csv", "last.pt", "best.pt", "reward_curve.png", "tb"} <= {
+        p.name for p in run.iterdir()
+    }
     config = json.loads((run / "config.json").read_text())
     assert config["hidden"] == [400, 200, 100, 200, 400] and config["episodes"] == 24 and config["preset"] == "paper"
     assert '"actor_lr": 5e-05' in done.stdout  # the resolved configuration is printed at the start
@@ -305,7 +350,9 @@ def test_smoke_run_folder_contents(tmp_path):
     assert all(r["critic_loss"] != "nan" for r in table[5:])
     evals = rows(run, "eval.csv")
     assert [int(r["episode"]) for r in evals] == [12, 24]
-    assert all(abs(sum(float(r[f"{o}_rate"]) for o in ("collision", "early_stop", "high_speed", "safe")) - 1) < 1e-9 for r in evals)
+    assert all(
+        abs(sum(float(r[f"{o}_rate"]) for o in ("collision", "early_stop", "high_speed", "safe")) - 1) < 1e-9 for r in evals
+    )
     assert (run / "reward_curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert any(p.name.startswith("events.out.tfevents") for p in (run / "tb").iterdir())
     scenario, _ = load_world(NET)
@@ -331,8 +378,27 @@ def assert_eval_matches_abts_eval(run: Path, row: dict, cases: int, tmp_path: Pa
 
     out = tmp_path / f"check_{row['episode']}"
     policy = run / "evals" / f"ep{int(row['episode']):05d}.pt"
-    assert abts_eval(["--policy", str(policy), "--net", str(NET), "--episodes", str(cases), "--seed", "12345",
-                      "--workers", "1", "--plots", "0", "--out", str(out)]) == 0
+    assert (
+        abts_eval(
+            [
+                "--policy",
+                str(policy),
+                "--net",
+                str(NET),
+                "--episodes",
+                str(cases),
+                "--seed",
+                "12345",
+                "--workers",
+                "1",
+                "--plots",
+                "0",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     (summary,) = json.loads((out / "summary.json").read_text())["policies"].values()
     assert float(row["success_rate"]) == pytest.approx(summary["success_rate"])
     assert float(row["jerk_rms_mps3"]) == pytest.approx(summary["jerk_rms"], rel=1e-6)
@@ -363,7 +429,7 @@ def _wait_for_rows(run: Path, count: int, process: subprocess.Popen, timeout=60.
 @pytest.mark.slow
 def test_resume_after_sigkill_matches_an_uninterrupted_run(reference, tmp_path):
     run = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "abts.train", *map(str, SMALL), "--episodes", str(EPISODES), "--out", str(run)]
+    cmd = [sys.executable, "-m", "abts.training.train", *map(str, SMALL), "--episodes", str(EPISODES), "--out", str(run)]
     process = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     _wait_for_rows(run, 11, process)  # mid-run: past an evaluation, between checkpoints
     process.send_signal(signal.SIGKILL)
@@ -379,7 +445,7 @@ def test_resume_after_sigkill_matches_an_uninterrupted_run(reference, tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_saves_and_resumes(reference, tmp_path):
     run = tmp_path / "interrupted"
-    cmd = [sys.executable, "-m", "abts.train", *map(str, SMALL), "--episodes", str(EPISODES), "--out", str(run)]
+    cmd = [sys.executable, "-m", "abts.training.train", *map(str, SMALL), "--episodes", str(EPISODES), "--out", str(run)]
     process = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     _wait_for_rows(run, 5, process)
     process.send_signal(signal.SIGINT)
@@ -393,7 +459,6 @@ def test_ctrl_c_saves_and_resumes(reference, tmp_path):
     assert_same_run(reference, run)
 
 
-
 @pytest.mark.slow
 def test_resume_of_a_finished_run_does_nothing(reference, capsys):
     before = {p.name: p.stat().st_mtime_ns for p in reference.iterdir()}
@@ -404,7 +469,7 @@ def test_resume_of_a_finished_run_does_nothing(reference, capsys):
 
 @pytest.mark.slow
 def test_several_copies_in_one_simulation(tmp_path):
-    """--envs K: K scenario copies (abts.vector) feed one agent; one row per finished episode."""
+    """--envs K: K scenario copies (abts.envs.vector) feed one agent; one row per finished episode."""
     run = tmp_path / "vector"
     done = train([*SMALL, "--envs", 3, "--episodes", 10, "--eval-every", 5, "--eval-cases", 4, "--out", run])
     assert done.returncode == 0, done.stderr
@@ -421,8 +486,8 @@ def test_several_copies_in_one_simulation(tmp_path):
 
 
 def test_out_of_a_run_killed_before_its_first_checkpoint_can_be_reused(tmp_path):
-    from abts.run_folder import TrainError
-    from abts.run_folder import check_out as _check_out
+    from abts.training.run_folder import TrainError
+    from abts.training.run_folder import check_out as _check_out
 
     run = tmp_path / "run"
     run.mkdir()
@@ -455,10 +520,11 @@ def test_fresh_start_over_an_older_abts_run_killed_before_its_first_checkpoint(t
 
 @pytest.mark.slow
 def test_tuned_preset_warms_up_at_random_and_trains_on_the_comfort_reward(tmp_path):
-    from abts.train import Trainer
+    from abts.training.train import Trainer
 
-    config = preset("tuned", episodes=2, hidden=(16,), buffer_size=500, batch_size=16, random_steps=30,
-                    learning_starts=30, eval_every=0)
+    config = preset(
+        "tuned", episodes=2, hidden=(16,), buffer_size=500, batch_size=16, random_steps=30, learning_starts=30, eval_every=0
+    )
     assert (config.reward_brake_effort, config.reward_jerk, config.batch_size) == (0.2, 1.0, 16)
     run = {"net": str(NET), "scenario": str(ROOT / "scenarios" / "intersection.toml")}
     trainer = Trainer(config, run, tmp_path, progress=False)
@@ -469,7 +535,9 @@ def test_tuned_preset_warms_up_at_random_and_trains_on_the_comfort_reward(tmp_pa
         warm = [trainer.rollout.explore(greedy, 0.0, live)[0, 0] for _ in range(200)]
         assert min(warm) < -0.8 and max(warm) > 0.8  # uniform over [-1, 1], not the actor's output
         trainer.rollout.env_steps = config.random_steps
-        assert trainer.rollout.explore(greedy, 0.0, live)[0, 0] == pytest.approx(float(greedy[0, 0]))  # after it: μ(s) (no noise at scale 0)
+        assert trainer.rollout.explore(greedy, 0.0, live)[0, 0] == pytest.approx(
+            float(greedy[0, 0])
+        )  # after it: μ(s) (no noise at scale 0)
     finally:
         trainer.close()
     assert PRESETS["paper"] == {}  # the paper preset keeps the paper's reward (comfort weights 0)
@@ -497,14 +565,22 @@ def test_td3_run_resumes_bit_for_bit(tmp_path):
 def test_td3_preset_is_the_paper_with_td3s_fixes_and_comfort_terms():
     paper, td3 = preset("paper"), preset("td3")
     changed = {name for name in TrainConfig.__dataclass_fields__ if getattr(paper, name) != getattr(td3, name)}
-    assert changed == {"critics", "target_noise", "policy_delay", "pre_activation_weight", "reward_brake_effort",
-                       "reward_jerk", "reward_hard_brake", "eval_cases"}
+    assert changed == {
+        "critics",
+        "target_noise",
+        "policy_delay",
+        "pre_activation_weight",
+        "reward_brake_effort",
+        "reward_jerk",
+        "reward_hard_brake",
+        "eval_cases",
+    }
     assert (td3.reward_hard_brake, td3.eval_cases) == (2.0, 200)
     assert (td3.critics, td3.target_noise, td3.target_noise_clip, td3.policy_delay) == (2, 0.2, 0.5, 2)
 
 
 def test_best_checkpoint_rule_puts_collisions_first_only_when_asked():
-    from abts.train import best_key
+    from abts.training.train import best_key
 
     crashes = {"success_rate": 0.95, "collision_rate": 0.045, "mean_return": 40.0}  # safe more often, but crashes
     speeds = {"success_rate": 0.92, "collision_rate": 0.005, "mean_return": 39.0}  # speeds past instead
@@ -533,7 +609,7 @@ def test_resuming_a_run_from_an_older_abts_is_refused_before_anything_is_written
 
 
 def test_a_log_with_other_columns_is_refused_not_overwritten(tmp_path):
-    from abts.run_folder import EVAL_COLUMNS, CsvLog, TrainError
+    from abts.training.run_folder import EVAL_COLUMNS, CsvLog, TrainError
 
     older = tmp_path / "eval.csv"
     text = "episode,success_rate,mean_return\n100,0.5,1.0\n"
@@ -561,16 +637,33 @@ def test_shield_explores_behind_the_filter(tmp_path, envs):
     """--shield (alone, a switch): every tried action passes the safety filter; no collision on the avoidable
     training cases of the intersection, where the first episodes' random actions otherwise hit the crossing car."""
     run = tmp_path / f"shield{envs}"
-    done = train(["--net", "sumo_nets/intersection.net.xml", "--episodes", 30, "--envs", envs, "--eval-every", 0,
-                  "--shield", "--out", run])
+    done = train(
+        [
+            "--net",
+            "sumo_nets/intersection.net.xml",
+            "--episodes",
+            30,
+            "--envs",
+            envs,
+            "--eval-every",
+            0,
+            "--shield",
+            "--out",
+            run,
+        ]
+    )
     assert done.returncode == 0, done.stderr
     assert json.loads((run / "config.json").read_text())["shield"] is True
     table = rows(run)
     assert len(table) == 30
     assert any(float(r["shield_rate"]) > 0 for r in table)
     plain = tmp_path / f"plain{envs}"
-    assert train(["--net", "sumo_nets/intersection.net.xml", "--episodes", 30, "--envs", envs, "--eval-every", 0,
-                  "--out", plain]).returncode == 0
+    assert (
+        train(
+            ["--net", "sumo_nets/intersection.net.xml", "--episodes", 30, "--envs", envs, "--eval-every", 0, "--out", plain]
+        ).returncode
+        == 0
+    )
     assert all(float(r["shield_rate"]) == 0 for r in rows(plain))
     collisions = sum(r["outcome"] == "collision" for r in table)
     assert collisions < sum(r["outcome"] == "collision" for r in rows(plain))
@@ -578,12 +671,30 @@ def test_shield_explores_behind_the_filter(tmp_path, envs):
 
 def test_a_mixture_of_scenarios_trains_one_policy_for_all(tmp_path):
     """--net over networks of different scenarios: each plays its own, one policy learns them all ("unified")."""
-    from abts.policy import load
-    from abts.scenario import load_scenario
+    from abts.control.policy import load
+    from abts.world.scenario import load_scenario
 
     run = tmp_path / "mixture"
-    done = train(["--net", STATIC_NET, "--net", NET, "--net", ROOT / "sumo_nets" / "pedestrian.net.xml",
-                  "--episodes", 12, "--eval-every", 12, "--eval-cases", 6, "--hidden", "32,32", "--out", run])
+    done = train(
+        [
+            "--net",
+            STATIC_NET,
+            "--net",
+            NET,
+            "--net",
+            ROOT / "sumo_nets" / "pedestrian.net.xml",
+            "--episodes",
+            12,
+            "--eval-every",
+            12,
+            "--eval-cases",
+            6,
+            "--hidden",
+            "32,32",
+            "--out",
+            run,
+        ]
+    )
     assert done.returncode == 0, done.stderr
     config = json.loads((run / "config.json").read_text())
     assert config["scenario_name"] == "unified" and config["scenario"] is None

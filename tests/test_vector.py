@@ -5,10 +5,10 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import net_path
 
 import abts  # noqa: F401  (registers the ids)
-from abts.env import AbtsEnv
-from conftest import net_path
+from abts.envs.env import AbtsEnv
 
 
 def run_vector(env_id: str, copies: int, seed: int, actions: np.ndarray, reward: dict | None = None):
@@ -36,12 +36,21 @@ def run_vector(env_id: str, copies: int, seed: int, actions: np.ndarray, reward:
 
 
 #: Every optional term switched on (the td3 preset's comfort weights, the need share, the peak and a progress term).
-ALL_TERMS = {"brake_effort": 0.5, "jerk": 0.5, "hard_brake": 2.0, "hard_brake_need_share": 1.0, "comfort_speed_power": 0.5,
-             "peak_decel": 10.0, "progress": 0.5}
+ALL_TERMS = {
+    "brake_effort": 0.5,
+    "jerk": 0.5,
+    "hard_brake": 2.0,
+    "hard_brake_need_share": 1.0,
+    "comfort_speed_power": 0.5,
+    "peak_decel": 10.0,
+    "progress": 0.5,
+}
 
 
 @pytest.mark.parametrize("reward", [None, ALL_TERMS], ids=["paper", "all-terms"])
-@pytest.mark.parametrize("env_id,name", [("abts/Intersection-v0", "intersection"), ("abts/StaticObstacle-v0", "static_obstacle")])
+@pytest.mark.parametrize(
+    "env_id,name", [("abts/Intersection-v0", "intersection"), ("abts/StaticObstacle-v0", "static_obstacle")]
+)
 def test_copies_match_single_environment(env_id, name, reward):
     copies, seed = 4, 10
     actions = np.random.default_rng(0).uniform(-1, 1, (130, copies, 1))
@@ -67,8 +76,9 @@ def test_copies_match_single_environment(env_id, name, reward):
 def test_next_step_autoreset_starts_a_new_episode():
     venv = gym.make_vec("abts/StaticObstacle-v0", num_envs=2)
     try:
-        venv.reset(options={"cases": [{"ego_speed": 20.0, "obstacle_distance": 60.0},
-                                      {"ego_speed": 12.0, "obstacle_distance": 60.0}]})
+        venv.reset(
+            options={"cases": [{"ego_speed": 20.0, "obstacle_distance": 60.0}, {"ego_speed": 12.0, "obstacle_distance": 60.0}]}
+        )
         for _ in range(200):
             obs, reward, terminated, truncated, info = venv.step(np.ones((2, 1)))
             if terminated[0]:
@@ -87,8 +97,9 @@ def test_next_step_autoreset_starts_a_new_episode():
 def test_a_new_episode_charges_its_own_peak_deceleration_not_the_last_episodes():
     venv = gym.make_vec("abts/StaticObstacle-v0", num_envs=2, reward={"peak_decel": 10.0})
     try:
-        venv.reset(options={"cases": [{"ego_speed": 20.0, "obstacle_distance": 30.0},
-                                      {"ego_speed": 12.0, "obstacle_distance": 60.0}]})
+        venv.reset(
+            options={"cases": [{"ego_speed": 20.0, "obstacle_distance": 30.0}, {"ego_speed": 12.0, "obstacle_distance": 60.0}]}
+        )
         for _ in range(3):  # a hard brake sets copy 0's peak near the full 8 m/s², then throttle into the car
             venv.step(np.array([[-1.0], [0.0]]))
         for _ in range(200):

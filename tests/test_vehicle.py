@@ -5,12 +5,19 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-
-from abts.scenario import load_scenario
-from abts.vehicle import (LongitudinalModel, action_for_acceleration, commanded_mps2, drive_limit_mps2, hold_speed_action,
-                          resistance_mps2, split_action)
-from abts.xp import scalar
 from conftest import SCENARIOS
+
+from abts.world.scenario import load_scenario
+from abts.world.vehicle import (
+    LongitudinalModel,
+    action_for_acceleration,
+    commanded_mps2,
+    drive_limit_mps2,
+    hold_speed_action,
+    resistance_mps2,
+    split_action,
+)
+from abts.xp import scalar
 
 VEHICLE = load_scenario(SCENARIOS / "static_obstacle.toml").vehicle
 STEP = 0.1

@@ -42,8 +42,12 @@ def get_options(args=None):
     parser.add_argument("--steps", type=int, default=20_000, help="environment steps per measurement")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--copies", type=int, nargs="*", default=[8, 32], help="K for the vectorised environment")
-    parser.add_argument("--only", choices=["env", "train", "peers", "shield"], action="append",
-                        help="restrict to some groups (repeatable; default all)")
+    parser.add_argument(
+        "--only",
+        choices=["env", "train", "peers", "shield"],
+        action="append",
+        help="restrict to some groups (repeatable; default all)",
+    )
     parser.add_argument("--train-episodes", type=int, default=60, help="episodes of the measured abts-train runs")
     parser.add_argument("--json", type=Path, help="also write the figures here")
     return parser.parse_args(args)
@@ -51,23 +55,42 @@ def get_options(args=None):
 
 # -- each measurement runs in a fresh subprocess: libsumo holds one simulation per process ---------
 
+
 def _bare_loop(net: str, steps: int, copies: int = 1) -> float:
     """Scenario-steps per second of libsumo alone: per copy two cars, the ego commanded, both read.
 
     With ``copies`` > 1, on the vectorised environment's network of that many copies (one simulation),
-    so that the rate is the SUMO part's bound for :class:`abts.vector.AbtsVectorEnv` of that K.
+    so that the rate is the SUMO part's bound for :class:`abts.envs.vector.AbtsVectorEnv` of that K.
     """
     import libsumo
 
     if copies > 1:
-        from abts.vector import copies_network
+        from abts.envs.vector import copies_network
 
         net = str(copies_network(net, None, copies)[0])
     position, speed, angle = libsumo.vehicle.getPosition, libsumo.vehicle.getSpeed, libsumo.vehicle.getAngle
     rou = net.replace(".net.xml", ".rou.xml")
-    libsumo.start(["sumo", "-n", net, "-r", rou, "--step-length", "0.1", "--no-step-log", "true",
-                   "--no-warnings", "true", "--collision.action", "warn", "--collision.check-junctions", "true",
-                   "--emergency-insert", "true"])
+    libsumo.start(
+        [
+            "sumo",
+            "-n",
+            net,
+            "-r",
+            rou,
+            "--step-length",
+            "0.1",
+            "--no-step-log",
+            "true",
+            "--no-warnings",
+            "true",
+            "--collision.action",
+            "warn",
+            "--collision.check-junctions",
+            "true",
+            "--emergency-insert",
+            "true",
+        ]
+    )
     routes = libsumo.route.getIDList()  # copy i's routes end in ".i" (copy 0: no suffix)
     pairs = []
     for i in range(copies):
@@ -80,7 +103,10 @@ def _bare_loop(net: str, steps: int, copies: int = 1) -> float:
         for vehicle in libsumo.vehicle.getIDList():
             libsumo.vehicle.remove(vehicle)
         for ego, ego_route, other, other_route in pairs:
-            for vehicle, route, pos in ((ego, ego_route, "10"), (other, other_route, "40" if other_route != ego_route else "80")):
+            for vehicle, route, pos in (
+                (ego, ego_route, "10"),
+                (other, other_route, "40" if other_route != ego_route else "80"),
+            ):
                 libsumo.vehicle.add(vehicle, route, departPos=pos, departSpeed="10")
                 libsumo.vehicle.setParameter(vehicle, "insertionChecks", "none")
                 libsumo.vehicle.setSpeedMode(vehicle, 32)
@@ -105,7 +131,7 @@ def _bare_loop(net: str, steps: int, copies: int = 1) -> float:
 def _single_env(net: str, steps: int) -> float:
     import numpy as np
 
-    from abts.env import AbtsEnv
+    from abts.envs.env import AbtsEnv
 
     env = AbtsEnv(net=net)
     env.reset(seed=0)
@@ -123,7 +149,7 @@ def _single_env(net: str, steps: int) -> float:
 def _vector_env(net: str, steps: int, copies: int) -> float:
     import numpy as np
 
-    from abts.vector import AbtsVectorEnv
+    from abts.envs.vector import AbtsVectorEnv
 
     env = AbtsVectorEnv(num_envs=copies, net=net)
     env.reset(seed=0)
@@ -152,10 +178,10 @@ def _shield_cost(net: str, steps: int) -> str:
     of it, timed side by side over the same episodes (sampled cases; JSON)."""
     import numpy as np
 
-    from abts.env import AbtsEnv
+    from abts.control.shield import Shield
+    from abts.envs.env import AbtsEnv
     from abts.evaluate.cli import shipped_policy
     from abts.evaluate.runner import make_policy
-    from abts.shield import Shield
 
     env = AbtsEnv(net=net)
     policy = make_policy(str(shipped_policy(env.scenario)), env.scenario)
@@ -178,11 +204,13 @@ def _shield_cost(net: str, steps: int) -> str:
         if terminated or truncated:
             obs, info = env.reset()
     env.close()
-    return json.dumps({f"{key}_us_per_step": value / steps * 1e6 for key, value in spent.items()}
-                      | {"shield_rate": overrides / steps})
+    return json.dumps(
+        {f"{key}_us_per_step": value / steps * 1e6 for key, value in spent.items()} | {"shield_rate": overrides / steps}
+    )
 
 
 # -- the jobs: each a measurement in a fresh subprocess and how its --repeats samples reduce to figures --
+
 
 def _fastest(name: str):
     return lambda samples: {name: max(samples)}  # a noisy machine only ever slows a run down
@@ -203,13 +231,19 @@ def _json_job(name: str, *args):
 
 def env_jobs(options) -> dict:
     net, steps = options.net, options.steps
-    jobs = {"bare": (lambda: _in_subprocess("_bare_loop", net, steps), _fastest("bare_libsumo_steps_per_s")),
-            "env": (lambda: _in_subprocess("_single_env", net, steps), _fastest("env_steps_per_s"))}
+    jobs = {
+        "bare": (lambda: _in_subprocess("_bare_loop", net, steps), _fastest("bare_libsumo_steps_per_s")),
+        "env": (lambda: _in_subprocess("_single_env", net, steps), _fastest("env_steps_per_s")),
+    }
     for k in options.copies:
-        jobs[f"bare K{k}"] = (lambda k=k: _in_subprocess("_bare_loop", net, steps, k),
-                              _fastest(f"bare_libsumo_K{k}_scenario_steps_per_s"))
-        jobs[f"vector K{k}"] = (lambda k=k: _in_subprocess("_vector_env", net, steps, k),
-                                _fastest(f"vector_env_K{k}_scenario_steps_per_s"))
+        jobs[f"bare K{k}"] = (
+            lambda k=k: _in_subprocess("_bare_loop", net, steps, k),
+            _fastest(f"bare_libsumo_K{k}_scenario_steps_per_s"),
+        )
+        jobs[f"vector K{k}"] = (
+            lambda k=k: _in_subprocess("_vector_env", net, steps, k),
+            _fastest(f"vector_env_K{k}_scenario_steps_per_s"),
+        )
     return jobs
 
 
@@ -221,6 +255,7 @@ def shield_jobs(options) -> dict:
 def update_flops(config, obs_dim: int, batch_size: int) -> float:
     """FLOPs (2 per multiply-add) of the matrix products in one update, the actor's share averaged over the
     policy delay: the target pass, each critic's forward and backward, and the actor step through critic 0."""
+
     def layers(in_dim):
         dims = [in_dim, *config.hidden, config.action_dim]
         return list(zip(dims[:-1], dims[1:]))
@@ -232,8 +267,9 @@ def update_flops(config, obs_dim: int, batch_size: int) -> float:
     forward = {"actor": products(actor, obs_dim), "critic": products(critic, obs_dim + config.action_dim)}
     target = forward["actor"] + config.critics * forward["critic"]
     critic_step = config.critics * (2 * forward["critic"] + products(critic))  # forward, dW, d input (not layer 0)
-    actor_step = (forward["actor"] + forward["critic"] + products(critic, config.action_dim)
-                  + forward["actor"] + products(actor))
+    actor_step = (
+        forward["actor"] + forward["critic"] + products(critic, config.action_dim) + forward["actor"] + products(actor)
+    )
     return target + critic_step + actor_step / config.policy_delay
 
 
@@ -255,10 +291,10 @@ def _update_costs(preset_name: str = "paper", updates: int = 1000, threads: int 
     import numpy as np
     import torch
 
-    from abts.backprop import adam_step
-    from abts.config import preset
-    from abts.ddpg import DDPG
-    from abts.replay import ReplayBuffer
+    from abts.agent.backprop import adam_step
+    from abts.agent.ddpg import DDPG
+    from abts.agent.replay_buffer import ReplayBuffer
+    from abts.training.config import preset
 
     config = preset(preset_name)
     torch.set_num_threads(threads)  # the floor's matmul rate is measured at the same count
@@ -273,7 +309,7 @@ def _update_costs(preset_name: str = "paper", updates: int = 1000, threads: int 
     for name, update in (("update_us", agent.update), ("autograd_update_us", agent.update_autograd)):
         for _ in range(100):  # warm-up
             update(buffer.sample())
-        costs[name] = _best_us(lambda: update(buffer.sample()), updates // 5)
+        costs[name] = _best_us(lambda update=update: update(buffer.sample()), updates // 5)
     costs["sample_us"] = _best_us(buffer.sample, 2000)
     # the matmul rate: the paper's widest product, 16×400 · 400×200, weights stored (in, out) as the update does
     x, w, out = torch.randn(config.batch_size, 400), torch.randn(400, 200), torch.empty(config.batch_size, 200)
@@ -299,14 +335,16 @@ def _stacked_costs(seeds: int = 3, threads: int = 1) -> str:
     the seeds of one process would gain on the products."""
     import torch
 
-    from abts.networks import PAPER_HIDDEN
+    from abts.agent.actor_critic import PAPER_HIDDEN
 
     torch.set_num_threads(threads)
     dims = [41, *PAPER_HIDDEN, 1]
     shapes = list(zip(dims[:-1], dims[1:]))
     one = [(torch.randn(o), torch.randn(16, i), torch.randn(i, o), torch.empty(16, o)) for i, o in shapes] * seeds
-    stacked = [(torch.randn(seeds, 1, o), torch.randn(seeds, 16, i), torch.randn(seeds, i, o), torch.empty(seeds, 16, o))
-               for i, o in shapes]
+    stacked = [
+        (torch.randn(seeds, 1, o), torch.randn(seeds, 16, i), torch.randn(seeds, i, o), torch.empty(seeds, 16, o))
+        for i, o in shapes
+    ]
 
     def separate():
         for bias, x, w, out in one:
@@ -325,8 +363,25 @@ def _trainer_rate(net: str, episodes: int, envs: int, threads: int = 1) -> float
     import tempfile
 
     with tempfile.TemporaryDirectory() as out:
-        cmd = [sys.executable, "-m", "abts.train", "--net", net, "--episodes", str(episodes), "--seed", "0",
-               "--out", f"{out}/run", "--envs", str(envs), "--eval-every", "0", "--torch-threads", str(threads)]
+        cmd = [
+            sys.executable,
+            "-m",
+            "abts.training.train",
+            "--net",
+            net,
+            "--episodes",
+            str(episodes),
+            "--seed",
+            "0",
+            "--out",
+            f"{out}/run",
+            "--envs",
+            str(envs),
+            "--eval-every",
+            "0",
+            "--torch-threads",
+            str(threads),
+        ]
         subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
         rows = list(csv.DictReader(open(f"{out}/run/metrics.csv")))
     steps = sum(int(r["steps"]) for r in rows)
@@ -335,21 +390,32 @@ def _trainer_rate(net: str, episodes: int, envs: int, threads: int = 1) -> float
 
 def _sb3_rate(net: str, steps: int, threads: int = 1) -> float:
     """Stable-Baselines3's DDPG on the same abts environment, networks, buffer and minibatch."""
+    import numpy as np
     import torch
     from stable_baselines3 import DDPG as SB3DDPG
     from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
 
-    from abts.env import AbtsEnv
-
-    import numpy as np
+    from abts.envs.env import AbtsEnv
 
     torch.set_num_threads(threads)
     env = AbtsEnv(net=net)
     hidden = [400, 200, 100, 200, 400]
-    model = SB3DDPG("MlpPolicy", env, learning_rate=5e-5, buffer_size=20_000, batch_size=16, gamma=0.99, tau=0.001,
-                    train_freq=1, gradient_steps=1, learning_starts=100, seed=0, device="cpu",
-                    action_noise=OrnsteinUhlenbeckActionNoise(np.zeros(1), 0.2 * np.ones(1)),
-                    policy_kwargs=dict(net_arch=dict(pi=hidden, qf=hidden), activation_fn=torch.nn.LeakyReLU))
+    model = SB3DDPG(
+        "MlpPolicy",
+        env,
+        learning_rate=5e-5,
+        buffer_size=20_000,
+        batch_size=16,
+        gamma=0.99,
+        tau=0.001,
+        train_freq=1,
+        gradient_steps=1,
+        learning_starts=100,
+        seed=0,
+        device="cpu",
+        action_noise=OrnsteinUhlenbeckActionNoise(np.zeros(1), 0.2 * np.ones(1)),
+        policy_kwargs=dict(net_arch=dict(pi=hidden, qf=hidden), activation_fn=torch.nn.LeakyReLU),
+    )
     model.learn(total_timesteps=200)  # warm-up: past learning_starts
     start = time.perf_counter()
     model.learn(total_timesteps=steps, reset_num_timesteps=False)
@@ -376,14 +442,22 @@ def _highway_rate(seconds: float) -> float:
 
 
 def train_jobs(options) -> dict:
-    jobs = {f"update {name}": (_json_job("_update_costs", preset_name, 1000, threads), _quietest(name, "update_us"))
-            for name, preset_name, threads in (("paper", "paper", 1), ("td3", "td3", 1), ("paper_t2", "paper", 2))}
+    jobs = {
+        f"update {name}": (_json_job("_update_costs", preset_name, 1000, threads), _quietest(name, "update_us"))
+        for name, preset_name, threads in (("paper", "paper", 1), ("td3", "td3", 1), ("paper_t2", "paper", 2))
+    }
     for threads in (1, 2):
-        jobs[f"stacked t{threads}"] = (_json_job("_stacked_costs", 3, threads), _lowest_each(f"critic_pass_3_seeds_t{threads}_"))
+        jobs[f"stacked t{threads}"] = (
+            _json_job("_stacked_costs", 3, threads),
+            _lowest_each(f"critic_pass_3_seeds_t{threads}_"),
+        )
     for envs, threads in ((1, 1), (1, 2), (8, 1)):
         jobs[f"abts-train K{envs} t{threads}"] = (
-            lambda envs=envs, threads=threads: _in_subprocess("_trainer_rate", options.net, options.train_episodes, envs, threads),
-            _fastest(f"trainer_K{envs}_t{threads}_env_steps_per_s"))
+            lambda envs=envs, threads=threads: _in_subprocess(
+                "_trainer_rate", options.net, options.train_episodes, envs, threads
+            ),
+            _fastest(f"trainer_K{envs}_t{threads}_env_steps_per_s"),
+        )
     return jobs
 
 
@@ -395,11 +469,15 @@ def peer_jobs(options) -> dict:
             print(f"{what}: not measured (pip install -e '.[bench]')")
     if importlib.util.find_spec("stable_baselines3") is not None:
         for threads in (1, 2):
-            jobs[f"sb3 t{threads}"] = (lambda threads=threads: _in_subprocess("_sb3_rate", options.net, 2000, threads),
-                                       _fastest(f"sb3_ddpg_t{threads}_env_steps_per_s"))
+            jobs[f"sb3 t{threads}"] = (
+                lambda threads=threads: _in_subprocess("_sb3_rate", options.net, 2000, threads),
+                _fastest(f"sb3_ddpg_t{threads}_env_steps_per_s"),
+            )
     if importlib.util.find_spec("highway_env") is not None:
-        jobs["highway-env"] = (lambda: _in_subprocess("_highway_rate", 10.0),
-                               _fastest("highway_env_intersection_sim_s_per_wall_s"))
+        jobs["highway-env"] = (
+            lambda: _in_subprocess("_highway_rate", 10.0),
+            _fastest("highway_env_intersection_sim_s_per_wall_s"),
+        )
     return jobs
 
 
@@ -428,20 +506,24 @@ def ratios(figures: dict) -> dict:
         if f"{preset_name}_update_us" in figures:
             update, floor = figures[f"{preset_name}_update_us"], figures[f"{preset_name}_matmul_floor_us"]
             out[f"{preset_name} update / matmul floor"] = update / floor
-            out[f"{preset_name} update / (matmul + memory floor)"] = update / (floor + figures[f"{preset_name}_memory_floor_us"])
+            out[f"{preset_name} update / (matmul + memory floor)"] = update / (
+                floor + figures[f"{preset_name}_memory_floor_us"]
+            )
             out[f"{preset_name} autograd update / update"] = figures[f"{preset_name}_autograd_update_us"] / update
     for threads in (1, 2):
         if f"critic_pass_3_seeds_t{threads}_stacked_us" in figures:
-            out[f"3 seeds stacked / separate, t{threads}"] = (figures[f"critic_pass_3_seeds_t{threads}_stacked_us"]
-                                                            / figures[f"critic_pass_3_seeds_t{threads}_separate_us"])
+            out[f"3 seeds stacked / separate, t{threads}"] = (
+                figures[f"critic_pass_3_seeds_t{threads}_stacked_us"] / figures[f"critic_pass_3_seeds_t{threads}_separate_us"]
+            )
     for key in ("trainer_K1_t1", "trainer_K1_t2", "trainer_K8_t1"):
         sb3 = figures.get(f"sb3_ddpg_{key[-2:]}_env_steps_per_s")  # at the same torch threads
         if sb3 and f"{key}_env_steps_per_s" in figures:
             out[f"{key} / sb3_ddpg_{key[-2:]}"] = figures[f"{key}_env_steps_per_s"] / sb3
     if "shield_us_per_step" in figures:
         out["shield / env step"] = figures["shield_us_per_step"] / figures["env_us_per_step"]
-        out["shield / (env step + policy)"] = figures["shield_us_per_step"] / (figures["env_us_per_step"]
-                                                                               + figures["policy_us_per_step"])
+        out["shield / (env step + policy)"] = figures["shield_us_per_step"] / (
+            figures["env_us_per_step"] + figures["policy_us_per_step"]
+        )
     highway = figures.get("highway_env_intersection_sim_s_per_wall_s")
     if highway and "env_steps_per_s" in figures:
         out["abts_env_sim_s_per_wall_s"] = figures["env_steps_per_s"] * 0.1
@@ -452,10 +534,18 @@ def ratios(figures: dict) -> dict:
 def machine() -> dict:
     import torch
 
-    model = next((line.split(":", 1)[1].strip() for line in _read("/proc/cpuinfo").splitlines()
-                  if line.startswith("model name")), platform.processor() or platform.machine())
-    return {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count(),
-            "processor": model, "torch": torch.__version__, "blas": "mkl" if torch.backends.mkl.is_available() else "other"}
+    model = next(
+        (line.split(":", 1)[1].strip() for line in _read("/proc/cpuinfo").splitlines() if line.startswith("model name")),
+        platform.processor() or platform.machine(),
+    )
+    return {
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "cpus": os.cpu_count(),
+        "processor": model,
+        "torch": torch.__version__,
+        "blas": "mkl" if torch.backends.mkl.is_available() else "other",
+    }
 
 
 def _read(path: str) -> str:

@@ -41,8 +41,20 @@ def main(options) -> int:
         for fcd in (False, True):
             with tempfile.TemporaryDirectory() as out:
                 argv = [arg for p in policies for arg in ("--policy", p)]
-                argv += ["--net", options.net, "--episodes", str(options.episodes), "--seed", "0",
-                         "--workers", str(workers), "--plots", "0", "--out", out] + (["--fcd"] if fcd else [])
+                argv += [
+                    "--net",
+                    options.net,
+                    "--episodes",
+                    str(options.episodes),
+                    "--seed",
+                    "0",
+                    "--workers",
+                    str(workers),
+                    "--plots",
+                    "0",
+                    "--out",
+                    out,
+                ] + (["--fcd"] if fcd else [])
                 started = time.perf_counter()
                 with contextlib.redirect_stdout(io.StringIO()):
                     code = abts_eval(argv)
@@ -50,8 +62,10 @@ def main(options) -> int:
                 if code:
                     return code
                 inner = json.loads((Path(out) / "summary.json").read_text())["elapsed_s"]
-            print(f"{workers:>7} {'yes' if fcd else 'no':>5} {wall:>8.1f} {options.episodes / wall:>8.0f}"
-                  f"   (episodes only: {inner:.1f} s)")
+            print(
+                f"{workers:>7} {'yes' if fcd else 'no':>5} {wall:>8.1f} {options.episodes / wall:>8.0f}"
+                f"   (episodes only: {inner:.1f} s)"
+            )
     return 0
 
 

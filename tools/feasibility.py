@@ -34,12 +34,12 @@ import json
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-
-from abts.cases import sample_cases
-from abts.env import AbtsEnv
-from abts.evaluate.baselines import ORACLE, make_builtin, target_speed_family
+from abts.control.baselines import ORACLE, make_builtin, target_speed_family
+from abts.envs.cases import sample_cases
+from abts.envs.env import AbtsEnv
 from abts.evaluate.runner import play
+
+ROOT = Path(__file__).resolve().parent.parent
 
 CLASSES = ("safe", "only unsafely", "unavoidable")
 RULE_BASED = ("ttc-aeb", "idm")
@@ -49,8 +49,10 @@ RULE_BASED = ("ttc-aeb", "idm")
 def get_options(args=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--net", default=str(ROOT / "sumo_nets" / "intersection.net.xml"))
-    p.add_argument("--scenario", help="scenario file (default: the one the network records), e.g. a copy with"
-                                      " another intersection_speed_limit_mps")
+    p.add_argument(
+        "--scenario",
+        help="scenario file (default: the one the network records), e.g. a copy with another intersection_speed_limit_mps",
+    )
     p.add_argument("--episodes", type=int, default=500)
     p.add_argument("--seed", type=int, default=2026, help="case seed (2026: the report's held-out test cases)")
     p.add_argument("--speed-step", type=float, default=0.5, help="spacing of the target speeds tried (m/s)")
@@ -67,8 +69,7 @@ def classify(env, case, plans, constants) -> str:
     return "unavoidable"
 
 
-def survey(net: str, episodes: int, seed: int, speed_step: float, progress=None,
-           scenario_path: str | None = None) -> dict:
+def survey(net: str, episodes: int, seed: int, speed_step: float, progress=None, scenario_path: str | None = None) -> dict:
     env = AbtsEnv(net=net, scenario=scenario_path)
     try:
         scenario = env.scenario
@@ -86,17 +87,24 @@ def survey(net: str, episodes: int, seed: int, speed_step: float, progress=None,
     finally:
         env.close()
     counts = {name: sum(c == name for c in classes.values()) for name in CLASSES}
-    return {"net": net, "scenario": str(scenario.path) if scenario.path else None, "episodes": episodes, "seed": seed,
-            "intersection_speed_limit_mps": limit, "target_speeds_mps": [plan.target_mps for plan in family],
-            "counts": counts, "classes": classes}
+    return {
+        "net": net,
+        "scenario": str(scenario.path) if scenario.path else None,
+        "episodes": episodes,
+        "seed": seed,
+        "intersection_speed_limit_mps": limit,
+        "target_speeds_mps": [plan.target_mps for plan in family],
+        "counts": counts,
+        "classes": classes,
+    }
 
 
 def main(args=None) -> int:
     options = get_options(args)
     from tqdm import tqdm
 
-    from abts.network import NetworkError
-    from abts.scenario import ScenarioError
+    from abts.world.network import NetworkError
+    from abts.world.scenario import ScenarioError
 
     try:
         with tqdm(total=options.episodes, unit="case", disable=None) as bar:

@@ -22,8 +22,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-from abts.netgen import generate
-from abts.scenario import ScenarioError, load_scenario
+from abts.data import DATA_DIR
+from abts.world.generate import generate
+from abts.world.scenario import ScenarioError, load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -42,8 +43,13 @@ def get_options(args=None) -> argparse.Namespace:
 
 
 def _source_name(path: Path) -> str:
+    """The scenario's path as the network records it: inside the package's data (``scenarios/x.toml``, which
+    the network's reader finds beside its own folder), else relative to the checkout, else absolute."""
     path = path.resolve()
-    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+    for base in (DATA_DIR, ROOT):
+        if path.is_relative_to(base):
+            return str(path.relative_to(base))
+    return str(path)
 
 
 def build(options, out_dir: Path) -> list[Path]:
@@ -62,10 +68,16 @@ def main(options) -> int:
                 print(f"wrote {path}")
             return 0
         with tempfile.TemporaryDirectory() as scratch:
-            stale = [p.name for p in build(options, Path(scratch))
-                     if not (options.out_dir / p.name).exists() or not filecmp.cmp(p, options.out_dir / p.name, shallow=False)]
+            stale = [
+                p.name
+                for p in build(options, Path(scratch))
+                if not (options.out_dir / p.name).exists() or not filecmp.cmp(p, options.out_dir / p.name, shallow=False)
+            ]
         if stale:
-            print(f"Error: {options.out_dir} differs from a fresh build: {', '.join(stale)}; run tools/make_nets.py", file=sys.stderr)
+            print(
+                f"Error: {options.out_dir} differs from a fresh build: {', '.join(stale)}; run tools/make_nets.py",
+                file=sys.stderr,
+            )
             return 1
         print(f"{options.out_dir} matches a fresh build")
         return 0

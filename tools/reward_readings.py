@@ -10,7 +10,7 @@ cut by a rule the literal reading does not have).  Each is scored as the discoun
 the critic learns to predict (γ = 0.99; a time-limit truncation bootstraps with the value
 of staying safe, δ/(1 − γ)):
 
-* **abts** — the environment's own rewards (``abts/rules.py``): a safe stop continues until
+* **abts** — the environment's own rewards (``abts/envs/rules.py``): a safe stop continues until
   the time limit, "stopped" is below ``stopped_speed_mps``, and scenario 1 counts a gap still
   above the early-stop gap at the time limit as an early stop;
 * **literal** — the paper read literally: "stopped" is below 0.1 m/s, a stop inside
@@ -60,7 +60,7 @@ class Crawl:
         pass
 
     def act(self, obs, info, view):
-        from abts.vehicle import action_for_acceleration
+        from abts.world.vehicle import action_for_acceleration
 
         v = info["ego_speed"]
         return action_for_acceleration(self.vehicle, -8.0 if v > self.SPEED_MPS + 0.5 else (self.SPEED_MPS - v) / 0.5, v)
@@ -122,10 +122,10 @@ def literal_scenario_file(scenario_path: Path, folder: Path) -> Path:
 
 def compare(net: str, episodes: int, seed: int, policies=POLICIES) -> dict:
     """Per policy: (mean return under abts's rules, their outcome shares, mean literal return, its outcome shares)."""
-    from abts.cases import sample_cases
-    from abts.env import AbtsEnv
-    from abts.evaluate.baselines import make_builtin
-    from abts.network import scenario_path_for
+    from abts.control.baselines import make_builtin
+    from abts.envs.cases import sample_cases
+    from abts.envs.env import AbtsEnv
+    from abts.world.network import scenario_path_for
 
     def shares(outcomes):
         return {k: outcomes.count(k) / len(outcomes) for k in sorted(set(outcomes))}
@@ -152,15 +152,21 @@ def compare(net: str, episodes: int, seed: int, policies=POLICIES) -> dict:
                 scored = [literal_return(scenario, rollout(literal_env, case, policy)[1]) for case in cases]
             finally:
                 literal_env.close()
-            results[name] = (float(np.mean(ours)), shares(our_outcomes), float(np.mean([v for v, _ in scored])),
-                             shares([o for _, o in scored]))
+            results[name] = (
+                float(np.mean(ours)),
+                shares(our_outcomes),
+                float(np.mean([v for v, _ in scored])),
+                shares([o for _, o in scored]),
+            )
     return results
 
 
 def main(options) -> int:
     results = compare(options.net, options.episodes, options.seed)
-    print(f"{Path(options.net).name}: {options.episodes} cases (seed {options.seed}); discounted return, γ = {GAMMA}, "
-          "mean over cases")
+    print(
+        f"{Path(options.net).name}: {options.episodes} cases (seed {options.seed}); discounted return, γ = {GAMMA}, "
+        "mean over cases"
+    )
     print(f"{'policy':<12} {'abts rules':>11}  {'abts outcomes':<40} {'literal':>8}  literal outcomes")
     fmt = lambda counts: ", ".join(f"{k} {v:.0%}" for k, v in counts.items())  # noqa: E731
     for name, (ours, our_shares, theirs, their_shares) in results.items():

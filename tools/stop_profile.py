@@ -7,7 +7,7 @@
 
 A question about the reward, not about a learner: which stop does it ask for?  The tool
 optimises a free brake sequence, one value in [0, 1] per step, for the discounted sum
-(γ of the preset) of the per-step reward terms of ``abts/rules.py`` under the preset's
+(γ of the preset) of the per-step reward terms of ``abts/envs/rules.py`` under the preset's
 weights, counted while the car moves, subject to stopping before the safety distance.  It
 starts from three profiles (constant, front-loaded, back-loaded), since the problem is not
 convex, and prints each optimum with the constant deceleration that stops in the whole room.
@@ -29,18 +29,19 @@ from types import SimpleNamespace
 
 import torch
 
-ROOT = Path(__file__).resolve().parent.parent
+from abts.envs import rules
+from abts.training.config import PRESETS, ConfigError, TrainConfig, flag, preset
+from abts.world.scenario import ScenarioError, load_scenario, with_reward
 
-from abts import rules
-from abts.config import PRESETS, ConfigError, TrainConfig, flag, preset
-from abts.scenario import ScenarioError, load_scenario, with_reward
+ROOT = Path(__file__).resolve().parent.parent
 
 MOVING_MPS = 0.05
 """Below this speed the car has stopped: later steps are not counted.  A safe stop's episode goes on at rest,
 where a policy releases the brake; that release costs jerk·brake², at most 0.5 with the td3 weights, against
 about 20 for the stop itself."""
-STOP_REWARD_FIELDS = tuple(f.name for f in dataclasses.fields(TrainConfig)
-                           if f.name.startswith("reward_") and f.name != "reward_progress")  # progress: scenario 2
+STOP_REWARD_FIELDS = tuple(
+    f.name for f in dataclasses.fields(TrainConfig) if f.name.startswith("reward_") and f.name != "reward_progress"
+)  # progress: scenario 2
 PENALTY = 200.0
 """Weight of the squared constraint violations (metres inside the safety distance, speed left at the horizon)."""
 
@@ -49,7 +50,7 @@ def _as_tensors(*values):
     return [v if torch.is_tensor(v) else torch.tensor(float(v)) for v in values]
 
 
-TORCH = SimpleNamespace(  # abts.rules' array namespace (abts.xp), in torch, so the terms can be differentiated
+TORCH = SimpleNamespace(  # abts.envs.rules' array namespace (abts.xp), in torch, so the terms can be differentiated
     maximum=lambda a, b: torch.maximum(*_as_tensors(a, b)),
     minimum=lambda a, b: torch.minimum(*_as_tensors(a, b)),
     where=lambda c, a, b: torch.where(*_as_tensors(c, a, b)),
@@ -122,16 +123,26 @@ def report(scenario, brake, names, speed_mps: float, distance_m: float, gamma: f
     for i, name in enumerate(names):
         decel = brake[i] * max_brake
         moving = int((torch.cumsum(decel * step_s, 0) < speed_mps).sum()) + 1
-        rows.append({"start": name, "comfort": float(comfort[i]), "final_gap_m": float(gap[i]),
-                     "final_speed_mps": float(v[i]), "peak_decel_mps2": float(decel[:moving].max()),
-                     "profile_mps2": [float(d) for d in decel[:moving]]})
+        rows.append(
+            {
+                "start": name,
+                "comfort": float(comfort[i]),
+                "final_gap_m": float(gap[i]),
+                "final_speed_mps": float(v[i]),
+                "peak_decel_mps2": float(decel[:moving].max()),
+                "profile_mps2": [float(d) for d in decel[:moving]],
+            }
+        )
     return rows
 
 
 def get_options(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--scenario", default=str(ROOT / "scenarios" / "static_obstacle.toml"),
-                   help="a scenario-1 file (default: scenarios/static_obstacle.toml)")
+    p.add_argument(
+        "--scenario",
+        default=str(ROOT / "scenarios" / "static_obstacle.toml"),
+        help="a scenario-1 file (default: scenarios/static_obstacle.toml)",
+    )
     p.add_argument("--preset", default="td3", help=f"training preset whose reward weights and γ count ({', '.join(PRESETS)})")
     p.add_argument("--speed", type=float, default=27.5, help="initial speed (m/s)")
     p.add_argument("--distance", type=float, default=60.0, help="initial gap to the obstacle (m)")
@@ -151,18 +162,24 @@ def main(argv=None) -> int:
         if not scenario.is_static:
             raise ScenarioError(f"{o.scenario}: a scenario-1 file is needed (a stop before an obstacle), not {scenario.kind}")
         if not (o.speed > 0 and o.distance > scenario.episode.safety_distance_m):
-            raise ScenarioError(f"--speed {o.speed} and --distance {o.distance}: need a moving car outside the safety distance")
+            raise ScenarioError(
+                f"--speed {o.speed} and --distance {o.distance}: need a moving car outside the safety distance"
+            )
     except (ConfigError, ScenarioError, OSError) as err:
         print(f"stop_profile: error: {err}", file=sys.stderr)
         return 2
     brake, names = optimise(scenario, o.speed, o.distance, config.gamma, o.steps, o.iterations)
     room = o.distance - scenario.episode.safety_distance_m
-    print(f"{scenario.name}, preset {o.preset} {config.reward_overrides()}, γ {config.gamma}: stop from "
-          f"{o.speed} m/s in {room:.1f} m (constant deceleration {o.speed**2 / (2 * room):.2f} m/s²)")
+    print(
+        f"{scenario.name}, preset {o.preset} {config.reward_overrides()}, γ {config.gamma}: stop from "
+        f"{o.speed} m/s in {room:.1f} m (constant deceleration {o.speed**2 / (2 * room):.2f} m/s²)"
+    )
     for row in report(scenario, brake, names, o.speed, o.distance, config.gamma):
         profile = " ".join(f"{d:.1f}" for d in row["profile_mps2"][::4])
-        print(f"  from {row['start']:8s}: comfort {row['comfort']:7.2f}, final gap {row['final_gap_m']:5.2f} m, "
-              f"peak {row['peak_decel_mps2']:.2f} m/s²; every 0.4 s: {profile}")
+        print(
+            f"  from {row['start']:8s}: comfort {row['comfort']:7.2f}, final gap {row['final_gap_m']:5.2f} m, "
+            f"peak {row['peak_decel_mps2']:.2f} m/s²; every 0.4 s: {profile}"
+        )
     return 0
 
 

@@ -21,13 +21,17 @@ from abts.evaluate import cli as eval_cli
 
 #: Short name → the network's path inside the wheel's SUMO folder.
 NETWORKS = {
-    "cross": "tools/game/cross/cross.net.xml",     # 9 junctions, one 4-way traffic light
-    "A10KW": "tools/game/A10KW/osm.net.xml",       # an OSM import: 232 junctions, 92 right-before-left
-    "DRT": "tools/game/DRT/osm.net.xml",           # a 5 MB OSM import of a town
+    "cross": "tools/game/cross/cross.net.xml",  # 9 junctions, one 4-way traffic light
+    "A10KW": "tools/game/A10KW/osm.net.xml",  # an OSM import: 232 junctions, 92 right-before-left
+    "DRT": "tools/game/DRT/osm.net.xml",  # a 5 MB OSM import of a town
 }
 DEFAULT = ("cross", "A10KW")
-COLUMNS = (("avoidable_collision_rate", "collisions (avoidable)"), ("early_stop_rate", "early stop"),
-           ("high_speed_rate", "high speed"), ("success_rate", "safe"))
+COLUMNS = (
+    ("avoidable_collision_rate", "collisions (avoidable)"),
+    ("early_stop_rate", "early stop"),
+    ("high_speed_rate", "high speed"),
+    ("success_rate", "safe"),
+)
 
 
 def sumo_home() -> Path:
@@ -43,7 +47,9 @@ def network_path(name: str) -> Path:
 def get_options(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description="Evaluate policies on networks that ship with SUMO.")
     p.add_argument("--list", action="store_true", help="print the networks' names and paths, and stop")
-    p.add_argument("--net", action="append", choices=sorted(NETWORKS), help=f"a network (repeatable; default: {', '.join(DEFAULT)})")
+    p.add_argument(
+        "--net", action="append", choices=sorted(NETWORKS), help=f"a network (repeatable; default: {', '.join(DEFAULT)})"
+    )
     p.add_argument("--policy", action="append", metavar="P", help="as abts-eval's --policy (repeatable; default pretrained)")
     p.add_argument("--scenario", help="scenario file (default: scenarios/intersection.toml)")
     p.add_argument("--episodes", type=int, default=200, help="cases per network (default 200)")
@@ -58,13 +64,15 @@ def _percent(value) -> str:
 
 
 def table(out: Path, names) -> str:
-    lines = ["| network | policy | " + " | ".join(label for _, label in COLUMNS) + " |",
-             "|---|---|" + "---:|" * len(COLUMNS)]
+    lines = ["| network | policy | " + " | ".join(label for _, label in COLUMNS) + " |", "|---|---|" + "---:|" * len(COLUMNS)]
     for name in names:
         summary = json.loads((out / name / "summary.json").read_text())
         for policy, figures in summary["policies"].items():
-            lines.append(f"| {name} ({summary['cases']} cases) | {policy} | "
-                         + " | ".join(_percent(figures.get(key)) for key, _ in COLUMNS) + " |")
+            lines.append(
+                f"| {name} ({summary['cases']} cases) | {policy} | "
+                + " | ".join(_percent(figures.get(key)) for key, _ in COLUMNS)
+                + " |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -77,8 +85,18 @@ def main(argv=None) -> int:
         return 0
     out = Path(options.out)
     for name in names:
-        argv = ["--net", str(network_path(name)), "--episodes", str(options.episodes), "--seed", str(options.seed),
-                "--workers", str(options.workers), "--out", str(out / name)]
+        argv = [
+            "--net",
+            str(network_path(name)),
+            "--episodes",
+            str(options.episodes),
+            "--seed",
+            str(options.seed),
+            "--workers",
+            str(options.workers),
+            "--out",
+            str(out / name),
+        ]
         argv += [word for policy in options.policy or ["pretrained"] for word in ("--policy", policy)]
         argv += ["--scenario", options.scenario] if options.scenario else []
         status = eval_cli.main(argv)

@@ -23,10 +23,10 @@ import time
 from importlib import metadata
 from pathlib import Path
 
-from abts import atomic
-from abts.evaluate import baselines
-from abts.evaluate.protocols import PROTOCOLS, protocol_cases
-from abts.scenario import MAX_FRICTION
+from abts import atomic, data
+from abts.control import baselines, wrappers
+from abts.envs.protocols import PROTOCOLS, protocol_cases
+from abts.world.scenario import MAX_FRICTION
 
 PRETRAINED = "pretrained"
 UNIFIED = "unified"
@@ -46,34 +46,68 @@ class _Parser(argparse.ArgumentParser):
 
 def get_options(argv=None) -> argparse.Namespace:
     p = _Parser(prog="abts-eval", description="Evaluate braking/throttle policies on SUMO scenarios.")
-    p.add_argument("--policy", action="append", metavar="P",
-                   help=f"a policy file (.pt), '{PRETRAINED}' (the scenario's shipped policy, the default), or a built-in: "
-                        f"{', '.join(baselines.BUILTINS)}; repeat to compare")
-    p.add_argument("--net", required=True, help="a SUMO network (.net.xml or .net.xml.gz): abts's own, e.g. "
-                   "sumo_nets/intersection.net.xml, or any other (an OSM import, a city model; abts-sites lists its sites)")
-    p.add_argument("--scenario", help="scenario file (default: the one an abts network records; "
-                   "scenarios/intersection.toml on any other network)")
-    p.add_argument("--junction", action="append", metavar="ID",
-                   help="on a network abts did not make: play only at this junction (repeatable)")
+    p.add_argument(
+        "--policy",
+        action="append",
+        metavar="P",
+        help=f"a policy file (.pt), '{PRETRAINED}' (the scenario's shipped policy, the default), or a built-in: "
+        f"{', '.join(baselines.BUILTINS)}; repeat to compare",
+    )
+    p.add_argument(
+        "--net",
+        required=True,
+        help="a SUMO network (.net.xml or .net.xml.gz): abts's own, e.g. "
+        "sumo_nets/intersection.net.xml, or any other (an OSM import, a city model; abts-sites lists its sites)",
+    )
+    p.add_argument(
+        "--scenario",
+        help="scenario file (default: the one an abts network records; scenarios/intersection.toml on any other network)",
+    )
+    p.add_argument(
+        "--junction",
+        action="append",
+        metavar="ID",
+        help="on a network abts did not make: play only at this junction (repeatable)",
+    )
     p.add_argument("--episodes", type=int, help="number of cases sampled from the scenario's ranges (default 100)")
     p.add_argument("--seed", type=int, help="seed of the sampled cases (default 0)")
     p.add_argument("--cases", help="CSV of explicit cases (columns: the case keys, SI units; optional 'case' name column)")
-    p.add_argument("--protocol", action="append", choices=sorted(PROTOCOLS), metavar="NAME",
-                   help=f"the pedestrian scenario: a Euro NCAP crossing test's grid of cases ({', '.join(sorted(PROTOCOLS))}; "
-                        "repeatable)")
+    p.add_argument(
+        "--protocol",
+        action="append",
+        choices=sorted(PROTOCOLS),
+        metavar="NAME",
+        help=f"the pedestrian scenario: a Euro NCAP crossing test's grid of cases ({', '.join(sorted(PROTOCOLS))}; "
+        "repeatable)",
+    )
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: CPU count)")
     p.add_argument("--fcd", action="store_true", help="write SUMO FCD output per episode to OUT/fcd/<case>__<policy>.fcd.xml")
-    p.add_argument("--fcd-cases", type=int, metavar="N", help="FCD for the first N cases only (implies --fcd; default: every case)")
-    p.add_argument("--gui", action="store_true",
-                   help=f"play the episodes live in sumo-gui, in this process: 1 case unless --episodes or --cases say "
-                        f"otherwise, at most {GUI_MAX_CASES}; the oracle's constant-policy episodes show too "
-                        "(to replay an FCD file: abts-view)")
-    p.add_argument("--gui-delay", type=float, metavar="MS",
-                   help="with --gui: sumo-gui's --delay, wall-clock ms per simulated second (default 1000: real time)")
-    p.add_argument("--ray", action="store_true", help="run batches as Ray tasks (RAY_ADDRESS, else a local Ray); needs abts[ray]")
-    p.add_argument("--friction", type=float, metavar="MU",
-                   help="road friction μ for every case, e.g. 0.3 (snow), instead of the scenario's or the cases' "
-                        "(dry asphalt about 0.9, wet 0.5–0.7, ice about 0.1)")
+    p.add_argument(
+        "--fcd-cases", type=int, metavar="N", help="FCD for the first N cases only (implies --fcd; default: every case)"
+    )
+    p.add_argument(
+        "--gui",
+        action="store_true",
+        help=f"play the episodes live in sumo-gui, in this process: 1 case unless --episodes or --cases say "
+        f"otherwise, at most {GUI_MAX_CASES}; the oracle's constant-policy episodes show too "
+        "(to replay an FCD file: abts-view)",
+    )
+    p.add_argument(
+        "--gui-delay",
+        type=float,
+        metavar="MS",
+        help="with --gui: sumo-gui's --delay, wall-clock ms per simulated second (default 1000: real time)",
+    )
+    p.add_argument(
+        "--ray", action="store_true", help="run batches as Ray tasks (RAY_ADDRESS, else a local Ray); needs abts[ray]"
+    )
+    p.add_argument(
+        "--friction",
+        type=float,
+        metavar="MU",
+        help="road friction μ for every case, e.g. 0.3 (snow), instead of the scenario's or the cases' "
+        "(dry asphalt about 0.9, wet 0.5–0.7, ice about 0.1)",
+    )
     p.add_argument("--sumo-seed", type=int, default=0, help="SUMO's --seed (default 0)")
     p.add_argument("--plots", type=int, default=3, help="trajectory plots for this many representative cases (0–3, default 3)")
     p.add_argument("--out", required=True, help="output folder")
@@ -101,7 +135,7 @@ def get_options(argv=None) -> argparse.Namespace:
 
 def check_gui_options(options) -> None:
     """--gui's limits and needs; it plays in this process (``--workers 1``), one case unless told otherwise."""
-    from abts.netgen import REAL_TIME_DELAY_MS
+    from abts.world.generate import REAL_TIME_DELAY_MS
 
     if not options.gui and options.gui_delay is not None:
         raise InputError("--gui-delay needs --gui")
@@ -111,8 +145,10 @@ def check_gui_options(options) -> None:
     if options.gui_delay < 0:
         raise InputError(f"--gui-delay must be ≥ 0 ms, got {options.gui_delay:g}")
     if options.fcd:
-        raise InputError("--gui records no FCD (sumo-gui cannot restart a simulation); record headless with --fcd "
-                         "and replay a file with abts-view")
+        raise InputError(
+            "--gui records no FCD (sumo-gui cannot restart a simulation); record headless with --fcd "
+            "and replay a file with abts-view"
+        )
     if options.ray:
         raise InputError("--gui plays in this process; it cannot run as --ray tasks")
     if options.episodes is None and not options.cases and not options.protocol:
@@ -124,13 +160,15 @@ def check_gui_options(options) -> None:
 
 def check_gui_case_count(count: int) -> None:
     if count > GUI_MAX_CASES:
-        raise InputError(f"--gui shows at most {GUI_MAX_CASES} cases, got {count} (use --episodes N or a shorter --cases file)")
+        raise InputError(
+            f"--gui shows at most {GUI_MAX_CASES} cases, got {count} (use --episodes N or a shorter --cases file)"
+        )
 
 
 def check_gui_runs() -> None:
     """sumo-gui is there and can open a window (its toolkit would end the process without a word of ours)."""
     from abts.evaluate.view import display_problem
-    from abts.netgen import sumo_binary
+    from abts.world.generate import sumo_binary
 
     if shutil.which(sumo_binary("sumo-gui")) is None:
         raise InputError(f"--gui: sumo-gui not found ({sumo_binary('sumo-gui')}); it comes with the eclipse-sumo package")
@@ -147,10 +185,8 @@ def _label(text: str) -> str:
 
 def shipped_policy(scenario) -> Path | None:
     """``policies/<scenario>.pt``, else the shipped policy of its kind (a variant such as the family's scenario)."""
-    from abts.env import PROJECT_ROOT
-
     for stem in (scenario.name, scenario.kind):
-        path = PROJECT_ROOT / "policies" / f"{stem}.pt"
+        path = data.policy_file(stem)
         if path.is_file():
             return path
     return None
@@ -161,7 +197,7 @@ def resolve_policies(names: list[str], scenario) -> list[tuple[str, str]]:
     a spec ending in ``+shield`` is that policy behind the safety filter (label and source keep the suffix)."""
     resolved = []
     for spec in names:
-        name, wrapper = baselines.split_filter(spec)
+        name, wrapper = wrappers.split_filter(spec)
         suffix = "" if wrapper is None else f"+{wrapper}"
         label, source = _resolve_policy(name, scenario)
         resolved.append((label + suffix, source + suffix))
@@ -175,29 +211,31 @@ def resolve_policies(names: list[str], scenario) -> list[tuple[str, str]]:
 
 def _resolve_policy(name: str, scenario) -> tuple[str, str]:
     """(label, source) of one policy without its filter: a built-in, ``pretrained`` or a policy file (checked)."""
-    from abts.env import PROJECT_ROOT
-
     if name in baselines.BUILTINS:
         return name, name
     if name == PRETRAINED:
         path = shipped_policy(scenario)
         if path is None:
-            raise InputError(f"--policy {PRETRAINED}: no shipped policy for {scenario.name} (expected "
-                             f"{PROJECT_ROOT / 'policies' / scenario.name}.pt or {scenario.kind}.pt)")
+            raise InputError(
+                f"--policy {PRETRAINED}: no shipped policy for {scenario.name} (expected "
+                f"{data.policy_file(scenario.name)} or {scenario.kind}.pt)"
+            )
         label = PRETRAINED
     elif name == UNIFIED:
-        path = PROJECT_ROOT / "policies" / "unified.pt"
+        path = data.policy_file(UNIFIED)
         if not path.is_file():
             raise InputError(f"--policy {UNIFIED}: no shipped unified policy ({path})")
         label = UNIFIED
     else:
         path = Path(name)
         if not path.exists() and path.suffix != ".pt" and os.sep not in name:
-            raise InputError(f"--policy {name}: unknown built-in policy (built-ins: {', '.join(baselines.BUILTINS)}, "
-                             f"'{PRETRAINED}', '{UNIFIED}'; or a policy file; any of them may end in "
-                             f"{', '.join('+' + f for f in baselines.FILTERS)})")
+            raise InputError(
+                f"--policy {name}: unknown built-in policy (built-ins: {', '.join(baselines.BUILTINS)}, "
+                f"'{PRETRAINED}', '{UNIFIED}'; or a policy file; any of them may end in "
+                f"{', '.join('+' + f for f in wrappers.FILTERS)})"
+            )
         label = _label(path.stem)
-    from abts.policy import PolicyError, load
+    from abts.control.policy import PolicyError, load
 
     try:
         load(path, scenario)
@@ -215,15 +253,22 @@ def _distinct_labels(resolved: list[tuple[str, str]]) -> list[tuple[str, str]]:
         run = path.parent.parent if path.parent.name == "evals" else path.parent
         return _label(f"{run.name}_{label}")
 
-    return [(run_label(label, source) if labels.count(label) > 1 and label not in baselines.BUILTINS
-             and label not in (PRETRAINED, UNIFIED) else label, source) for label, source in resolved]
+    return [
+        (
+            run_label(label, source)
+            if labels.count(label) > 1 and label not in baselines.BUILTINS and label not in (PRETRAINED, UNIFIED)
+            else label,
+            source,
+        )
+        for label, source in resolved
+    ]
 
 
 def load_cases(options, scenario, network):
-    from abts.cases import CaseError, check_fits, read_cases_csv, sample_cases
-    from abts.sites import SiteError
-
+    from abts.envs.cases import read_cases_csv, sample_cases
     from abts.evaluate.runner import safe_name
+    from abts.world.case import CaseError, check_fits
+    from abts.world.sites import SiteError
 
     try:
         if options.protocol:
@@ -291,7 +336,7 @@ def csv_text(header: list[str], rows: list[dict]) -> str:
 
 def versions() -> dict:
     import abts
-    from abts.sumo_stepper import sumo_version
+    from abts.world.stepper import sumo_version
 
     found = {"abts": abts.__version__, "sumo": sumo_version(), "python": sys.version.split()[0]}
     for package in ("torch", "numpy", "gymnasium"):
@@ -317,9 +362,10 @@ def run_cases(spec, cases, options, progress=None):
     results = []
     for part_spec, part, offset in parts:
         if part:
-            results += [(offset + index, rows, traces)
-                        for index, rows, traces in run_all(part_spec, part, options.workers, use_ray=options.ray,
-                                                           progress=progress)]
+            results += [
+                (offset + index, rows, traces)
+                for index, rows, traces in run_all(part_spec, part, options.workers, use_ray=options.ray, progress=progress)
+            ]
     return results
 
 
@@ -345,9 +391,9 @@ def main(argv=None) -> int:
 
 
 def run(argv) -> int:
-    from abts.env import load_world
-    from abts.network import NetworkError
-    from abts.scenario import ScenarioError
+    from abts.envs.env import load_world
+    from abts.world.network import NetworkError
+    from abts.world.scenario import ScenarioError
 
     options = get_options(argv)
     try:
@@ -359,9 +405,12 @@ def run(argv) -> int:
     if options.gui:
         check_gui_case_count(len(cases))
         check_gui_runs()
-        print(f"abts-eval: sumo-gui also shows the episodes of {', '.join(baselines.ORACLE)}, which decide whether a "
-              "case is avoidable, and where none drives it safely those of the plans that decide whether it is drivable "
-              "(--gui-delay 0 plays them at full speed)", file=sys.stderr)
+        print(
+            f"abts-eval: sumo-gui also shows the episodes of {', '.join(baselines.ORACLE)}, which decide whether a "
+            "case is avoidable, and where none drives it safely those of the plans that decide whether it is drivable "
+            "(--gui-delay 0 plays them at full speed)",
+            file=sys.stderr,
+        )
     if options.ray:
         try:
             import ray  # noqa: F401
@@ -375,11 +424,17 @@ def run(argv) -> int:
     from abts.evaluate.runner import EvalError, EvalSpec
 
     shown = plots.representative_cases(cases, options.plots) if options.plots else []
-    spec = EvalSpec(net=str(Path(options.net).resolve()),
-                    scenario=None if options.scenario is None else str(Path(options.scenario).resolve()),
-                    policies=tuple(policies), fcd_dir=str((out / "fcd").resolve()) if options.fcd else None,
-                    trace_cases=frozenset(c.case for c in shown), sumo_seed=options.sumo_seed, gui=options.gui,
-                    gui_delay_ms=options.gui_delay, junctions=tuple(options.junction or ()))
+    spec = EvalSpec(
+        net=str(Path(options.net).resolve()),
+        scenario=None if options.scenario is None else str(Path(options.scenario).resolve()),
+        policies=tuple(policies),
+        fcd_dir=str((out / "fcd").resolve()) if options.fcd else None,
+        trace_cases=frozenset(c.case for c in shown),
+        sumo_seed=options.sumo_seed,
+        gui=options.gui,
+        gui_delay_ms=options.gui_delay,
+        junctions=tuple(options.junction or ()),
+    )
     labels = [label for label, _ in policies]
     started = time.perf_counter()
     with tqdm(total=len(cases), desc="cases", unit="case", disable=None, file=sys.stderr) as bar:
@@ -406,8 +461,10 @@ def run(argv) -> int:
         "cases": len(cases),
         "avoidable_cases": avoidable,
         "drivable_cases": drivable,
-        "seeds": {"cases": None if options.cases or options.protocol else (0 if options.seed is None else options.seed),
-                  "sumo": options.sumo_seed},
+        "seeds": {
+            "cases": None if options.cases or options.protocol else (0 if options.seed is None else options.seed),
+            "sumo": options.sumo_seed,
+        },
         "policies": {label: {"source": src, **summary[label]} for label, src in policies},
         "oracle": list(baselines.ORACLE),
         "workers": options.workers,
@@ -420,8 +477,10 @@ def run(argv) -> int:
     }
     atomic.write_text(out / "summary.json", json.dumps(report, indent=2) + "\n")
     table = metrics.compare_table(summary, labels)
-    header = (f"# {scenario.name}: {len(cases)} cases ({source}), {avoidable} avoidable by a constant policy, "
-              f"{drivable} drivable safely\n\n")
+    header = (
+        f"# {scenario.name}: {len(cases)} cases ({source}), {avoidable} avoidable by a constant policy, "
+        f"{drivable} drivable safely\n\n"
+    )
     atomic.write_text(out / "compare.md", header + table)
 
     traced = {case.case: case for case in shown}
@@ -439,8 +498,10 @@ def run(argv) -> int:
     plots.outcome_map(out / "outcome_map.png", rows, labels, scenario)
 
     print(header + table, end="")
-    print(f"\n{len(cases)} cases × {len(labels)} policies in {elapsed:.1f} s ({len(cases) / elapsed:.0f} cases/s); "
-          f"results in {out}")
+    print(
+        f"\n{len(cases)} cases × {len(labels)} policies in {elapsed:.1f} s ({len(cases) / elapsed:.0f} cases/s); "
+        f"results in {out}"
+    )
     return 0
 
 

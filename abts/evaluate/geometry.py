@@ -4,7 +4,7 @@ A pedestrian the ego's sensor does not see (``info["visible"]`` false) is no thr
 it brakes for what it can see, as the learned policy does.
 
 The environment reports, along each car's heading, how far it is from entering the
-safety box and from its rear leaving it (:func:`abts.rules.situation`); yielding and
+safety box and from its rear leaving it (:func:`abts.envs.rules.situation`); yielding and
 "time to clear" need exactly that, so the baselines see what the rules judge.
 """
 
@@ -51,5 +51,11 @@ def box_view(info: dict) -> BoxView | None:
     """The box geometry of one step's ``info`` (None in scenario 1, which has no safety box)."""
     if "ego_to_clear_m" not in info:
         return None
-    return BoxView(info["gap_m"], info["ego_to_clear_m"], info["foe_to_box_m"], info["foe_to_clear_m"], info["foe_speed"],
-                   info.get("visible", True))
+    return BoxView(
+        info["gap_m"],
+        info["ego_to_clear_m"],
+        info["foe_to_box_m"],
+        info["foe_to_clear_m"],
+        info["foe_speed"],
+        info.get("visible", True),
+    )

@@ -7,9 +7,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from abts.cases import Case, columns_for
-from abts.sites import site_columns
-from abts.scenario import Scenario
+from abts.world.case import Case, columns_for
+from abts.world.scenario import Scenario
+from abts.world.sites import site_columns
 
 
 @dataclass
@@ -43,8 +43,20 @@ class Trace:
         return {name: list(values) for name, values in vars(self).items()}
 
 
-METRIC_COLUMNS = ("return", "min_gap_m", "final_gap_m", "peak_decel_mps2", "jerk_rms_mps3", "peak_jerk_mps3",
-                  "min_ttc_s", "time_to_clear_s", "steps", "final_speed_mps", "impact_speed_mps", "shield_rate")
+METRIC_COLUMNS = (
+    "return",
+    "min_gap_m",
+    "final_gap_m",
+    "peak_decel_mps2",
+    "jerk_rms_mps3",
+    "peak_jerk_mps3",
+    "min_ttc_s",
+    "time_to_clear_s",
+    "steps",
+    "final_speed_mps",
+    "impact_speed_mps",
+    "shield_rate",
+)
 """``impact_speed_mps``: the ego's speed on the step its collision is judged (the safety distance or box breached,
 or SUMO's contact); empty without a collision.  ``shield_rate``: the share of the episode's steps a safety filter
 overrode (``P+shield``); empty for a policy without one."""
@@ -96,8 +108,7 @@ def episode_columns(scenario: Scenario, sites: bool = False) -> list[str]:
     With the site columns every row holds its whole case, so a cases CSV of those columns replays it.
     """
     named = list(site_columns(scenario.kind)) if sites else []
-    return [*named, *columns_for(scenario), "friction", "case", "policy", "outcome", "avoidable", "drivable",
-            *METRIC_COLUMNS]
+    return [*named, *columns_for(scenario), "friction", "case", "policy", "outcome", "avoidable", "drivable", *METRIC_COLUMNS]
 
 
 def episode_row(case: Case, policy: str, avoidable: bool, drivable: bool, metrics: dict) -> dict:
@@ -155,8 +166,11 @@ def summarise(rows: list[dict], policies: list[str], static: bool) -> dict:
             "time_to_clear_median": _median([r["time_to_clear_s"] for r in mine]),
             "impact_speed_mean_mps": _mean([r.get("impact_speed_mps") for r in mine]),
             # overridden steps over all steps (episodes weighted by their length)
-            "shield_rate": (sum(r["shield_rate"] * r["steps"] for r in shielded) / max(sum(r["steps"] for r in shielded), 1)
-                            if shielded else None),
+            "shield_rate": (
+                sum(r["shield_rate"] * r["steps"] for r in shielded) / max(sum(r["steps"] for r in shielded), 1)
+                if shielded
+                else None
+            ),
         }
     return summary
 
@@ -189,8 +203,7 @@ def paired_time_to_clear(rows: list[dict], policy: str, reference: str) -> dict:
         if r["policy"] in (policy, reference) and r["time_to_clear_s"] not in (None, ""):
             cleared.setdefault(r["case"], {})[r["policy"]] = float(r["time_to_clear_s"])
     both = [times for times in cleared.values() if len(times) == 2]
-    return {"cases": len(both), policy: _median([t[policy] for t in both]),
-            reference: _median([t[reference] for t in both])}
+    return {"cases": len(both), policy: _median([t[policy] for t in both]), reference: _median([t[reference] for t in both])}
 
 
 def compare_table(summary: dict, policies: list[str]) -> str:

@@ -7,12 +7,16 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from abts import atomic  # noqa: E402
+from abts import atomic
 
-OUTCOME_STYLE = {"collision": ("tab:red", "x"), "early_stop": ("tab:orange", "v"),
-                 "high_speed": ("tab:purple", "^"), "safe": ("tab:green", "o")}
+OUTCOME_STYLE = {
+    "collision": ("tab:red", "x"),
+    "early_stop": ("tab:orange", "v"),
+    "high_speed": ("tab:purple", "^"),
+    "safe": ("tab:green", "o"),
+}
 
 
 def main_parameters(scenario) -> tuple[str, str]:
@@ -40,7 +44,7 @@ def trajectory(path: Path, case, traces: dict, rows: dict, scenario) -> None:
     for policy, trace in traces.items():
         t = trace["time_s"]
         action = [th - br for th, br in zip(trace["throttle"], trace["brake"])]
-        line, = axes[0].plot(t, trace["ego_speed"], label=f"{policy} ({rows[policy]['outcome']})")
+        (line,) = axes[0].plot(t, trace["ego_speed"], label=f"{policy} ({rows[policy]['outcome']})")
         axes[1].step(t, action, where="pre", color=line.get_color())
         axes[2].plot(t, trace["gap_m"], color=line.get_color())
     axes[0].set_ylabel("ego speed (m/s)")
@@ -80,7 +84,7 @@ def outcome_map(path: Path, rows: list[dict], policies: list[str], scenario) -> 
         ax.set_title(policy, fontsize=9)
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
-    for ax in axes.flat[len(policies):]:
+    for ax in axes.flat[len(policies) :]:
         ax.set_visible(False)
     for ax in axes[-1]:
         ax.set_xlabel(f"{x_key} (m/s)")

@@ -1,4 +1,4 @@
-"""Playing episodes: one (case, policy) on an :class:`abts.env.AbtsEnv`, batches of cases, worker processes, Ray.
+"""Playing episodes: one (case, policy) on an :class:`abts.envs.env.AbtsEnv`, batches of cases, worker processes, Ray.
 
 libsumo holds one simulation per process and is not thread-safe, so parallel work
 runs in separate processes (``spawn``), each building its own environment once and
@@ -21,9 +21,9 @@ exits at once with ``os._exit``.
 from __future__ import annotations
 
 import math
-import re
 import multiprocessing
 import os
+import re
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -32,11 +32,11 @@ from pathlib import Path
 
 import numpy as np
 
-from abts.cases import Case
-from abts.evaluate import baselines
+from abts.control import baselines, wrappers
 from abts.evaluate.geometry import box_view
 from abts.evaluate.metrics import Trace, episode_metrics, episode_row
-from abts.netgen import REAL_TIME_DELAY_MS
+from abts.world.case import Case
+from abts.world.generate import REAL_TIME_DELAY_MS
 
 MAX_POOL_RESTARTS = 5
 BATCH_MAX_CASES = 64
@@ -73,19 +73,19 @@ class EvalSpec:
 
 
 def make_policy(source: str, scenario):
-    base, wrapper = baselines.split_filter(source)
+    base, wrapper = wrappers.split_filter(source)
     if wrapper is not None:
-        return baselines.behind_filter(make_policy(base, scenario), wrapper, scenario)
+        return wrappers.behind_filter(make_policy(base, scenario), wrapper, scenario)
     if source in baselines.BUILTINS:
         return baselines.make_builtin(source, scenario)
     import torch  # only when a learned policy is evaluated
 
-    from abts.policy import load
+    from abts.control.policy import load
 
     # One observation at a time: torch's intra-op threads only spin against the other workers
     # (measured: 200 cases took 530 s with the default 2 threads beside a training run).
     torch.set_num_threads(1)
-    return baselines.Learned(load(source, scenario))
+    return wrappers.Learned(load(source, scenario))
 
 
 def play(env, case: Case, policy, fcd_path: str | None = None, trace=None) -> tuple[str, Trace]:
@@ -127,11 +127,17 @@ class Worker:
     plans that show a case drivable)."""
 
     def __init__(self, spec: EvalSpec):
-        from abts.env import AbtsEnv
+        from abts.envs.env import AbtsEnv
 
         self.spec = spec
-        self.env = AbtsEnv(net=spec.net, scenario=spec.scenario, sumo_seed=spec.sumo_seed, gui=spec.gui,
-                           gui_delay_ms=spec.gui_delay_ms, junctions=list(spec.junctions) or None)
+        self.env = AbtsEnv(
+            net=spec.net,
+            scenario=spec.scenario,
+            sumo_seed=spec.sumo_seed,
+            gui=spec.gui,
+            gui_delay_ms=spec.gui_delay_ms,
+            junctions=list(spec.junctions) or None,
+        )
         self.scenario = self.env.scenario
         self.policies = {label: make_policy(source, self.scenario) for label, source in spec.policies}
         self.oracle = {name: baselines.make_builtin(name, self.scenario) for name in baselines.ORACLE}
@@ -146,8 +152,8 @@ class Worker:
 
     def _oracle_outcome(self, case: Case, name: str) -> str:
         """The constant escape ``name``'s outcome.  An episode that ends at high speed ends before a collision that
-        may follow: the forward model (:mod:`abts.shield`) plays the escape on, and a collision then counts."""
-        from abts.shield import escape_collides
+        may follow: the forward model (:mod:`abts.control.shield`) plays the escape on, and a collision then counts."""
+        from abts.control.shield import escape_collides
 
         last = _LastInfo()
         outcome = play(self.env, case, self.oracle[name], trace=last)[0]
@@ -160,19 +166,20 @@ class Worker:
 
         *Avoidable*: one of the oracle's constant escapes avoids the collision.  *Drivable*: some plan drives
         the case safely (outcome ``safe``: no collision, early stop or high speed); one of the oracle's, else
-        the first of :func:`abts.evaluate.baselines.drivable_plans` that does.
+        the first of :func:`abts.control.baselines.drivable_plans` that does.
         """
         _maybe_die(case)
         outcomes = [self._oracle_outcome(case, name) for name in baselines.ORACLE]
         avoidable = any(outcome != "collision" for outcome in outcomes)
-        drivable = avoidable and ("safe" in outcomes or any(
-            play(self.env, case, plan, trace=_LastInfo())[0] == "safe" for plan in self.plans))
+        drivable = avoidable and (
+            "safe" in outcomes or any(play(self.env, case, plan, trace=_LastInfo())[0] == "safe" for plan in self.plans)
+        )
         return avoidable, drivable
 
     def run_case(self, index: int, case: Case, classes: tuple[bool, bool]):
         """The requested policies on one case; ``classes``: its (avoidable, drivable)."""
         metrics, traces = {}, {}
-        for label, source in self.spec.policies:
+        for label, _source in self.spec.policies:
             fcd = None
             if self.spec.fcd_dir:
                 final = Path(self.spec.fcd_dir) / fcd_name(case.case, label)
@@ -183,7 +190,8 @@ class Worker:
             if fcd is not None:
                 self._pending = (fcd, final)
             metrics[label] = episode_metrics(self.scenario, trace, outcome) | {
-                "shield_rate": getattr(policy, "shield_rate", None)}
+                "shield_rate": getattr(policy, "shield_rate", None)
+            }
             if case.case in self.spec.trace_cases:
                 traces[label] = trace.columns()
         rows = [episode_row(case, label, *classes, metrics[label]) for label, _ in self.spec.policies]
@@ -236,7 +244,7 @@ def batches(cases: list[Case], workers: int) -> list[list[tuple[int, Case]]]:
     """Consecutive chunks, about four per worker (load balance) but at most BATCH_MAX_CASES cases each."""
     size = max(1, min(BATCH_MAX_CASES, math.ceil(len(cases) / (4 * max(workers, 1)))))
     indexed = list(enumerate(cases))
-    return [indexed[i:i + size] for i in range(0, len(indexed), size)]
+    return [indexed[i : i + size] for i in range(0, len(indexed), size)]
 
 
 def run_all(spec: EvalSpec, cases: list[Case], workers: int, use_ray: bool = False, progress=None):
@@ -282,8 +290,10 @@ def _run_pool(spec, chunks, workers, progress):
                         del pending[bid]
                 if restarts > MAX_POOL_RESTARTS:
                     raise EvalError(f"worker processes died {restarts} times; {len(pending)} batch(es) unfinished") from None
-                print(f"abts-eval: warning: a worker process died; re-running {len(pending)} unfinished batch(es)",
-                      file=sys.stderr)
+                print(
+                    f"abts-eval: warning: a worker process died; re-running {len(pending)} unfinished batch(es)",
+                    file=sys.stderr,
+                )
     return done
 
 
@@ -316,9 +326,9 @@ def _run_ray(spec, chunks, workers, progress):
 
 
 def play_cases(env, cases: list[Case], policy) -> list[tuple[str, Trace]]:
-    """Greedy episodes of a learned ``policy`` (a batched callable, :class:`abts.policy.Policy`) on ``cases``.
+    """Greedy episodes of a learned ``policy`` (a batched callable, :class:`abts.control.policy.Policy`) on ``cases``.
 
-    ``env``: an :class:`abts.env.AbtsEnv`, or an :class:`abts.vector.AbtsVectorEnv` whose K copies play
+    ``env``: an :class:`abts.envs.env.AbtsEnv`, or an :class:`abts.envs.vector.AbtsVectorEnv` whose K copies play
     K cases at a time.  Returns (outcome, trace) per case, in order; the environment's case generators
     are left as they were.
     """
@@ -326,14 +336,22 @@ def play_cases(env, cases: list[Case], policy) -> list[tuple[str, Trace]]:
 
     if isinstance(env, VectorEnv):
         return _play_copies(env, cases, policy)
-    learned = baselines.Learned(policy)
+    learned = wrappers.Learned(policy)
     return [play(env, case, learned) for case in cases]
 
 
 def _copy_info(info: dict, i: int) -> dict:
     """Copy ``i``'s entries of a vector environment's batched ``info``."""
-    return {key: ({k: v[i] for k, v in value.items()} if isinstance(value, dict) else
-                  value[i] if isinstance(value, np.ndarray) else value) for key, value in info.items()}
+    return {
+        key: (
+            {k: v[i] for k, v in value.items()}
+            if isinstance(value, dict)
+            else value[i]
+            if isinstance(value, np.ndarray)
+            else value
+        )
+        for key, value in info.items()
+    }
 
 
 def _play_copies(venv, cases: list[Case], policy) -> list[tuple[str, Trace]]:
@@ -346,21 +364,21 @@ def _play_copies(venv, cases: list[Case], policy) -> list[tuple[str, Trace]]:
     saved = [rng.bit_generator.state for rng in venv.case_rngs]
     try:
         for start in range(0, len(cases), k):
-            chunk = cases[start:start + k]
+            chunk = cases[start : start + k]
             obs, info = venv.reset(options={"cases": chunk + [chunk[-1]] * (k - len(chunk))})
             traces = [Trace() for _ in range(k)]
             for i, trace in enumerate(traces):
                 one = _copy_info(info, i)
                 trace.record(one, 0.0, box_view(one))
             outcomes: list[str | None] = [None] * k
-            while any(outcome is None for outcome in outcomes[:len(chunk)]):
+            while any(outcome is None for outcome in outcomes[: len(chunk)]):
                 obs, reward, terminated, truncated, info = venv.step(policy(policy.inputs(obs, info["friction"])))
                 for i in (i for i in range(k) if outcomes[i] is None):
                     one = _copy_info(info, i)
                     traces[i].record(one, float(reward[i]), box_view(one))
                     if terminated[i] or truncated[i]:
                         outcomes[i] = str(one["outcome"])
-            results += list(zip(outcomes, traces))[:len(chunk)]
+            results += list(zip(outcomes, traces))[: len(chunk)]
     finally:
         for rng, state in zip(venv.case_rngs, saved):
             rng.bit_generator.state = state

@@ -13,7 +13,7 @@ time step.  Arguments after ``--`` go to sumo-gui unchanged.
 A file with persons (the pedestrian scenario's) is replayed without the device: sumo-gui
 1.28 crashes when the device moves a person (a replayed person "jumps",
 eclipse-sumo/sumo#17506), so abts runs sumo-gui through libsumo and moves every car and
-person to its recorded place each step (:func:`abts.sumo_stepper.replay`).
+person to its recorded place each step (:func:`abts.world.stepper.replay`).
 
 The network defaults to the one the file records in its header (abts-eval's files do).
 Bad input is one line ``abts-view: error: ...`` on stderr and exit status 2; sumo-gui
@@ -32,7 +32,7 @@ from pathlib import Path
 
 from lxml import etree
 
-from abts.netgen import GUI_WINDOW_SIZE, REAL_TIME_DELAY_MS, sibling, sumo_binary
+from abts.world.generate import GUI_WINDOW_SIZE, REAL_TIME_DELAY_MS, sibling, sumo_binary
 
 _RECORDED_NET = re.compile(r'<net-file value="([^"]+)"')
 _RECORDED_ROUTES = re.compile(r'<route-files value="([^"]+)"')
@@ -62,14 +62,22 @@ class Recording:
 
 def get_options(argv=None) -> argparse.Namespace:
     argv = list(sys.argv[1:] if argv is None else argv)
-    sumo_args = argv[argv.index("--") + 1:] if "--" in argv else []
-    argv = argv[:argv.index("--")] if "--" in argv else argv
-    p = _Parser(prog="abts-view", description="Replay an FCD file abts wrote (abts-eval --fcd) in sumo-gui.",
-                epilog="Arguments after -- go to sumo-gui unchanged, e.g. -- --window-size 1200,800.")
+    sumo_args = argv[argv.index("--") + 1 :] if "--" in argv else []
+    argv = argv[: argv.index("--")] if "--" in argv else argv
+    p = _Parser(
+        prog="abts-view",
+        description="Replay an FCD file abts wrote (abts-eval --fcd) in sumo-gui.",
+        epilog="Arguments after -- go to sumo-gui unchanged, e.g. -- --window-size 1200,800.",
+    )
     p.add_argument("fcd", metavar="FCD_FILE", help="an FCD file, e.g. OUT/fcd/<case>__<policy>.fcd.xml")
     p.add_argument("--net", help="the network it was recorded on (default: the one its header names)")
-    p.add_argument("--delay", type=float, metavar="MS", default=REAL_TIME_DELAY_MS,
-                   help="sumo-gui's --delay: wall-clock ms per simulated second (default 1000: real time)")
+    p.add_argument(
+        "--delay",
+        type=float,
+        metavar="MS",
+        default=REAL_TIME_DELAY_MS,
+        help="sumo-gui's --delay: wall-clock ms per simulated second (default 1000: real time)",
+    )
     p.add_argument("--quit-on-end", action="store_true", help="close sumo-gui at the file's last time step")
     options = p.parse_args(argv)
     if options.delay < 0:
@@ -106,8 +114,8 @@ def read_recording(path: Path) -> Recording:
 
 
 def movers(path: Path):
-    """Each time step's cars and persons (:class:`abts.sumo_stepper.Mover`), in order, read as they are needed."""
-    from abts.sumo_stepper import Mover
+    """Each time step's cars and persons (:class:`abts.world.stepper.Mover`), in order, read as they are needed."""
+    from abts.world.stepper import Mover
 
     for _, step in etree.iterparse(str(path), tag="timestep"):
         found = []
@@ -116,8 +124,18 @@ def movers(path: Path):
             if kind not in ("vehicle", "person"):
                 continue
             edge = element.get("edge") if kind == "person" else element.get("lane").rsplit("_", 1)[0]
-            found.append(Mover(kind, element.get("id"), element.get("type"), edge, float(element.get("pos")),
-                               float(element.get("x")), float(element.get("y")), float(element.get("angle"))))
+            found.append(
+                Mover(
+                    kind,
+                    element.get("id"),
+                    element.get("type"),
+                    edge,
+                    float(element.get("pos")),
+                    float(element.get("x")),
+                    float(element.get("y")),
+                    float(element.get("angle")),
+                )
+            )
         step.clear()
         yield found
 
@@ -199,21 +217,49 @@ def check_display() -> None:
 
 
 def gui_command(options, recording: Recording, net: Path, routes: Path) -> list[str]:
-    """sumo-gui replaying the file: with SUMO's replay device, or (persons in it) moved by :func:`abts.sumo_stepper.replay`."""
+    """sumo-gui replaying the file: with SUMO's replay device, or (persons in it) moved by
+    :func:`abts.world.stepper.replay`."""
     times = recording.times_s
     step_s = times[1] - times[0] if len(times) > 1 else 0.1
     view = sibling(net, ".view.xml")
     if recording.persons:  # abts steps and ends it: sumo-gui's own end would leave libsumo waiting
         replay = []
     else:  # --end stops before the step at its own time: one step past the last, so the last is drawn.
-        replay = ["--device.fcd-replay.files", str(Path(options.fcd).resolve()), "--end", f"{times[-1] + step_s:.6g}",
-                  *(["--quit-on-end"] if options.quit_on_end else [])]
+        replay = [
+            "--device.fcd-replay.files",
+            str(Path(options.fcd).resolve()),
+            "--end",
+            f"{times[-1] + step_s:.6g}",
+            *(["--quit-on-end"] if options.quit_on_end else []),
+        ]
     command = [
-        sumo_binary("sumo-gui"), "-n", str(net), "--additional-files", str(routes),  # vTypes before the replay starts
-        *replay, "--step-length", f"{step_s:.6g}", "--begin", f"{times[0]:.6g}",
-        "--collision.action", "warn", "--collision.check-junctions", "true", "--collision.mingap-factor", "0",
-        "--time-to-teleport", "-1", "--no-step-log", "true", "--no-warnings", "true",
-        "--window-size", GUI_WINDOW_SIZE, "--start", "--delay", f"{options.delay:g}",
+        sumo_binary("sumo-gui"),
+        "-n",
+        str(net),
+        "--additional-files",
+        str(routes),  # vTypes before the replay starts
+        *replay,
+        "--step-length",
+        f"{step_s:.6g}",
+        "--begin",
+        f"{times[0]:.6g}",
+        "--collision.action",
+        "warn",
+        "--collision.check-junctions",
+        "true",
+        "--collision.mingap-factor",
+        "0",
+        "--time-to-teleport",
+        "-1",
+        "--no-step-log",
+        "true",
+        "--no-warnings",
+        "true",
+        "--window-size",
+        GUI_WINDOW_SIZE,
+        "--start",
+        "--delay",
+        f"{options.delay:g}",
     ]
     command += ["--gui-settings-file", str(view)] if view.is_file() else []
     return command + options.sumo_args
@@ -230,7 +276,7 @@ def run(argv) -> int:
         environment["SUMO_HOME"] = str(binary.parent.parent)
     command = gui_command(options, recording, net, routes)
     if recording.persons:
-        from abts.sumo_stepper import replay
+        from abts.world.stepper import replay
 
         os.environ.update(environment)
         replay(command, movers(Path(options.fcd)), hold=not options.quit_on_end)
@@ -238,8 +284,9 @@ def run(argv) -> int:
     done = subprocess.run(command, env=environment, stderr=subprocess.PIPE, text=True)
     if done.returncode != 0:
         errors = [line for line in done.stderr.splitlines() if line.startswith("Error")] or done.stderr.splitlines()[-1:]
-        print(f"abts-view: error: sumo-gui failed: {errors[0] if errors else f'exit status {done.returncode}'}",
-              file=sys.stderr)
+        print(
+            f"abts-view: error: sumo-gui failed: {errors[0] if errors else f'exit status {done.returncode}'}", file=sys.stderr
+        )
         return 1
     return 0
 
@@ -251,8 +298,7 @@ def main(argv=None) -> int:
         print(f"abts-view: error: {err}", file=sys.stderr)
         return 2
     except FileNotFoundError as err:  # sumo-gui itself
-        print(f"abts-view: error: {err.filename}: not found (sumo-gui comes with the eclipse-sumo package)",
-              file=sys.stderr)
+        print(f"abts-view: error: {err.filename}: not found (sumo-gui comes with the eclipse-sumo package)", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("abts-view: error: interrupted", file=sys.stderr)

@@ -11,6 +11,6 @@ One module per stage of the data flow:
 - :mod:`.folders`: where each of them reads and writes;
 - :mod:`.cli`: the command line, ``get_options`` and ``main``.
 
-The quality bar and the shipping rule are :mod:`abts.evaluate.bar`'s.  Nothing is
+The quality bar and the shipping rule are :mod:`abts.results.bar`'s.  Nothing is
 written outside the work folder unless ``--publish`` is given.
 """

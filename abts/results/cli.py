@@ -37,9 +37,11 @@ import time
 from pathlib import Path
 
 from abts.results.folders import ROOT, Folders
+from abts.world.scenario import KINDS
 
 PROG = "tools/results.py"
-SCENARIOS = ("static_obstacle", "stop_sign", "intersection", "pedestrian")
+#: The scenarios the pipeline trains and reports: one per kind.
+SCENARIOS = KINDS
 STAGES = ("train", "ship", "evaluate", "friction", "report")
 
 
@@ -54,59 +56,103 @@ def positive(flag: str, value: int, least: int = 1) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description=__doc__.split("\n\n")[0],
-                epilog="\n\n".join(__doc__.split("\n\n")[1:]), formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = _Parser(
+        prog=PROG,
+        description=__doc__.split("\n\n")[0],
+        epilog="\n\n".join(__doc__.split("\n\n")[1:]),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--stage", choices=(*STAGES, "all"), default="all", help="the stage to run (default: all, in order)")
-    p.add_argument("--publish", action="store_true",
-                   help="also write the shipped policies into --policies-dir (policies/) and the report and its"
-                        " figures into --docs (docs/), overwriting the committed ones; without it nothing outside"
-                        " --work-dir is written")
+    p.add_argument(
+        "--publish",
+        action="store_true",
+        help="also write the shipped policies into --policies-dir (policies/) and the report and its"
+        " figures into --docs (docs/), overwriting the committed ones; without it nothing outside"
+        " --work-dir is written",
+    )
     grid = p.add_argument_group("the training grid")
     grid.add_argument("--scenarios", nargs="+", choices=SCENARIOS, default=list(SCENARIOS))
-    grid.add_argument("--presets", nargs="+", default=["paper", "tuned", "td3"],
-                      help="presets to train, each named to abts-train (default: paper tuned td3)")
+    grid.add_argument(
+        "--presets",
+        nargs="+",
+        default=["paper", "tuned", "td3"],
+        help="presets to train, each named to abts-train (default: paper tuned td3)",
+    )
     grid.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3])
     grid.add_argument("--episodes", type=int, help="training episodes (default: the preset's, 2000)")
     grid.add_argument("--jobs", type=int, default=2, help="training runs at once (default 2: one per core here)")
-    grid.add_argument("--ray", nargs="?", const="", metavar="ADDRESS",
-                      help="train the grid as Ray tasks: on the cluster at ADDRESS (host:port, or 'auto'), or without"
-                           " it on a local Ray of --jobs CPUs; every node needs this project at the same path and"
-                           " the work folder on a shared file system")
+    grid.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        metavar="ADDRESS",
+        help="train the grid as Ray tasks: on the cluster at ADDRESS (host:port, or 'auto'), or without"
+        " it on a local Ray of --jobs CPUs; every node needs this project at the same path and"
+        " the work folder on a shared file system",
+    )
     ship = p.add_argument_group("shipping")
-    ship.add_argument("--ship-preset", default=None,
-                      help="ship only this preset's runs (default: any preset; the best on the validation cases wins)")
+    ship.add_argument(
+        "--ship-preset",
+        default=None,
+        help="ship only this preset's runs (default: any preset; the best on the validation cases wins)",
+    )
     # 1000, not the trainer's 200: on 200 cases a run's collision rate is 0, 1 or 2 of them, too few to tell 0.5 %
     # from 2 % (two intersection runs that both scored 0.5 % there, td3 with --reward-progress 0.2, collided on
     # 0.8 % and 2.4 % of the 500 test cases).
-    ship.add_argument("--validation-episodes", type=int, default=1000,
-                      help="cases on which the shipped run is chosen (default 1000; the first 200 are the trainer's"
-                           " evaluation cases)")
-    ship.add_argument("--ship-candidates", type=int, default=1, metavar="K",
-                      help="candidates per run for the ship stage: its K best training-time evaluations (1: best.pt"
-                           " alone; more read the policies abts-train keeps in the run's evals/)")
-    ship.add_argument("--validation-seed", type=int, default=12_345,
-                      help="their seed: the trainer's evaluation seed, never the test cases' (default 12345)")
+    ship.add_argument(
+        "--validation-episodes",
+        type=int,
+        default=1000,
+        help="cases on which the shipped run is chosen (default 1000; the first 200 are the trainer's evaluation cases)",
+    )
+    ship.add_argument(
+        "--ship-candidates",
+        type=int,
+        default=1,
+        metavar="K",
+        help="candidates per run for the ship stage: its K best training-time evaluations (1: best.pt"
+        " alone; more read the policies abts-train keeps in the run's evals/)",
+    )
+    ship.add_argument(
+        "--validation-seed",
+        type=int,
+        default=12_345,
+        help="their seed: the trainer's evaluation seed, never the test cases' (default 12345)",
+    )
     test = p.add_argument_group("evaluation")
     test.add_argument("--eval-episodes", type=int, default=1000, help="held-out test cases (default 1000)")
-    test.add_argument("--eval-seed", type=int, default=2026,
-                      help="seed of the held-out test cases (no training run uses it; default 2026)")
+    test.add_argument(
+        "--eval-seed", type=int, default=2026, help="seed of the held-out test cases (no training run uses it; default 2026)"
+    )
     where = p.add_argument_group("folders")
-    where.add_argument("--work-dir", type=Path, default=ROOT / "results",
-                       help="runs, evaluations, shipped policies and the report (default: results/)")
-    where.add_argument("--policies-dir", type=Path, default=ROOT / "policies",
-                       help="where --publish writes the shipped policies (default: policies/)")
-    where.add_argument("--docs", type=Path, default=ROOT / "docs",
-                       help="where --publish writes results.md and its figures (default: docs/)")
+    where.add_argument(
+        "--work-dir",
+        type=Path,
+        default=ROOT / "results",
+        help="runs, evaluations, shipped policies and the report (default: results/)",
+    )
+    where.add_argument(
+        "--policies-dir",
+        type=Path,
+        default=ROOT / "policies",
+        help="where --publish writes the shipped policies (default: policies/)",
+    )
+    where.add_argument(
+        "--docs", type=Path, default=ROOT / "docs", help="where --publish writes results.md and its figures (default: docs/)"
+    )
     return p
 
 
 def check(options) -> None:
     """Refuse values that would fail only hours later, after training."""
-    from abts.config import PRESETS
+    from abts.training.config import PRESETS
 
-    for flag, value in (("--jobs", options.jobs), ("--ship-candidates", options.ship_candidates),
-                        ("--validation-episodes", options.validation_episodes),
-                        ("--eval-episodes", options.eval_episodes)):
+    for flag, value in (
+        ("--jobs", options.jobs),
+        ("--ship-candidates", options.ship_candidates),
+        ("--validation-episodes", options.validation_episodes),
+        ("--eval-episodes", options.eval_episodes),
+    ):
         positive(flag, value)
     if options.episodes is not None:
         positive("--episodes", options.episodes)
@@ -130,8 +176,12 @@ def get_options(args=None) -> argparse.Namespace:
         check(options)
     except ValueError as err:
         parser.error(str(err))
-    options.folders = Folders(work=options.work_dir.resolve(), policies=options.policies_dir.resolve(),
-                              docs=options.docs.resolve(), publish=options.publish)
+    options.folders = Folders(
+        work=options.work_dir.resolve(),
+        policies=options.policies_dir.resolve(),
+        docs=options.docs.resolve(),
+        publish=options.publish,
+    )
     return options
 
 

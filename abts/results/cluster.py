@@ -53,8 +53,7 @@ def train_run(options, scenario: str, preset: str, seed: int) -> str:
         if command is None:
             return "skipped"
         with out.with_suffix(".log").open("a") as log:
-            process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT,
-                                       preexec_fn=_die_with_parent)
+            process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT, preexec_fn=_die_with_parent)
         if process.wait() != 0:
             raise RunError(f"training {out.name} failed (exit {process.returncode}); see {out.with_suffix('.log')}")
         return "trained"
@@ -67,8 +66,9 @@ def train(options) -> None:
     address = options.ray or None
     started = not ray.is_initialized()
     if started:
-        ray.init(address=address, log_to_driver=False, include_dashboard=False,
-                 **({} if address else {"num_cpus": options.jobs}))
+        ray.init(
+            address=address, log_to_driver=False, include_dashboard=False, **({} if address else {"num_cpus": options.jobs})
+        )
     try:
         task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False)(train_run)
         refs = {task.remote(options, *run): run for run in grid(options)}
@@ -96,6 +96,7 @@ def _collect(options, refs: dict) -> None:
         except ray.exceptions.RayTaskError as err:  # the trainer failed: the run's own error
             raise RunError(str(err.cause) if isinstance(err.cause, RunError) else f"{name}: {err}") from None
         except ray.exceptions.RayError as err:  # its worker died MAX_RETRIES + 1 times
-            raise RunError(f"{name}: lost after {MAX_RETRIES} retries ({type(err).__name__}); "
-                           "run the grid again to resume it") from None
+            raise RunError(
+                f"{name}: lost after {MAX_RETRIES} retries ({type(err).__name__}); run the grid again to resume it"
+            ) from None
         print(f"train: {name} {outcome} ({time.time() - start:.0f} s)", flush=True)

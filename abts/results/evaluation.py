@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from abts.evaluate.protocols import PROTOCOLS
+from abts.envs.protocols import PROTOCOLS
 from abts.results.shipping import abts_eval, seed_policies
 
 BASELINES = ("full-brake", "hold-speed", "ttc-aeb", "idm", "rss")
@@ -71,10 +71,21 @@ def friction(options) -> None:
     folders = options.folders
     for scenario in options.scenarios:
         for mu in FRICTIONS:
-            abts_eval(scenario, [*shipped_policies(options, scenario), *FRICTION_POLICIES],
-                      folders.evaluation(scenario, f"friction_{mu:g}"),
-                      ["--episodes", str(options.eval_episodes), "--seed", str(options.eval_seed),
-                       "--friction", f"{mu:g}", "--plots", "0"])
+            abts_eval(
+                scenario,
+                [*shipped_policies(options, scenario), *FRICTION_POLICIES],
+                folders.evaluation(scenario, f"friction_{mu:g}"),
+                [
+                    "--episodes",
+                    str(options.eval_episodes),
+                    "--seed",
+                    str(options.eval_seed),
+                    "--friction",
+                    f"{mu:g}",
+                    "--plots",
+                    "0",
+                ],
+            )
 
 
 def valley_case(path: Path) -> Path:
@@ -89,8 +100,12 @@ def evaluate(options) -> None:
     for scenario in options.scenarios:
         shipped = str(folders.shipped_policy(scenario))
         policies = [*shipped_policies(options, scenario), *map(str, seed_policies(options, scenario).values()), *BASELINES]
-        abts_eval(scenario, policies, folders.evaluation(scenario, "test"),
-                  ["--episodes", str(options.eval_episodes), "--seed", str(options.eval_seed)])
+        abts_eval(
+            scenario,
+            policies,
+            folders.evaluation(scenario, "test"),
+            ["--episodes", str(options.eval_episodes), "--seed", str(options.eval_seed)],
+        )
         if scenario == "pedestrian":  # its speed grids are Euro NCAP's tests
             protocols = [arg for name in PROTOCOLS for arg in ("--protocol", name)]
             abts_eval(scenario, policies, folders.evaluation(scenario, "grid"), [*protocols, "--plots", "0"])
@@ -99,5 +114,9 @@ def evaluate(options) -> None:
             abts_eval(scenario, policies, folders.evaluation(scenario, "grid"), ["--cases", str(grid), "--plots", "0"])
         if scenario == "intersection":
             valley = valley_case(folders.work / "valley.csv")
-            abts_eval(scenario, [shipped, "ttc-aeb"], folders.evaluation(scenario, "valley"),
-                      ["--cases", str(valley), "--plots", "1", "--fcd"])
+            abts_eval(
+                scenario,
+                [shipped, "ttc-aeb"],
+                folders.evaluation(scenario, "valley"),
+                ["--cases", str(valley), "--plots", "1", "--fcd"],
+            )

@@ -24,7 +24,7 @@ def _pyplot():
 def plot_learning(scenario: str, runs: dict[str, list[Learning]], path: Path) -> None:
     """Accumulated reward per episode, each seed's moving average, one panel per preset of ``runs``."""
     from abts.atomic import save_figure
-    from abts.run_folder import moving_average
+    from abts.training.run_folder import moving_average
 
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(runs), figsize=(6 * len(runs), 3.6), sharey=True, squeeze=False)

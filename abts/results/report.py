@@ -13,12 +13,12 @@ from importlib import resources
 from pathlib import Path
 from string import Template
 
-from abts.evaluate.bar import SELECTION, SHIELDED, Check, quality_bar
+from abts.results.bar import SELECTION, SHIELDED, Check, quality_bar
 from abts.results.evaluation import SPEED_RANGE_MPS
 from abts.results.figures import plot_learning, plot_valley
-from abts.results.cli import SCENARIOS
 from abts.results.folders import ROOT
 from abts.results.runs import Learning, finished_runs, learning, read_csv
+from abts.world.scenario import KINDS as SCENARIOS
 
 #: The valley episode's heading in the published report (templates/valley.md).
 VALLEY_HEADING = "One intersection episode (the paper's Figure 4)"
@@ -31,11 +31,19 @@ EVALUATION_TITLE = Template("### $title ($cases cases, $avoidable avoidable, $dr
 EVALUATION_KINDS = {"test": "Held-out sampled cases", "grid": "Speed × distance grid"}
 #: The pedestrian's grid evaluation is Euro NCAP's crossing tests.
 PEDESTRIAN_GRID = "Euro NCAP crossing tests (CPNA-25, CPNA-75, CPFA-50, CPNC-50 at 10–60 km/h)"
-CARRIED = Template("Sections carried over as they were from the published report, with the presets, seeds and shipping they state (no run of theirs in this work folder): $scenarios.")
-CARRIED_LEARNING = Template("Training and shipping carried over from the published report (no run of $scenarios in this work folder); the evaluations below are this work folder's, of the shipped policies.")
-FRICTION_HEAD = ("| scenario | μ | policy | avoidable cases | coll. (avoidable) | coll. (all) |"
-                 " impact speed, mean (m/s) | early stop | median peak decel (m/s²) |",
-                 "|---|---:|---|---:|---:|---:|---:|---:|---:|")
+CARRIED = Template(
+    "Sections carried over as they were from the published report, with the presets, seeds and shipping they state "
+    "(no run of theirs in this work folder): $scenarios."
+)
+CARRIED_LEARNING = Template(
+    "Training and shipping carried over from the published report (no run of $scenarios in this work folder); the "
+    "evaluations below are this work folder's, of the shipped policies."
+)
+FRICTION_HEAD = (
+    "| scenario | μ | policy | avoidable cases | coll. (avoidable) | coll. (all) |"
+    " impact speed, mean (m/s) | early stop | median peak decel (m/s²) |",
+    "|---|---:|---|---:|---:|---:|---:|---:|---:|",
+)
 SPREAD_TITLE = "Spread over the seeds (lowest – highest):"
 BAR_TITLE = Template("Quality bar for the shipped policy (`$policy`):")
 CHECK = Template("- $verdict — $name: $value")
@@ -45,22 +53,30 @@ ONE_CANDIDATE = "the `best.pt`"
 SEVERAL_CANDIDATES = Template("the $count best training-time evaluations (policies in `evals/`; `best.pt` is the first)")
 MIXED_CANDIDATES = "the candidates in each scenario's validation table"
 
-LEARNING_HEAD = ("| run | episodes | mean return, last 100 | training time (s) |"
-                 " best training-time evaluation: safe, mean return |", "|---|---:|---:|---:|---:|")
+LEARNING_HEAD = (
+    "| run | episodes | mean return, last 100 | training time (s) | best training-time evaluation: safe, mean return |",
+    "|---|---:|---:|---:|---:|",
+)
 VALIDATION_HEAD = ("| run | collisions on avoidable cases | safe | RMS jerk (m/s³) |", "|---|---:|---:|---:|")
 
 #: The evaluation tables' columns: (summary key, header, format).
-METRICS = (("avoidable_collision_rate", "coll. (avoidable)", "{:.1%}"), ("collision_rate", "coll. (all)", "{:.1%}"),
-           ("early_stop_rate", "early stop", "{:.1%}"), ("high_speed_rate", "high speed", "{:.1%}"),
-           ("high_speed_rate_drivable", "high speed (drivable)", "{:.1%}"),
-           ("success_rate", "safe", "{:.1%}"), ("jerk_rms", "RMS jerk (m/s³)", "{:.2f}"),
-           ("max_decel_p95", "p95 peak decel (m/s²)", "{:.2f}"),
-           ("max_decel_median", "median peak decel (m/s²)", "{:.2f}"),
-           ("final_gap_median", "median final gap (m)", "{:.1f}"),
-           ("cleared_rate", "cleared the intersection", "{:.1%}"),
-           ("impact_speed_mean_mps", "impact speed, mean over collisions (m/s)", "{:.1f}"),
-           ("time_to_clear_median", "median time to clear, over cleared (s)", "{:.2f}"),
-           ("shield_rate", "steps overridden", "{:.2%}"), ("mean_return", "mean return", "{:.1f}"))
+METRICS = (
+    ("avoidable_collision_rate", "coll. (avoidable)", "{:.1%}"),
+    ("collision_rate", "coll. (all)", "{:.1%}"),
+    ("early_stop_rate", "early stop", "{:.1%}"),
+    ("high_speed_rate", "high speed", "{:.1%}"),
+    ("high_speed_rate_drivable", "high speed (drivable)", "{:.1%}"),
+    ("success_rate", "safe", "{:.1%}"),
+    ("jerk_rms", "RMS jerk (m/s³)", "{:.2f}"),
+    ("max_decel_p95", "p95 peak decel (m/s²)", "{:.2f}"),
+    ("max_decel_median", "median peak decel (m/s²)", "{:.2f}"),
+    ("final_gap_median", "median final gap (m)", "{:.1f}"),
+    ("cleared_rate", "cleared the intersection", "{:.1%}"),
+    ("impact_speed_mean_mps", "impact speed, mean over collisions (m/s)", "{:.1f}"),
+    ("time_to_clear_median", "median time to clear, over cleared (s)", "{:.2f}"),
+    ("shield_rate", "steps overridden", "{:.2%}"),
+    ("mean_return", "mean return", "{:.1f}"),
+)
 
 
 def fragment(name: str, **values) -> list[str]:
@@ -74,6 +90,7 @@ def check_line(check: Check) -> str:
 
 
 # -- tables --------------------------------------------------------------------------------------
+
 
 def scenario_metrics(summary: dict) -> tuple:
     """The rows of :data:`METRICS` that some policy has (final gap in scenario 1, clearing in scenario 2)."""
@@ -117,6 +134,7 @@ def spread(options, scenario: str, summary: dict) -> list[str]:
 
 # -- sections ------------------------------------------------------------------------------------
 
+
 def learning_runs(options, scenario: str) -> dict[str, list[Learning]]:
     """Per preset with a finished run, its finished runs' training logs, in the grid's order."""
     runs: dict[str, list[Learning]] = {}
@@ -134,17 +152,20 @@ def learning_section(options, scenario: str, runs: dict[str, list[Learning]], fi
         figures.append(figure)
         lines += [f"![learning curves]({figure.name})", ""]
     lines += LEARNING_HEAD
-    lines += [f"| {r.preset} seed {r.seed} | {len(r.returns)} | {r.last_100_mean:.1f} | {r.wall_clock_s:.0f} |"
-              f" {r.best_eval[0]:.0%}, {r.best_eval[1]:.1f} |" for learned in runs.values() for r in learned]
+    lines += [
+        f"| {r.preset} seed {r.seed} | {len(r.returns)} | {r.last_100_mean:.1f} | {r.wall_clock_s:.0f} |"
+        f" {r.best_eval[0]:.0%}, {r.best_eval[1]:.1f} |"
+        for learned in runs.values()
+        for r in learned
+    ]
     found = {(r.preset, r.seed) for learned in runs.values() for r in learned}
-    missing = [f"{preset} seed {seed}" for preset in options.presets for seed in options.seeds
-               if (preset, seed) not in found]
+    missing = [f"{preset} seed {seed}" for preset in options.presets for seed in options.seeds if (preset, seed) not in found]
     return [*lines, "", NOT_TRAINED.substitute(runs=", ".join(missing)) if missing else "", ""]
 
 
 def shipped_config(options, scenario: str) -> dict | None:
     """What the shipped policy file records about its choice, or None if there is no shipped policy."""
-    from abts import policy
+    from abts.control import policy
 
     path = options.folders.shipped_policy(scenario)
     return policy.load(path).config if path.exists() else None
@@ -157,12 +178,16 @@ def validation_lines(options, scenario: str) -> list[str]:
     if not path.exists() or config is None:
         return []
     chosen = config.get("shipped_label")
-    lines = [VALIDATION_TITLE.substitute(episodes=options.validation_episodes, seed=options.validation_seed), "",
-             *VALIDATION_HEAD]
+    lines = [
+        VALIDATION_TITLE.substitute(episodes=options.validation_episodes, seed=options.validation_seed),
+        "",
+        *VALIDATION_HEAD,
+    ]
     for name, s in json.loads(path.read_text())["policies"].items():
         label = f"**{name}**" if name == chosen else name
-        lines.append(f"| {label} | {s['avoidable_collision_rate'] or 0.0:.1%} | {s['success_rate']:.1%} |"
-                     f" {s['jerk_rms']:.2f} |")
+        lines.append(
+            f"| {label} | {s['avoidable_collision_rate'] or 0.0:.1%} | {s['success_rate']:.1%} | {s['jerk_rms']:.2f} |"
+        )
     return [*lines, ""]
 
 
@@ -177,7 +202,7 @@ def shipped_seeds(options, scenario: str) -> list[str]:
 
 
 def safety_distance_m(scenario: str) -> float:
-    from abts.scenario import load_scenario
+    from abts.world.scenario import load_scenario
 
     return load_scenario(ROOT / "scenarios" / f"{scenario}.toml").episode.safety_distance_m
 
@@ -189,8 +214,9 @@ def evaluation_section(options, scenario: str, kind: str) -> list[str]:
         return []
     summary = json.loads(path.read_text())
     name = PEDESTRIAN_GRID if (scenario, kind) == ("pedestrian", "grid") else EVALUATION_KINDS[kind]
-    title = EVALUATION_TITLE.substitute(title=name, cases=summary["cases"], avoidable=summary["avoidable_cases"],
-                                        drivable=summary.get("drivable_cases", "–"))
+    title = EVALUATION_TITLE.substitute(
+        title=name, cases=summary["cases"], avoidable=summary["avoidable_cases"], drivable=summary.get("drivable_cases", "–")
+    )
     lines = [title, "", *table(summary), ""]
     seeds = []
     if kind == "test":
@@ -215,13 +241,20 @@ def candidates_text(options) -> str:
 
 def intro(options) -> list[str]:
     work = options.folders.work
-    return fragment("intro", work=work.relative_to(ROOT) if work.is_relative_to(ROOT) else work,
-                    presets=", ".join(options.presets), seeds=", ".join(map(str, options.seeds)),
-                    candidates=candidates_text(options),
-                    of_preset=f" of preset {options.ship_preset}" if options.ship_preset else "",
-                    validation_episodes=options.validation_episodes, selection=SELECTION,
-                    validation_seed=options.validation_seed, eval_episodes=options.eval_episodes,
-                    eval_seed=options.eval_seed, speed_range="–".join(f"{v:g}" for v in SPEED_RANGE_MPS))
+    return fragment(
+        "intro",
+        work=work.relative_to(ROOT) if work.is_relative_to(ROOT) else work,
+        presets=", ".join(options.presets),
+        seeds=", ".join(map(str, options.seeds)),
+        candidates=candidates_text(options),
+        of_preset=f" of preset {options.ship_preset}" if options.ship_preset else "",
+        validation_episodes=options.validation_episodes,
+        selection=SELECTION,
+        validation_seed=options.validation_seed,
+        eval_episodes=options.eval_episodes,
+        eval_seed=options.eval_seed,
+        speed_range="–".join(f"{v:g}" for v in SPEED_RANGE_MPS),
+    )
 
 
 def friction_section(options, scenarios) -> list[str]:
@@ -238,12 +271,21 @@ def friction_section(options, scenarios) -> list[str]:
             for name, s in summary["policies"].items():
                 impact = "–" if s.get("impact_speed_mean_mps") is None else f"{s['impact_speed_mean_mps']:.1f}"
                 rate = "–" if s["avoidable_collision_rate"] is None else f"{s['avoidable_collision_rate']:.1%}"
-                rows.append(f"| {scenario} | {mu:g} | {name} | {summary['avoidable_cases']} | {rate} |"
-                            f" {s['collision_rate']:.1%} | {impact} | {s['early_stop_rate']:.1%} | {s['max_decel_median']:.2f} |")
+                rows.append(
+                    f"| {scenario} | {mu:g} | {name} | {summary['avoidable_cases']} | {rate} |"
+                    f" {s['collision_rate']:.1%} | {impact} | {s['early_stop_rate']:.1%} | {s['max_decel_median']:.2f} |"
+                )
     if not rows:
         return []
-    return ["## Road friction", "", *fragment("friction", episodes=options.eval_episodes, seed=options.eval_seed), "",
-            *FRICTION_HEAD, *rows, ""]
+    return [
+        "## Road friction",
+        "",
+        *fragment("friction", episodes=options.eval_episodes, seed=options.eval_seed),
+        "",
+        *FRICTION_HEAD,
+        *rows,
+        "",
+    ]
 
 
 def published_sections(path: Path) -> dict[str, list[str]]:
@@ -273,6 +315,7 @@ def training_part(section: list[str]) -> list[str]:
 
 
 # -- the stage -----------------------------------------------------------------------------------
+
 
 def report(options) -> Path:
     """Stage 4: write the report and its figures under ``<work>/report/`` (with --publish, copy them into docs/)."""

@@ -75,16 +75,16 @@ def train_command(options, folders: Folders, scenario: str, preset: str, seed: i
         return None
     if state == "partial":
         return [bin_path("abts-train"), "--resume", str(out)]
-    command = [bin_path("abts-train"), "--net", str(net(scenario)), "--preset", preset, "--seed", str(seed),
-               "--out", str(out)]
+    command = [bin_path("abts-train"), "--net", str(net(scenario)), "--preset", preset, "--seed", str(seed), "--out", str(out)]
     return command + (["--episodes", str(options.episodes)] if options.episodes else [])
 
 
 def train(options) -> None:
     """Stage 1: train every unfinished run of the grid, ``--jobs`` at a time."""
     folders = options.folders
-    pending = [(folders.run(*run), command) for run in grid(options)
-               if (command := train_command(options, folders, *run)) is not None]
+    pending = [
+        (folders.run(*run), command) for run in grid(options) if (command := train_command(options, folders, *run)) is not None
+    ]
     folders.runs.mkdir(parents=True, exist_ok=True)
     run_all(pending, options.jobs)
 
@@ -151,5 +151,6 @@ class Learning:
 
 def learning(preset: str, seed: int, run: Path) -> Learning:
     rows = read_csv(run / "metrics.csv")
-    return Learning(preset, seed, np.array([float(r["return"]) for r in rows]), float(rows[-1]["wall_clock_s"]),
-                    best_eval(run))
+    return Learning(
+        preset, seed, np.array([float(r["return"]) for r in rows]), float(rows[-1]["wall_clock_s"]), best_eval(run)
+    )

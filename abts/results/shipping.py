@@ -4,7 +4,7 @@ Per scenario, every finished run offers its ``best.pt`` (or, with ``--ship-candi
 K``, its K best training-time evaluations, from the policies abts-train keeps in
 ``evals/``).  All are evaluated on validation cases (``--validation-episodes`` sampled
 with the trainer's evaluation seed, never the test cases) and the best by
-:data:`abts.evaluate.bar.SELECTION` is written to ``<work>/shipped/<scenario>.pt``, and
+:data:`abts.results.bar.SELECTION` is written to ``<work>/shipped/<scenario>.pt``, and
 with ``--publish`` to ``policies/<scenario>.pt``.
 """
 
@@ -14,7 +14,7 @@ import json
 import subprocess
 from pathlib import Path
 
-from abts.evaluate.bar import SELECTION, choose
+from abts.results.bar import SELECTION, choose
 from abts.results.folders import ROOT, Folders, bin_path, net
 from abts.results.runs import finished_runs, read_csv, torch_load
 
@@ -27,8 +27,8 @@ def run_candidates(run: Path, count: int) -> list[tuple[int, Path]]:
     the run kept count; a run that kept none (trained before abts-train kept ``evals/``,
     or with ``--eval-every 0``) offers best.pt alone.
     """
-    from abts.run_folder import eval_policy_path
-    from abts.train import best_key
+    from abts.training.run_folder import eval_policy_path
+    from abts.training.train import best_key
 
     best = [(torch_load(run / "best.pt")["best"]["episode"], run / "best.pt")]
     if count == 1:
@@ -47,7 +47,7 @@ def candidate_policies(options, scenario: str, presets=None, count: int | None =
     With one candidate per run it is the run's best.pt, ``<preset>-s<seed>.<scenario>.pt``;
     more are named ``<preset>-s<seed>-ep<episode>.<scenario>.pt``.
     """
-    from abts import policy
+    from abts.control import policy
 
     count = options.ship_candidates if count is None else count
     folder = options.folders.candidates
@@ -78,8 +78,12 @@ def abts_eval(scenario: str, policies: list[str], out: Path, extra: list[str]) -
 def validation(options, scenario: str, files: dict) -> dict:
     """abts-eval of every candidate's policy file on the validation cases: {candidate: its summary}."""
     out = options.folders.evaluation(scenario, "validation")
-    abts_eval(scenario, [str(p) for p in files.values()], out,
-              ["--episodes", str(options.validation_episodes), "--seed", str(options.validation_seed), "--plots", "0"])
+    abts_eval(
+        scenario,
+        [str(p) for p in files.values()],
+        out,
+        ["--episodes", str(options.validation_episodes), "--seed", str(options.validation_seed), "--plots", "0"],
+    )
     summary = json.loads((out / "summary.json").read_text())["policies"]
     return {candidate: summary[path.stem] for candidate, path in files.items()}
 
@@ -94,13 +98,18 @@ def write_shipped(options, scenario: str, source: Path, run: Path, episode: int)
 
     The file records where it came from and how it was chosen, which the report reads back.
     """
-    from abts import policy
+    from abts.control import policy
 
     folders: Folders = options.folders
     shipped = policy.load(source)
-    shipped.config = {**shipped.config, "shipped_from": run.name, "shipped_episode": episode,
-                      "shipped_label": source.stem, "shipped_candidates": options.ship_candidates,
-                      "selection": selection_note(options)}
+    shipped.config = {
+        **shipped.config,
+        "shipped_from": run.name,
+        "shipped_episode": episode,
+        "shipped_label": source.stem,
+        "shipped_candidates": options.ship_candidates,
+        "selection": selection_note(options),
+    }
     folders.shipped.mkdir(parents=True, exist_ok=True)
     path = folders.shipped / f"{scenario}.pt"
     policy.save(shipped, path)
@@ -119,6 +128,8 @@ def ship(options) -> None:
         run, episode = chosen = choose(scores)
         path = write_shipped(options, scenario, files[chosen], run, episode)
         best = scores[chosen]
-        print(f"ship: {path} from {run.name}, episode {episode} (validation:"
-              f" avoidable collisions {best['avoidable_collision_rate'] or 0.0:.1%}, safe {best['success_rate']:.1%},"
-              f" RMS jerk {best['jerk_rms']:.2f})")
+        print(
+            f"ship: {path} from {run.name}, episode {episode} (validation:"
+            f" avoidable collisions {best['avoidable_collision_rate'] or 0.0:.1%}, safe {best['success_rate']:.1%},"
+            f" RMS jerk {best['jerk_rms']:.2f})"
+        )

@@ -1,0 +1,171 @@
+"""A trained policy as a file and a callable (public as ``abts.policy.load(path)``).
+
+A policy file (or the ``"policy"`` entry of a training checkpoint) is a dict
+saved with ``torch.save``:
+
+====================  ==========================================================
+``format``            ``"abts-policy-1"``
+``actor_state``       the actor's ``state_dict`` (its ``obs_scale`` buffer included)
+``hidden``            hidden layer sizes
+``obs_scale``         per-feature divisor the actor applies to the raw observation (list of floats;
+                      also in ``actor_state``, and the only copy in files older than that buffer)
+``scenario``          ``{"name", "kind", "history_steps", "features"}``; a policy trained on a mixture
+                      has kind ``"unified"`` and lists its ``"scenarios"``
+``config``            the resolved training configuration (a plain dict)
+====================  ==========================================================
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from abts import atomic
+from abts.agent.actor_critic import Actor
+from abts.control.wrappers import ShieldedPolicy
+from abts.data import SCENARIOS_DIR
+from abts.envs.rules import OBS_FEATURES
+from abts.world.scenario import Scenario, load_scenario
+
+FORMAT = "abts-policy-1"
+UNIFIED = "unified"
+"""The name and kind of a policy trained on a mixture of scenarios (``abts-train`` over networks of several)."""
+
+
+class PolicyError(ValueError):
+    """A policy file is missing, unreadable or trained for something else."""
+
+
+class Policy:
+    """Maps an observation (shape (40,)) or a batch (N, 40) to actions in [-1, 1]."""
+
+    def __init__(self, actor: Actor, scenario: dict, config: dict, path: Path | None = None):
+        self.actor = actor
+        self.scenario = dict(scenario)
+        self.config = dict(config)
+        self.path = path
+        self.obs_dim = actor.obs_dim
+
+    @property
+    def observes_friction(self) -> bool:
+        """The policy's input is the paper's observation with the road's μ appended."""
+        return bool(self.scenario.get("observes_friction", False))
+
+    def inputs(self, obs, friction):
+        """The policy's input from an environment's observation(s) (40 values each) and the road's μ."""
+        obs = np.asarray(obs, dtype=np.float32)
+        if not self.observes_friction or obs.shape[-1] == self.obs_dim:
+            return obs
+        mu = np.broadcast_to(np.asarray(friction, np.float32), obs.shape[:-1])[..., None]
+        return np.concatenate([obs, mu], axis=-1)
+
+    @torch.no_grad()
+    def __call__(self, obs) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float32)
+        single = obs.ndim == 1
+        action = self.actor(torch.from_numpy(np.atleast_2d(obs))).numpy()
+        return action[0] if single else action
+
+    def to_dict(self) -> dict:
+        return {
+            "format": FORMAT,
+            "actor_state": self.actor.state_dict(),
+            "hidden": self.actor.hidden,
+            "obs_scale": self.actor.obs_scale.tolist(),
+            "scenario": self.scenario,
+            "config": self.config,
+        }
+
+    def check_compatible(self, scenario: Scenario, where: str = "") -> None:
+        """Refuse a scenario of another kind or observation layout, with a clear message."""
+        expected = describe_scenario(scenario)
+        label = where or str(self.path or "policy")
+        if self.scenario.get("kind") != expected["kind"] and self.scenario.get("kind") != UNIFIED:
+            raise PolicyError(
+                f"{label}: trained for {self.scenario.get('name')} (kind {self.scenario.get('kind')}), "
+                f"not for {scenario.name} (kind {scenario.kind})"
+            )
+        self.check_layout(scenario, label)
+
+    def check_layout(self, scenario: Scenario, label: str) -> None:
+        """Refuse a scenario whose observation is laid out otherwise (history length, features per step)."""
+        expected = describe_scenario(scenario)
+        for key in ("history_steps", "features"):
+            if self.scenario.get(key) != expected[key]:
+                raise PolicyError(
+                    f"{label}: observation layout {key}={self.scenario.get(key)} does not match {scenario.name}'s "
+                    f"{expected[key]}"
+                )
+
+
+def describe_scenario(scenario: Scenario, observes_friction: bool = False, mixture: list[str] | None = None) -> dict:
+    """What a policy was trained on: scenario, kind and its input's layout (``observes_friction``: μ after the 40);
+    ``mixture``: the names of the scenarios of a mixture, whose layout ``scenario`` shares."""
+    described = {
+        "name": scenario.name,
+        "kind": scenario.kind,
+        "history_steps": scenario.episode.history_steps,
+        "features": OBS_FEATURES,
+    }
+    if mixture:
+        described |= {"name": UNIFIED, "kind": UNIFIED, "scenarios": list(mixture)}
+    return described | {"observes_friction": True} if observes_friction else described
+
+
+def from_dict(data: dict, path: Path | None = None) -> Policy:
+    if data.get("format") != FORMAT:
+        raise PolicyError(f"{path or 'policy'}: not an abts policy (format {data.get('format')!r}, expected {FORMAT!r})")
+    scale = np.asarray(data["obs_scale"], dtype=np.float32)
+    actor = Actor(scale, tuple(data["hidden"]))
+    actor.load_state_dict({"obs_scale": actor.obs_scale, **data["actor_state"]})
+    return Policy(actor.eval(), data["scenario"], data.get("config", {}), path)
+
+
+def load(path: str | Path, scenario: Scenario | None = None, shield: bool = False):
+    """Load a policy file or a training checkpoint; with ``scenario``, refuse an incompatible one.
+
+    ``shield=True``: the policy behind the safety filter (:class:`abts.control.wrappers.ShieldedPolicy`), called as
+    ``policy(obs, info)`` with the environment's ``info``.  The filter needs the scenario's vehicle and
+    thresholds: ``scenario``, or by default the project's scenario file of the name the policy was trained on.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise PolicyError(f"{path}: policy file not found")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # torch raises many kinds for a corrupt or foreign file
+        raise PolicyError(f"{path}: {_unreadable(err)}") from None
+    if not isinstance(data, dict):
+        raise PolicyError(f"{path}: not an abts policy file")
+    policy = from_dict(data.get("policy", data), path)
+    if scenario is not None:
+        policy.check_compatible(scenario)
+    if not shield:
+        return policy
+    return ShieldedPolicy(policy, scenario or _trained_scenario(policy))
+
+
+def _unreadable(err: Exception) -> str:
+    """One line on why torch could not read a file (its own messages run to several lines)."""
+    text = str(err)
+    if "central directory" in text or "zip archive" in text or isinstance(err, EOFError):
+        return "truncated or corrupt policy file (torch finds no complete archive in it)"
+    first = text.strip().splitlines()[0] if text.strip() else type(err).__name__
+    return f"cannot read policy file ({type(err).__name__}: {first[:160]})"
+
+
+def _trained_scenario(policy: Policy) -> Scenario:
+    path = SCENARIOS_DIR / f"{policy.scenario.get('name')}.toml"
+    if not path.is_file():
+        raise PolicyError(
+            f"{policy.path}: trained on {policy.scenario.get('name')!r}, which has no scenario file "
+            f"{path}; pass scenario= to load it with shield=True"
+        )
+    return load_scenario(path)
+
+
+def save(policy: Policy, path: str | Path) -> None:
+    """Write atomically: a temporary file beside the target, then rename."""
+    atomic.torch_save(policy.to_dict(), path)

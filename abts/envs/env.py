@@ -1,0 +1,556 @@
+"""Gymnasium environments for the paper's scenarios, on a libsumo simulation.
+
+:class:`ScenarioCore` steps K scenario copies of one simulation with array
+arithmetic (the rules live in :mod:`abts.envs.rules`); :class:`AbtsEnv` is the
+single-copy Gymnasium environment on top of it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+
+from abts.data import network_file
+from abts.envs import rules
+from abts.envs.cases import check_fast_share, sample_case, sample_training_case
+from abts.world import pedestrian
+from abts.world.case import Case, CaseError, case_friction, case_from_mapping, check_fits
+from abts.world.generate import REAL_TIME_DELAY_MS
+from abts.world.network import NetworkError, read_network, scenario_path_for
+from abts.world.scenario import MAX_FRICTION, Scenario, load_scenario, with_reward
+from abts.world.stepper import SumoStepper
+from abts.world.vehicle import LongitudinalModel, split_action
+from abts.xp import array, scalar
+
+OBS_FEATURES = rules.OBS_FEATURES
+_SAFE = rules.OUTCOMES.index("safe")
+
+
+def default_net(name: str) -> Path:
+    return network_file(name)
+
+
+def load_world(net: str | Path, scenario: str | Path | None = None, copies: int = 1, junctions=None):
+    """(scenario, network) for a network file; the scenario is found from the network unless given
+    (``scenarios/intersection.toml`` for a network abts did not make)."""
+    scenario_path = Path(scenario) if scenario is not None else scenario_path_for(net)
+    spec = load_scenario(scenario_path)
+    return spec, read_network(net, spec, copies=copies, junctions=junctions)
+
+
+class ScenarioCore:
+    """Scenario copies of one simulation: actions in, observations, rewards and outcomes out.
+
+    With ``vectorised=False`` (one copy) values are plain floats and the rules run on
+    :data:`abts.xp.scalar`; otherwise on NumPy arrays of shape (K,).
+    """
+
+    def __init__(
+        self,
+        net: str | Path,
+        scenario: str | Path | None = None,
+        seed: int = 0,
+        vectorised: bool = True,
+        reward: dict | None = None,
+        gui: bool = False,
+        gui_delay_ms: float = REAL_TIME_DELAY_MS,
+        copies: int = 1,
+        junctions=None,
+        observe_friction: bool = False,
+    ):
+        spec, self.network = load_world(net, scenario, copies=copies, junctions=junctions)
+        self.observe_friction = observe_friction
+        self.scenario = with_reward(spec, reward)
+        k, e = self.network.copies, self.scenario.episode
+        if not vectorised and k != 1:
+            raise ValueError(f"{net}: holds {k} scenario copies; use gymnasium.make_vec for several")
+        self.stepper = SumoStepper(
+            self.network, self.scenario, seed=seed, scalar=not vectorised, gui=gui, gui_delay_ms=gui_delay_ms
+        )
+        self.copies, self.vectorised = k, vectorised
+        self.xp = array if vectorised else scalar
+        zero = np.zeros(k) if vectorised else 0.0
+        self.model = LongitudinalModel(self.scenario.vehicle, e.step_s, self.xp, k)
+        self.history = np.zeros((k, e.history_steps, OBS_FEATURES), np.float32)
+        self.steps = np.zeros(k, np.int64) if vectorised else 0
+        self.cleared_steps = np.zeros(k, np.int64) if vectorised else 0
+        self.ego_speed = self.last_accel = self.last_action = zero
+        self.peak_decel_mps2 = zero
+        """The episode's largest deceleration so far, per copy (for the peak_decel reward term)."""
+        self.box = None
+        if self.scenario.kind == "pedestrian":
+            self.box = rules.WalkFrame(
+                *(np.full(k, np.nan) if vectorised else np.nan for _ in range(6)), np.zeros(k, bool) if vectorised else False
+            )
+            street = self.scenario.street
+            self._nothing = np.array([street.sensor_range_m, 0.0, 0.0, 0.0], np.float32)
+            """What the sensor reports when it sees no one: an object at its range, straight ahead, moving with the ego."""
+        elif self.scenario.has_box:
+            self.box = rules.BoxCoordinates(*(np.full(k, np.nan) if vectorised else np.nan for _ in range(6)))
+
+    @property
+    def sampling_sites(self):
+        """The sites sampled cases are drawn from: None on abts's own networks (each copy has its one site)."""
+        return None if self.network.generated else self.network.sites
+
+    def site_for(self, copy: int, case: Case, where: str = "case"):
+        """The site a case plays at in this copy, checked: its cars can start where the case says."""
+        try:
+            site = self.network.sites[self.network.site_index(case, copy)]
+        except ValueError as err:
+            raise CaseError(f"{where}: {err}") from None
+        check_fits(self.scenario, site, case, where)
+        return site
+
+    def _on_road(self, case: Case) -> Case:
+        """The case with its road's μ filled in (a case built by hand may leave it to the scenario)."""
+        if case.friction is not None:
+            return case
+        return dataclasses.replace(case, friction=case_friction(self.scenario, None))
+
+    def _set_box(self, copy: int, site, case: Case) -> None:
+        if self.scenario.kind == "pedestrian":
+            walk = site.walk
+            values = (
+                *walk.origin_xy,
+                *walk.along_xy,
+                site.target_m,
+                pedestrian.walk_sign(case.pedestrian_side),
+                bool(case.occluded),
+            )
+            names = ("origin_x", "origin_y", "along_x", "along_y", "line_m", "sign", "occluded")
+        else:
+            values = (*site.ego.box_m, *site.ego.crossing_m, *site.foe.box_m)
+            names = ("ego_box_in", "ego_box_out", "ego_crossing_in", "ego_crossing_out", "other_box_in", "other_box_out")
+        for name, value in zip(names, values):
+            if self.vectorised:
+                getattr(self.box, name)[copy] = value
+            else:
+                setattr(self.box, name, value)
+
+    def step(self, actions, place: dict[int, Case] | None = None) -> StepResult:
+        """Advance every copy one step; copies in ``place`` start a new episode with that case.
+
+        For placed copies the result is the new episode's first observation, with
+        reward 0 and neither flag set (their action is ignored).
+        """
+        xp, place = self.xp, place or {}
+        if self.vectorised:
+            actions = np.asarray(actions, dtype=float).reshape(self.copies)
+        else:
+            actions = _one_value(actions)
+        actions = xp.minimum(1.0, xp.maximum(-1.0, actions))
+        accel = self.model.acceleration_mps2(actions, self.ego_speed)
+        placing = {copy: (self._on_road(case), self.site_for(copy, case)) for copy, case in place.items()}
+        for copy, (case, _) in placing.items():
+            self.model.set_friction(copy, case.friction)
+        if self.box is not None:
+            for copy, (case, site) in placing.items():
+                self._set_box(copy, site, case)
+        r = self.readings = self.stepper.advance(accel if self.vectorised else (accel,), placing)
+        sit = rules.situation(self.scenario, r, self.box, xp)
+        previous_action = self.last_action
+        decel = xp.maximum(-accel, 0.0)
+        decel_rise = xp.maximum(decel - self.peak_decel_mps2, 0.0)
+        self.peak_decel_mps2 = xp.maximum(self.peak_decel_mps2, decel)
+        self.ego_speed, self.last_action, self.last_accel = r.ego_speed, actions, accel
+        self.steps = self.steps + 1
+        self.cleared_steps = xp.where(sit.other_to_clear_m > 0, 0, self.cleared_steps + 1)
+        at_limit = (self.steps >= self.scenario.max_steps) | r.path_end  # the path's end: far past the junction
+        outcome = rules.outcomes(self.scenario, sit, r.ego_speed, r.sumo_collision, at_limit, self.cleared_steps, xp)
+        terms = rules.reward_terms(
+            self.scenario, outcome, sit, actions, previous_action, r.ego_speed, r.other_speed, decel_rise, xp
+        )
+        fresh = False
+        if place:
+            fresh = np.isin(np.arange(self.copies), list(place)) if self.vectorised else True
+            outcome, at_limit, terms = self._start_episodes(fresh, outcome, at_limit, terms)
+        self._remember(sit, fresh)
+        terminated = outcome != _SAFE
+        return StepResult(
+            self._observation(), sum(terms), terminated, at_limit & xp.logical_not(terminated), outcome, terms, sit
+        )
+
+    def _observation(self) -> np.ndarray:
+        """(K, 40): the history, oldest step first; with ``observe_friction`` μ appended (K, 41)."""
+        obs = self.history.reshape(self.copies, -1).copy()
+        if not self.observe_friction:
+            return obs
+        return np.concatenate([obs, np.reshape(self.model.friction, (self.copies, 1)).astype(np.float32)], axis=1)
+
+    def _start_episodes(self, fresh, outcome, at_limit, terms):
+        """Copies whose cars were just placed: this step is their reset, so their counters, actuator
+        and reward start from zero, and their episode has not ended."""
+        xp = self.xp
+        self.model.reset(fresh)
+        self.steps = xp.where(fresh, 0, self.steps)
+        self.cleared_steps = xp.where(fresh, 0, self.cleared_steps)
+        self.last_action, self.last_accel = xp.where(fresh, 0.0, self.last_action), xp.where(fresh, 0.0, self.last_accel)
+        self.peak_decel_mps2 = xp.where(fresh, 0.0, self.peak_decel_mps2)
+        return (
+            xp.where(fresh, _SAFE, outcome),
+            at_limit & xp.logical_not(fresh),
+            tuple(xp.where(fresh, 0.0, term) for term in terms),
+        )
+
+    def _remember(self, sit: rules.Situation, fresh) -> None:
+        """Push this step's reading into the observation history (a new episode's fills it)."""
+        reading = (sit.rel_x, sit.rel_y, sit.rel_vx, sit.rel_vy)
+        self.history[:, :-1] = self.history[:, 1:]
+        if self.vectorised:
+            self.history[:, -1] = np.stack(reading, axis=1)
+            if self.scenario.kind == "pedestrian":
+                self.history[~np.asarray(sit.visible), -1] = self._nothing
+            if fresh is not False:
+                self.history[fresh] = self.history[fresh, -1:]
+        else:
+            self.history[0, -1] = reading if sit.visible else self._nothing
+            if fresh:
+                self.history[0, :] = self.history[0, -1]
+
+    def close(self) -> None:
+        self.stepper.close()
+
+
+def _one_value(action) -> float:
+    """The single environment's action as a float (from a float, a (1,) array or a list)."""
+    try:
+        return float(action)
+    except TypeError:
+        return float(np.asarray(action).reshape(-1)[0])
+
+
+@dataclass(slots=True)
+class StepResult:
+    """What one step gives: ``obs`` (K, 40); the rest floats (one copy) or (K,) arrays."""
+
+    obs: np.ndarray
+    reward: object
+    terminated: object
+    truncated: object
+    outcome: object
+    terms: tuple
+    situation: rules.Situation
+
+
+def observation_space(scenario: Scenario, observe_friction: bool = False) -> gym.spaces.Box:
+    bound = np.tile(np.array([1000.0, 1000.0, 150.0, 150.0], np.float32), scenario.episode.history_steps)
+    if not observe_friction:
+        return gym.spaces.Box(-bound, bound, dtype=np.float32)
+    low, high = np.append(-bound, np.float32(0.0)), np.append(bound, np.float32(MAX_FRICTION))
+    return gym.spaces.Box(low, high, dtype=np.float32)
+
+
+ACTION_SPACE = gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+
+
+class AbtsEnv(gym.Env):
+    """Autonomous braking and throttle on a SUMO scenario (Dubey, Agrawal, Kasad).
+
+    ## Description
+    The ego drives straight at a stopped car or a stop line (scenario 1:
+    ``abts/StaticObstacle-v0``, ``abts/StopSign-v0``) or at an intersection that a
+    crossing car enters ignoring the ego's right of way (scenario 2:
+    ``abts/Intersection-v0``), or at a street that a pedestrian crosses, stepping out
+    from a footpath on the near or the far side, maybe from behind a parked car
+    (scenario 3: ``abts/Pedestrian-v0``, :mod:`abts.world.pedestrian`).  Every 0.1 s the agent
+    applies throttle or brake.  SUMO (libsumo) moves both cars (and the person); the ego
+    is commanded its acceleration.
+
+    ## Observation Space
+    ``Box(-b, b, (40,), float32)``: the last 10 steps, oldest first, of 4 values:
+
+    | index | meaning                                                            | min   | max  | unit |
+    |-------|--------------------------------------------------------------------|-------|------|------|
+    | 4i+0  | object − ego front bumper, ego frame, x forward                    | -1000 | 1000 | m    |
+    | 4i+1  | object − ego front bumper, ego frame, y left                       | -1000 | 1000 | m    |
+    | 4i+2  | object velocity − ego velocity, ego frame, x                       | -150  | 150  | m/s  |
+    | 4i+3  | object velocity − ego velocity, ego frame, y                       | -150  | 150  | m/s  |
+
+    The object is the stopped car's rear bumper, the stop line, the crossing car's
+    front bumper, or the pedestrian.  A pedestrian the sensor cannot see (behind the
+    parked car) reads as ``(sensor_range_m, 0, 0, 0)``: nothing near, nothing closing.
+    At reset the history is filled with the first reading.
+
+    ## Action Space
+    ``Box(-1, 1, (1,), float32)``: below 0 brake = −a, above 0 throttle = a.
+    :mod:`abts.world.vehicle` turns them into an acceleration (drive and brake limits,
+    rolling and air resistance, optional actuator lag).
+
+    ## Transition Dynamics
+    SUMO with 0.1 s steps; the ego is given exactly the model's acceleration
+    (speed mode 32); the crossing car holds its initial speed; the stopped car
+    stays stopped.
+
+    ## Reward
+    The paper's, term by term in ``info["reward_terms"]`` (weights from the scenario
+    file's ``[reward]``; d is the distance to the object, v the ego speed, a the action):
+
+    * ``collision``: −(α·d² + β)·|a| − (η·v² + λ) on the step that ends in a collision
+      (scenario 2: v is the speed difference of the two cars);
+    * ``early_stop``: −(α·d² + γ) on the step that ends in an early stop;
+    * ``high_speed`` (scenario 2): −(α·v² + μ) on the step that crosses too fast;
+    * ``safe``: +δ on every other step, a safe stop included;
+    * ``brake_effort``, ``jerk``, ``hard_brake``, ``peak_decel``, ``progress``: comfort
+      and progress terms that are not the paper's, 0 unless weighted (``reward=``).
+
+    ## Starting State
+    ``reset(seed=...)`` samples a case (on another network: a site first) from the scenario
+    file's ranges inside its TTC window with ``self.np_random``; ``reset(options={"case": {...}})`` runs an
+    explicit case (keys ``ego_speed``, ``obstacle_distance`` / ``foe_speed``,
+    ``ego_distance``, ``foe_distance``; SI units).  ``options={"fcd": path}`` also
+    records the episode as SUMO FCD output (with acceleration) in ``path``; the
+    file is complete after the next reset, :meth:`flush_fcd` or :meth:`close`.
+
+    ## Episode End
+    Termination on ``collision``, ``early_stop`` and (scenario 2) ``high_speed``;
+    truncation at the scenario's time limit (12 s, 12 s, 7.5 s, 12 s).  A safe stop
+    does not end the episode (see :mod:`abts.envs.rules` for why).  ``info["outcome"]``
+    is one of ``collision``, ``early_stop``, ``high_speed``, ``safe``.
+
+    ## Info
+    ``outcome``, ``reward_terms``, ``time_s``, ``gap_m`` (scenario 1: to the obstacle
+    along the heading; scenario 2: to the safety box), ``distance_m``, ``ego_speed``,
+    ``acceleration_mps2``, ``actuator_mps2`` (the actuator's state: the acceleration it delivers before the
+    lag and the stop at zero speed; the safety filter's forward model starts from it), ``throttle``,
+    ``brake``, ``friction`` (the road's μ), ``ttc_s`` (constant-speed time to
+    collision: scenario 1 until the gap falls below the safety distance, scenario 2 until
+    both cars are in the safety box), ``sumo_collision`` (SUMO's own report) and ``case``; scenario 2 adds
+    ``ego_to_clear_m``, ``foe_to_box_m``, ``foe_to_clear_m`` (along each car's heading,
+    to entering / its rear leaving the safety box) and ``foe_speed``; scenario 3 the same
+    for the pedestrian (its walk into and out of the band the ego sweeps) and ``visible``.
+
+    ## Arguments
+    ``net``: a SUMO network file (``.net.xml`` or ``.net.xml.gz``; default: the scenario's
+    network in ``sumo_nets/``).  On a network abts did not make, every junction approach
+    that fits the scenario is a site (:mod:`abts.world.sites`), each episode draws one, and a case
+    names its site (``junction, ego_from, ego_to`` and, at the intersection, ``foe_from,
+    foe_to``); ``junctions`` restricts the sites to these junction ids.  ``scenario``: its
+    scenario file (default: the one the network records; ``scenarios/intersection.toml``
+    on any other network); ``sumo_seed``: SUMO's ``--seed``; ``reward``: reward weights
+    to override, e.g. ``{"brake_effort": 0.2, "jerk": 1.0}`` (the tuned preset's);
+    ``fast_case_share``: the share of sampled cases whose ego speed comes from the top
+    quarter of its range (a training option, :func:`abts.envs.cases.sample_training_case`; 0: uniform);
+    ``gui``: run in sumo-gui, drawn live, ``gui_delay_ms`` of wall time per simulated second
+    (1000: real time; no FCD recording then).
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        net: str | Path | None = None,
+        scenario: str | Path | None = None,
+        default_name: str | None = None,
+        sumo_seed: int = 0,
+        reward: dict | None = None,
+        fast_case_share: float = 0.0,
+        gui: bool = False,
+        gui_delay_ms: float = REAL_TIME_DELAY_MS,
+        junctions=None,
+        observe_friction: bool = False,
+    ):
+        if net is None:
+            if default_name is None:
+                raise ValueError("AbtsEnv needs net= (a SUMO network file)")
+            net = default_net(default_name)
+        self.core = ScenarioCore(
+            net,
+            scenario,
+            seed=sumo_seed,
+            vectorised=False,
+            reward=reward,
+            gui=gui,
+            gui_delay_ms=gui_delay_ms,
+            junctions=junctions,
+            observe_friction=observe_friction,
+        )
+        self.scenario = self.core.scenario
+        self.fast_case_share = check_fast_share(self.scenario, fast_case_share)
+        self.observation_space = observation_space(self.scenario, observe_friction)
+        self.action_space = ACTION_SPACE
+        self.case: Case | None = None
+        self._recording = False
+
+    def flush_fcd(self) -> None:
+        """Finish the FCD file of the recorded episode (SUMO closes it when the simulation reloads)."""
+        if self._recording:
+            self.core.stepper.restart(fcd_path=None)
+            self._recording = False
+            self.case = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        unknown = set(options) - {"case", "fcd"}
+        if unknown:
+            raise ValueError(f"reset options: unknown key(s) {sorted(unknown)} (expected 'case', 'fcd')")
+        if options.get("fcd") is not None:
+            # SUMO writes FCD from simulation start: a recorded episode gets a fresh simulation.
+            self.core.stepper.restart(fcd_path=str(options["fcd"]))
+            self._recording = True
+        elif self._recording:
+            self.flush_fcd()
+        self.case = None  # a rejected case leaves no episode to step
+        if options.get("case") is not None:
+            case = options["case"]
+            case = case if isinstance(case, Case) else case_from_mapping(self.scenario, dict(case), "reset case")
+            if case.net is not None and Path(case.net).resolve() != self.core.network.path.resolve():
+                raise CaseError(f"reset case: plays on {case.net}, not on this environment's {self.core.network.path}")
+        else:
+            case = sample_training_case(self.scenario, self.np_random, self.fast_case_share, self.core.sampling_sites)
+        result = self.core.step(0.0, {0: case})
+        self.case, self._case_dict = case, asdict(case)
+        return result.obs[0], self._info(result)
+
+    def step(self, action):
+        if self.case is None:
+            raise RuntimeError("call reset() before step()")
+        result = self.core.step(action)
+        return result.obs[0], float(result.reward), bool(result.terminated), bool(result.truncated), self._info(result)
+
+    def _info(self, result: StepResult) -> dict:
+        core, sit = self.core, result.situation
+        throttle, brake = split_action(core.last_action, scalar)
+        info = {
+            "outcome": rules.OUTCOMES[result.outcome],
+            "reward_terms": dict(zip(rules.REWARD_TERMS, result.terms)),
+            "time_s": core.steps * self.scenario.episode.step_s,
+            "gap_m": sit.gap_m,
+            "distance_m": sit.distance_m,
+            "ego_speed": core.ego_speed,
+            "acceleration_mps2": core.last_accel,
+            "actuator_mps2": core.model.applied_mps2,
+            "throttle": throttle,
+            "brake": brake,
+            "ttc_s": sit.ttc_s,
+            "sumo_collision": bool(core.readings.sumo_collision),
+            "friction": core.model.friction,
+            "case": dict(self._case_dict),
+        }
+        if not self.scenario.is_static:
+            info |= {
+                "ego_to_clear_m": sit.ego_to_clear_m,
+                "foe_to_box_m": sit.other_to_box_m,
+                "foe_to_clear_m": sit.other_to_clear_m,
+                "foe_speed": core.readings.other_speed,
+            }
+        if self.scenario.kind == "pedestrian":
+            info["visible"] = bool(sit.visible)
+        return info
+
+    def close(self):
+        self.core.close()
+
+
+def network_files(paths) -> list[Path]:
+    """Network files from paths and folders (a folder: its ``*.net.xml`` and ``*.net.xml.gz``, sorted)."""
+    files = []
+    for given in paths:
+        path = network_file(given)
+        if path.is_dir():
+            found = sorted([*path.glob("*.net.xml"), *path.glob("*.net.xml.gz")])
+            if not found:
+                raise NetworkError(f"{path}: a folder without network files (*.net.xml, *.net.xml.gz)")
+            files += found
+        else:
+            files.append(path)
+    return files
+
+
+class NetworkChoice(gym.Env):
+    """Several networks as one environment: each episode draws a network, then a case on it.
+
+    Every network gets its own :class:`AbtsEnv`; libsumo runs one simulation per process, so
+    switching networks restarts the simulation (an episode's reset; about as costly as a few
+    dozen steps).  ``reset(seed=s)`` seeds the draw with ``s`` and network i's cases with
+    ``s + 1 + i``.  A case given to ``reset(options={"case": ...})`` names its network
+    (``net``); :meth:`sample_cases` gives such cases, for evaluation.  ``info["net"]`` says
+    where an episode plays.
+
+    ``scenario``: one scenario file for every network, or None for each network's own.  Networks
+    of different scenarios (``scenario=None``) make a *mixture*, one policy for every situation:
+    their observations must have one layout (history length, features, step).  :attr:`scenario`
+    is then the first network's, for that layout; :attr:`current` plays the episode.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, nets, scenario: str | Path | None = None, junctions=None, **kwargs):
+        nets = network_files(nets)
+        if not nets:
+            raise NetworkError("no network given")
+        self.envs = [AbtsEnv(net=net, scenario=scenario, junctions=junctions, **kwargs) for net in nets]
+        self.paths = [env.core.network.path.resolve() for env in self.envs]
+        self.scenario = self.envs[0].scenario
+        self.mixture = len({env.scenario.name for env in self.envs}) > 1
+        for env, path in zip(self.envs, self.paths):
+            layout = (env.scenario.episode.history_steps, env.scenario.episode.step_s)
+            if layout != (self.scenario.episode.history_steps, self.scenario.episode.step_s):
+                raise NetworkError(
+                    f"{path}: {env.scenario.name} observes {layout[0]} steps of {layout[1]} s, "
+                    f"{self.scenario.name} {self.scenario.episode.history_steps} of "
+                    f"{self.scenario.episode.step_s} s: one policy cannot play both"
+                )
+        self.observation_space, self.action_space = self.envs[0].observation_space, self.envs[0].action_space
+        self.current, self._net = self.envs[0], str(self.paths[0])
+
+    @property
+    def scenario_names(self) -> list[str]:
+        """The scenarios the networks play, each once, in the networks' order."""
+        return list(dict.fromkeys(env.scenario.name for env in self.envs))
+
+    def scenario_of(self, case: Case):
+        """The scenario a case (naming its network) plays."""
+        return self.envs[self._index(case.net)].scenario
+
+    def _index(self, net) -> int:
+        path = Path(net).resolve()
+        if path not in self.paths:
+            raise CaseError(f"reset case: network {net} is not one of this environment's {len(self.paths)}")
+        return self.paths.index(path)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            for i, env in enumerate(self.envs):
+                env.np_random, _ = seeding.np_random(seed + 1 + i)  # network i's case generator
+        case = (options or {}).get("case")
+        if case is not None:
+            net = case.net if isinstance(case, Case) else dict(case).get("net")
+            if net is None:
+                raise CaseError("reset case: with several networks a case names its network ('net')")
+            index = self._index(net)
+        else:
+            index = int(self.np_random.integers(len(self.envs)))
+        self.current, self._net = self.envs[index], str(self.paths[index])
+        obs, info = self.current.reset(options=options)
+        return obs, info | {"net": self._net}
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.current.step(action)
+        return obs, reward, terminated, truncated, info | {"net": self._net}
+
+    def sample_cases(self, count: int, seed: int) -> list[Case]:
+        """``count`` cases spread over the networks (network drawn per case), each naming its network."""
+        rng = np.random.default_rng(seed)
+        picks = rng.integers(len(self.envs), size=count)
+        width = len(str(max(count - 1, 0)))
+        cases = []
+        for i, pick in enumerate(picks):
+            env = self.envs[pick]
+            case = sample_case(env.scenario, rng, sites=env.core.sampling_sites)
+            cases.append(dataclasses.replace(case, case=f"s{seed}_{i:0{width}d}", net=str(self.paths[pick])))
+        return cases
+
+    def close(self):
+        for env in self.envs:
+            env.close()

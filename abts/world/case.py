@@ -1,0 +1,232 @@
+"""One episode's initial conditions (:class:`Case`) and their checks: the case keys users write, in SI units.
+
+Column names are the case keys users rely on and carry SI units: ``ego_speed`` (m/s),
+``obstacle_distance`` (m, scenario 1), ``foe_speed`` (m/s), ``ego_distance`` and
+``foe_distance`` (m, front bumper to the stop line; scenario 2), an optional ``case``
+that names the row, and an optional ``friction`` (the road's μ; default the scenario's).
+The pedestrian kind's keys are ``ego_speed``, ``ego_distance`` (m, front bumper to the
+pedestrian's walking line), ``pedestrian_speed`` (m/s), ``pedestrian_side`` (``near``: from
+the kerb on the ego's right, or ``far``), ``impact_offset`` (0–1, :mod:`abts.world.pedestrian`) and
+``occluded`` (true/false, optional: a parked car hides a near-side pedestrian).
+On a network abts did not generate a case also names its site (:mod:`abts.world.sites`):
+``junction, ego_from, ego_to`` and, for the intersection, ``foe_from, foe_to``; distances
+then run along the approach, across upstream edges.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+from abts.world import pedestrian
+from abts.world.scenario import MAX_FRICTION, Scenario
+from abts.world.sites import SITE_COLUMNS, SiteError, site_columns
+
+STATIC_COLUMNS = ("ego_speed", "obstacle_distance")
+#: Keys a case may carry besides its site and physical columns.
+OPTIONAL_KEYS = ("case", "net", "friction")
+INTERSECTION_COLUMNS = ("ego_speed", "foe_speed", "ego_distance", "foe_distance")
+PEDESTRIAN_COLUMNS = ("ego_speed", "ego_distance", "pedestrian_speed", "pedestrian_side", "impact_offset", "occluded")
+#: Pedestrian keys that are not numbers, and the optional one (a case without it is not occluded).
+_WORDS, OPTIONAL_COLUMNS = ("pedestrian_side", "occluded"), ("occluded",)
+_TRUE, _FALSE = ("true", "1", "yes"), ("false", "0", "no", "")
+#: 216 km/h: faster than any case of this task; above it is a typo, not a scenario
+#: (the generated vTypes let SUMO insert cars up to twice the road's 33.33 m/s).
+MAX_SPEED_MPS = 60.0
+#: A sprinter's top speed: a faster pedestrian is a typo (Euro NCAP's run across the road is 8 km/h, 2.2 m/s).
+MAX_PEDESTRIAN_SPEED_MPS = 10.0
+
+
+class CaseError(ValueError):
+    """An explicit case is wrong; the message names the key (and row) at fault."""
+
+
+@dataclass(frozen=True)
+class Case:
+    ego_speed: float
+    obstacle_distance: float | None = None
+    foe_speed: float | None = None
+    ego_distance: float | None = None
+    foe_distance: float | None = None
+    case: str | None = None
+    junction: str | None = None
+    ego_from: str | None = None
+    ego_to: str | None = None
+    foe_from: str | None = None
+    foe_to: str | None = None
+    net: str | None = None
+    """With several networks (:class:`abts.envs.env.NetworkChoice`): the network file the case plays on."""
+    friction: float | None = None
+    """The road's friction coefficient μ (None: the scenario's, when it is fixed)."""
+    pedestrian_speed: float | None = None
+    pedestrian_side: str | None = None
+    impact_offset: float | None = None
+    occluded: bool | None = None
+
+    def values(self) -> dict:
+        """The columns that are set (site, then physical), by their case keys."""
+        values = {k: v for k, v in asdict(self).items() if v is not None and k not in ("case", "net")}
+        return {**{k: values.pop(k) for k in SITE_COLUMNS if k in values}, **values}
+
+    def site_values(self) -> dict:
+        """The site this case names (empty on abts's own networks, where each copy has its one site)."""
+        return {k: getattr(self, k) for k in SITE_COLUMNS if getattr(self, k) is not None}
+
+
+def columns_for(scenario: Scenario) -> tuple[str, ...]:
+    if scenario.kind == "pedestrian":
+        return PEDESTRIAN_COLUMNS
+    return STATIC_COLUMNS if scenario.is_static else INTERSECTION_COLUMNS
+
+
+def _word(key: str, raw, where: str):
+    """A pedestrian case's side (``near``/``far``) or occlusion (true/false) from a CSV cell or a Python value."""
+    text = str(raw).strip().lower() if not isinstance(raw, bool) else str(raw).lower()
+    if key == "pedestrian_side":
+        if text not in pedestrian.SIDES:
+            raise CaseError(f"{where}: pedestrian_side={raw!r} is not one of {list(pedestrian.SIDES)}")
+        return text
+    if text in _TRUE:
+        return True
+    if text in _FALSE:
+        return False
+    raise CaseError(f"{where}: occluded={raw!r} is not true or false")
+
+
+def case_from_mapping(scenario: Scenario, mapping: dict, where: str = "case") -> Case:
+    """Validate an explicit case (``env.reset(options={"case": ...})`` or a CSV row).
+
+    The site keys are optional here; the network decides whether it needs them
+    (:meth:`abts.world.network.Network.site_index`) and whether the distances fit the site.
+    """
+    columns = columns_for(scenario)
+    sites = site_columns(scenario.kind)
+    for key in mapping:
+        if key not in columns and key not in sites and key not in OPTIONAL_KEYS:
+            raise CaseError(f"{where}: unknown key '{key}' for {scenario.kind} (expected {[*sites, *columns]})")
+    values = {}
+    for key in columns:
+        if key not in mapping and key not in OPTIONAL_COLUMNS:
+            raise CaseError(f"{where}: missing key '{key}'")
+        raw = mapping.get(key)
+        if key in _WORDS:
+            values[key] = _word(key, raw if raw is not None else "", where)
+            continue
+        try:
+            value = float(raw)
+        except (TypeError, ValueError):
+            raise CaseError(f"{where}: {key}={raw!r} is not a number") from None
+        if not math.isfinite(value):
+            raise CaseError(f"{where}: {key}={raw!r} is not finite")
+        values[key] = value
+    named = {key: str(mapping[key]) for key in sites if mapping.get(key) not in (None, "")}
+    if named and len(named) != len(sites):
+        missing = [key for key in sites if key not in named]
+        raise CaseError(f"{where}: names a site but lacks {missing} (a site is {list(sites)})")
+    _check_physical(scenario, values, where, road=not named)
+    name = mapping.get("case")
+    net = mapping.get("net")
+    return Case(
+        **values,
+        case=None if name in (None, "") else str(name),
+        **named,
+        net=None if net in (None, "") else str(net),
+        friction=case_friction(scenario, mapping.get("friction"), where),
+    )
+
+
+def case_friction(scenario: Scenario, given, where: str = "case") -> float:
+    """A case's road friction μ: the one given, else the scenario's (which must then be fixed)."""
+    low, high = scenario.cases.friction
+    if given in (None, ""):
+        if low != high:
+            raise CaseError(f"{where}: missing key 'friction' ({scenario.name} samples it from [{low}, {high}])")
+        return low
+    try:
+        value = float(given)
+    except (TypeError, ValueError):
+        raise CaseError(f"{where}: friction={given!r} is not a number") from None
+    if not 0.0 < value <= MAX_FRICTION:
+        raise CaseError(f"{where}: friction={given!r} is outside (0, {MAX_FRICTION}]")
+    return value
+
+
+def _check_physical(scenario: Scenario, values: dict, where: str, road: bool = True) -> None:
+    """Speeds and distances a car can start with; ``road``: on abts's own road (a site checks its own run-up)."""
+    for key in ("ego_speed", "foe_speed"):
+        if key in values and not 0.0 <= values[key] <= MAX_SPEED_MPS:
+            raise CaseError(f"{where}: {key}={values[key]} m/s is outside [0, {MAX_SPEED_MPS}]")
+    room = scenario.road.approach_length_m - scenario.vehicle.length_m if road else math.inf
+    for key in ("obstacle_distance", "ego_distance", "foe_distance"):
+        if key in values and not 0.0 <= values[key] <= room:
+            raise CaseError(f"{where}: {key}={values[key]} m is outside the road [0, {room}] m")
+    if scenario.kind == "pedestrian":
+        _check_pedestrian(scenario, values, where)
+    if "obstacle_distance" in values and values["obstacle_distance"] <= scenario.episode.safety_distance_m:
+        raise CaseError(
+            f"{where}: obstacle_distance={values['obstacle_distance']} m starts inside the safety distance "
+            f"({scenario.episode.safety_distance_m} m)"
+        )
+
+
+def _check_pedestrian(scenario: Scenario, values: dict, where: str) -> None:
+    speed = values["pedestrian_speed"]
+    if not 0.0 < speed <= MAX_PEDESTRIAN_SPEED_MPS:
+        raise CaseError(f"{where}: pedestrian_speed={speed} m/s is outside (0, {MAX_PEDESTRIAN_SPEED_MPS}]")
+    if not 0.0 <= values["impact_offset"] <= 1.0:
+        raise CaseError(f"{where}: impact_offset={values['impact_offset']} is outside [0, 1] (a share of the car's width)")
+    if values["occluded"] and values["pedestrian_side"] != "near":
+        raise CaseError(f"{where}: occluded=true needs pedestrian_side=near (the parked car stands at the near kerb)")
+    problem = pedestrian.start_problem(scenario, Case(**values))
+    if problem:
+        raise CaseError(f"{where}: {problem}")
+
+
+def case_ttc_s(scenario: Scenario, case: Case) -> tuple[float, ...]:
+    """Times to reach the obstacle or the stop line at the initial speeds (the TTC window's test)."""
+
+    def reach(distance, speed):
+        return distance / speed if speed > 0 else math.inf
+
+    if scenario.is_static:
+        return (reach(case.obstacle_distance, case.ego_speed),)
+    if scenario.kind == "pedestrian":
+        return (pedestrian.time_to_line_s(case),)
+    return (reach(case.ego_distance, case.ego_speed), reach(case.foe_distance, case.foe_speed))
+
+
+def stop_distances(scenario: Scenario, case: Case, site=None) -> tuple[float, float | None]:
+    """Each car's front bumper to the stop line at the end of its approach (m); the foe's is None in scenario 1
+    and for the pedestrian (whose walking line lies ``site.target_m`` along the ego's path).
+
+    A stopped car waits with its front bumper at the stop line, so the ego's distance to the
+    line is the gap to it plus its length.
+    """
+    if scenario.kind == "intersection":
+        return case.ego_distance, case.foe_distance
+    if scenario.kind == "pedestrian":  # the walking line lies past the stop line (the crossing is on the junction)
+        return case.ego_distance - (site.target_m - site.ego.stop_m), None
+    extra = scenario.vehicle.length_m if scenario.kind == "static_obstacle" else 0.0
+    return case.obstacle_distance + extra, None
+
+
+def check_fits(scenario: Scenario, site, case: Case, where: str = "case") -> None:
+    """Raise :class:`CaseError` if a car (or the pedestrian) of ``case`` cannot start where it says at ``site``."""
+    if scenario.kind == "pedestrian":
+        problem = pedestrian.start_problem(scenario, case)
+        if problem:
+            raise CaseError(f"{where}: {problem}")
+    ego_m, foe_m = stop_distances(scenario, case, site)
+    for name, path, distance in (("ego", site.ego, ego_m), ("foe", site.foe, foe_m)):
+        if path is None or distance is None:
+            continue
+        try:
+            path.depart(distance)
+        except SiteError as err:
+            key = "obstacle_distance" if scenario.is_static else f"{name}_distance"
+            if scenario.kind == "pedestrian":
+                raise CaseError(
+                    f"{where}: ego_distance={case.ego_distance}: beyond the road's "
+                    f"{site.target_m:.1f} m before the walking line"
+                ) from None
+            raise CaseError(f"{where}: {key}: {err}") from None
