@@ -1,5 +1,5 @@
 """An agent's flat Adam state (abts.agent.backprop.FlatParameters) as the per-parameter state a plain torch Adam
-over ``module.parameters()`` holds: what the reference updates load, and what checkpoints of older abts hold."""
+over ``module.parameters()`` holds: what the reference updates of tests/test_ddpg.py load."""
 
 from __future__ import annotations
 

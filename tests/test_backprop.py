@@ -6,7 +6,6 @@ import copy
 
 import pytest
 import torch
-from flat_state import per_parameter_adam_state
 
 from abts.agent.ddpg import DDPG, DDPGConfig
 from abts.agent.replay_buffer import Batch
@@ -127,23 +126,6 @@ def test_other_minibatch_sizes_rebuild_the_buffers():
         fast.update(batch)
         reference.update_autograd(batch)
     assert_close(fast, reference)
-
-
-def test_per_parameter_adam_state_of_older_checkpoints_loads():
-    """Checkpoints written before the flat parameters hold one Adam moment per parameter tensor."""
-    old = make_agent(PAPER)
-    g = torch.Generator().manual_seed(6)
-    old.update(minibatch(g))
-    state = copy.deepcopy(old.state_dict())
-    state["actor_optimizer"] = per_parameter_adam_state(old.actor_optimizer, old._actor_flat)
-    state["critic_optimizer"] = per_parameter_adam_state(old.critic_optimizer, old._critic_flat)
-    assert len(state["critic_optimizer"]["state"]) == 2 * len(PAPER.hidden) + 2
-    loaded = make_agent(PAPER, seed=2)
-    loaded.load_state_dict(state)
-    batch = minibatch(g)
-    old.update(batch)
-    loaded.update(batch)
-    assert_close(old, loaded, rtol=0, atol=0)
 
 
 def test_modules_see_the_flat_parameters():

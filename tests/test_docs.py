@@ -653,6 +653,14 @@ def check_sumo_gui(world: World, command: Command, index: int, argv) -> None:
     raise Failure("opens sumo-gui without a configuration (-c FILE)")
 
 
+def check_source(world: World, command: Command, index: int, argv) -> None:
+    """``source .venv/bin/activate``: the environment ``make install`` creates (the Makefile's VENV)."""
+    variables, _ = makefile()
+    expected = f"{variables.get('VENV', '.venv')}/bin/activate"
+    if argv[1:] != (expected,):
+        raise Failure(f"sources {' '.join(argv[1:])}; the environment make creates is activated by {expected}")
+
+
 def check_shell(world: World, command: Command, index: int, argv) -> None:
     """mkdir, cp, sed and printf: small file steps, run for real in the workspace."""
     tool, words = argv[0], [w for w in argv[1:] if not w.startswith("-")]
@@ -694,6 +702,7 @@ CHECKS: dict[str, Callable[[World, Command, int, tuple], None]] = {
     "python tools/*.py": check_tool,  # the tool's get_options
     "make": check_make,  # the target exists; its recipe's command is checked when known here
     "sumo-gui": check_sumo_gui,  # installed, and its -c file is a SUMO configuration
+    "source": check_source,  # the virtual environment the Makefile makes
     "mkdir": check_shell,  # run in the workspace
     "cp": check_shell,
     "sed": check_shell,

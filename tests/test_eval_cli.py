@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import subprocess
 import sys
 
@@ -162,11 +163,44 @@ def test_worker_count_does_not_change_results(tmp_path):
     assert any(r["time_to_clear_s"] for r in rows) and all(r["final_gap_m"] == "" for r in rows)
 
 
-def test_dead_worker_is_replaced_and_its_case_rerun(tmp_path, monkeypatch, capsys):
+DIE_ON_CASE = '''"""Start-up hook of this test's worker processes: the first to reach case {case!r} dies at once."""
+import os
+
+from abts.evaluate import runner
+
+_classify = runner.Worker.classify
+
+
+def classify(self, case):
+    if case.case == {case!r} and not os.path.exists({marker!r}):
+        with open({marker!r}, "w") as handle:
+            handle.write(str(os.getpid()))
+        os._exit(3)
+    return _classify(self, case)
+
+
+runner.Worker.classify = classify
+'''
+
+
+@pytest.fixture
+def worker_dies_on_case(tmp_path, monkeypatch):
+    """``(case) -> marker``: worker processes started afterwards run a sitecustomize (on their PYTHONPATH only) with
+    which the first of them to reach ``case`` writes ``marker`` and exits at once."""
+
+    def arm(case: str):
+        hook, marker = tmp_path / "die_hook", tmp_path / "died"
+        hook.mkdir()
+        (hook / "sitecustomize.py").write_text(DIE_ON_CASE.format(case=case, marker=str(marker)))
+        monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(hook), os.environ.get("PYTHONPATH")])))
+        return marker
+
+    return arm
+
+
+def test_dead_worker_is_replaced_and_its_case_rerun(tmp_path, worker_dies_on_case, capsys):
     reference = cross_run(tmp_path, "ref", 1)
-    marker = tmp_path / "died"
-    monkeypatch.setenv("ABTS_EVAL_TEST_DIE_ON_CASE", "s5_07")
-    monkeypatch.setenv("ABTS_EVAL_TEST_DIE_MARKER", str(marker))
+    marker = worker_dies_on_case("s5_07")
     recovered = cross_run(tmp_path, "dead", 2)
     assert marker.exists()  # a worker really died on that case
     assert "worker process died" in capsys.readouterr().err

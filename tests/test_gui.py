@@ -6,7 +6,9 @@ The GUI tests need Debian's ``xvfb`` package (``.ci/run`` installs it on CI); wi
 
 from __future__ import annotations
 
+import os
 import shutil
+import signal
 import subprocess
 import sys
 
@@ -28,9 +30,20 @@ EVAL = [sys.executable, "-m", "abts.evaluate.cli"]
 VIEW = [sys.executable, "-m", "abts.evaluate.view"]
 
 
-def under_xvfb(command, **kwargs):
+def under_xvfb(command, timeout_s: float = 240, **kwargs) -> subprocess.CompletedProcess:
+    """``command`` under a virtual display; past ``timeout_s`` the test fails, its whole process group (xvfb-run, the
+    X server, the command and its children) killed rather than left hanging."""
     # -a: a free display number, so parallel runs do not collide.
-    return subprocess.run([XVFB, "-a", *command], capture_output=True, text=True, timeout=240, **kwargs)
+    with subprocess.Popen(
+        [XVFB, "-a", *command], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True, **kwargs
+    ) as process:
+        try:
+            out, err = process.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            out, err = process.communicate()
+            pytest.fail(f"{' '.join(map(str, command))} did not end within {timeout_s:g} s; stderr: {err[-2000:]}")
+    return subprocess.CompletedProcess(process.args, process.returncode, out, err)
 
 
 def positions(fcd_path):
@@ -58,12 +71,25 @@ def test_eval_gui_plays_the_same_episodes_as_headless(tmp_path):
         "--plots",
         "0",
     ]
-    done = under_xvfb([*EVAL, *common, "--gui", "--gui-delay", "0", "--out", str(tmp_path / "gui")])
+    done = under_xvfb([*EVAL, *common, "--gui", "--gui-delay", "100", "--out", str(tmp_path / "gui")], timeout_s=120)
     assert done.returncode == 0, done.stderr[-2000:]
     assert eval_main([*common, "--workers", "1", "--out", str(tmp_path / "headless")]) == 0
     gui_rows = (tmp_path / "gui" / "episodes.csv").read_text()
     assert gui_rows == (tmp_path / "headless" / "episodes.csv").read_text()
     assert len(gui_rows.splitlines()) == 1 + 2 * 2
+
+
+@needs_display
+def test_eval_gui_in_real_time_ends_with_its_episodes(tmp_path):
+    """At the default delay (real time) the window plays only the requested policy's episodes (the oracle's and the
+    drivability plans' play headless meanwhile) and the command ends after them, with the same rows as headless."""
+    common = ["--net", str(net_path("intersection")), "--episodes", "2"]
+    done = under_xvfb([*EVAL, *common, "--gui", "--out", str(tmp_path / "gui")], timeout_s=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert eval_main([*common, "--workers", "1", "--out", str(tmp_path / "headless")]) == 0
+    gui_rows = (tmp_path / "gui" / "episodes.csv").read_text()
+    assert gui_rows == (tmp_path / "headless" / "episodes.csv").read_text()
+    assert len(gui_rows.splitlines()) == 1 + 2
 
 
 @needs_display

@@ -16,7 +16,7 @@ from abts.control.wrappers import Learned
 from abts.data import POLICIES_DIR
 from abts.envs.env import AbtsEnv
 from abts.evaluate.runner import play
-from abts.world.case import Case
+from abts.world.case import case_from_mapping
 
 SPEEDS = (9.0, 12.5, 16.0, 20.0, 24.0, 27.5)
 
@@ -28,6 +28,19 @@ def cases(name):
             for e in SPEEDS[::2]
             for f in SPEEDS[1::2]
         ] + [{"ego_speed": 15.0, "foe_speed": 15.0, "ego_distance": 45.0, "foe_distance": 45.0}]
+    if name == "pedestrian":  # seen from the start; near and far side, the person's centre or edge in the car's path
+        return [
+            {
+                "ego_speed": v,
+                "ego_distance": 5.5 * v,
+                "pedestrian_speed": 1.4,
+                "pedestrian_side": side,
+                "impact_offset": offset,
+                "occluded": False,
+            }
+            for v in (8.0, 11.0, 14.0)
+            for side, offset in (("near", 0.5), ("far", 0.25))
+        ]
     return [{"ego_speed": v, "obstacle_distance": 60.0} for v in SPEEDS]
 
 
@@ -38,9 +51,10 @@ def test_shipped_policy_avoids_avoidable_collisions_and_early_stops(name):
     try:
         shipped = policies.load(path, env.scenario)
         oracle = [Constant(-1.0), Constant(1.0), HoldSpeed(env.scenario)]
-        for case in cases(name):
-            outcome, _ = play(env, Case(**case), Learned(shipped))
-            avoidable = any(play(env, Case(**case), p)[0] != "collision" for p in oracle)
+        for values in cases(name):
+            case = case_from_mapping(env.scenario, values)
+            outcome, _ = play(env, case, Learned(shipped))
+            avoidable = any(play(env, case, p)[0] != "collision" for p in oracle)
             if avoidable:
                 assert outcome != "collision", (name, case)
             assert outcome != "early_stop", (name, case)
@@ -92,3 +106,17 @@ def test_shipped_policy_behind_the_filter_collides_on_no_avoidable_case(name, fr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["avoidable_cases"] > 30
     assert summary["policies"]["pretrained+shield"]["avoidable_collision_rate"] == 0.0
+
+
+def test_a_truncated_policy_file_is_one_line_naming_it(tmp_path, capsys):
+    """A policy file cut short (a copy or download that stopped) is refused in one line, not torch's traceback."""
+    from abts.evaluate.cli import main
+
+    whole = (POLICIES_DIR / "intersection.pt").read_bytes()
+    cut = tmp_path / "intersection.pt"
+    cut.write_bytes(whole[: len(whole) // 2])
+    status = main(["--policy", str(cut), "--net", str(net_path("intersection")), "--out", str(tmp_path / "eval")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(err) == 1, err
+    assert err[0].startswith(f"abts-eval: error: {cut}: ") and "truncated or corrupt" in err[0]
+    assert not (tmp_path / "eval").exists()  # refused before the output folder is made

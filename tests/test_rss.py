@@ -9,7 +9,7 @@ import pytest
 from conftest import ROOT
 
 from abts.control.baselines import Constant, make_builtin
-from abts.control.shield import Threat
+from abts.control.shield import FilterState
 from abts.evaluate.runner import play
 from abts.world.case import Case
 from abts.world.scenario import load_scenario
@@ -34,7 +34,8 @@ def test_the_library_draws_the_line_at_rss_safe_distance(speed):
     line = rss_safe_distance_m(scenario, speed)
     for gap, safe in ((line + 0.05, True), (line - 0.05, False)):
         monitor.reset()
-        threat = Threat(speed, 0.0, 0.9, gap - scenario.episode.safety_distance_m, math.inf, -math.inf, math.inf, 0.0)
+        near = gap - scenario.episode.safety_distance_m
+        threat = FilterState(speed, 0.0, 0.9, near, math.inf, -math.inf, math.inf, 0.0, visible=True)
         low, high = monitor.allowed_mps2(threat)
         assert (low, high) == ((-math.inf, math.inf) if safe else (-8.0, -8.0)), (speed, gap)
 

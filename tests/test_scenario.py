@@ -81,10 +81,3 @@ def test_unreadable_files(tmp_path):
     bad.write_text("name = 'x\n")
     with pytest.raises(ScenarioError, match=r"bad.toml: not valid TOML"):
         load_scenario(bad)
-
-
-def test_an_older_cases_key_names_its_new_spelling(tmp_path):
-    old = tmp_path / "old.toml"
-    old.write_text((SCENARIOS / "intersection.toml").read_text().replace("ego_speed = [", "ego_speed_mps = ["))
-    with pytest.raises(ScenarioError, match="unknown key 'ego_speed_mps'.*it is now 'ego_speed', the case key's name"):
-        load_scenario(old)

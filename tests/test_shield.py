@@ -12,7 +12,7 @@ import pytest
 from conftest import ROOT, net_path
 
 from abts.control.baselines import Constant, make_builtin
-from abts.control.shield import ESCAPES, Shield, escape_collides, threat_from_info
+from abts.control.shield import ESCAPES, Shield, escape_collides, filter_state, state_keys, threat_from_info
 from abts.control.wrappers import Shielded
 from abts.evaluate.runner import play
 from abts.world.case import Case
@@ -282,3 +282,60 @@ def test_the_closed_form_shortcut_is_sound(friction):
                 shortcuts += 1
                 assert not shield.rollout(threat, 1.0, "full-brake")[0], (v, gap)
     assert shortcuts > 500
+
+
+def _scenario(name):
+    from abts.world.scenario import load_scenario
+
+    return load_scenario(ROOT / "scenarios" / f"{name}.toml")
+
+
+INTERSECTION_INFO = {
+    "ego_speed": 14.0,
+    "actuator_mps2": 0.0,
+    "friction": 0.9,
+    "gap_m": 30.0,
+    "ego_to_clear_m": 45.0,
+    "foe_to_box_m": 25.0,
+    "foe_to_clear_m": 40.0,
+    "foe_speed": 12.0,
+}
+
+
+@pytest.mark.parametrize("key", sorted(INTERSECTION_INFO))
+def test_an_info_without_a_key_the_filter_reads_is_refused_by_name(key):
+    """No silent default: a renamed or dropped key would otherwise read as 0 and the filter certify a false state."""
+    scenario = _scenario("intersection")
+    info = {k: v for k, v in INTERSECTION_INFO.items() if k != key}
+    with pytest.raises(KeyError, match=repr(key)):
+        filter_state(scenario, info)
+    with pytest.raises(KeyError, match=repr(key)):
+        Shield(scenario).filter(1.0, info)
+
+
+def test_a_nan_in_the_state_is_refused_by_name():
+    scenario = _scenario("intersection")
+    info = {k: np.array([v, v]) for k, v in INTERSECTION_INFO.items()}
+    info["foe_to_box_m"][1] = np.nan
+    assert filter_state(scenario, info, 0).foe_near_m == 25.0
+    with pytest.raises(ValueError, match=r"copy 1.*'foe_to_box_m'"):
+        filter_state(scenario, info, 1)
+
+
+def test_the_pedestrian_state_needs_visible():
+    scenario = _scenario("pedestrian")
+    with pytest.raises(KeyError, match="'visible'"):
+        filter_state(scenario, INTERSECTION_INFO)
+    assert filter_state(scenario, INTERSECTION_INFO | {"visible": False}).visible is False
+    assert threat_from_info(scenario, INTERSECTION_INFO | {"visible": False}) is None
+    assert threat_from_info(scenario, INTERSECTION_INFO | {"visible": True}) is not None
+
+
+@pytest.mark.parametrize("name", ["static_obstacle", "intersection", "pedestrian"])
+def test_the_environment_reports_every_key_the_filter_reads(make_env, name):
+    env = make_env(name)
+    _obs, info = env.reset(seed=1)
+    assert set(state_keys(env.scenario)) <= set(info)
+    _obs, _, _, _, info = env.step(np.array([0.0]))
+    state = filter_state(env.scenario, info)
+    assert state.ego_speed == info["ego_speed"] and state.friction == info["friction"]

@@ -357,7 +357,7 @@ def test_smoke_run_folder_contents(tmp_path):
     assert any(p.name.startswith("events.out.tfevents") for p in (run / "tb").iterdir())
     scenario, _ = load_world(NET)
     policy = load(run / "best.pt", scenario)
-    assert policy.config["net"] == str(NET) and policy.scenario["name"] == "intersection"
+    assert policy.config["net"] == str(NET.resolve()) and policy.scenario["name"] == "intersection"  # sumo_nets: a link
     obs = torch.zeros(3, 40).numpy()
     actions = policy(obs)
     assert actions.shape == (3, 1) and (abs(actions) <= 1).all()
@@ -620,16 +620,15 @@ def test_a_log_with_other_columns_is_refused_not_overwritten(tmp_path):
 
 
 @pytest.mark.slow
-def test_resuming_a_checkpoint_of_the_older_format_is_refused_with_a_pointer_to_init_from(reference, tmp_path, capsys):
-    """Format 1 kept scaled observations in its replay buffer; the networks now scale raw ones themselves."""
+def test_resuming_a_checkpoint_of_another_format_is_refused(reference, tmp_path, capsys):
     import shutil
 
-    old = tmp_path / "old"
-    shutil.copytree(reference, old)
-    state = torch.load(old / "last.pt", weights_only=False)
-    torch.save({**state, "format": "abts-train-1"}, old / "last.pt")
-    assert main(["--resume", str(old), "--episodes", str(EPISODES + 4)]) == 2
-    assert "written by an older abts (format 'abts-train-1')" in _error_line(capsys)
+    other = tmp_path / "other"
+    shutil.copytree(reference, other)
+    state = torch.load(other / "last.pt", weights_only=False)
+    torch.save({**state, "format": "abts-train-1"}, other / "last.pt")
+    assert main(["--resume", str(other), "--episodes", str(EPISODES + 4)]) == 2
+    assert "not an abts-train checkpoint (expected format 'abts-train-2')" in _error_line(capsys)
 
 
 @pytest.mark.parametrize("envs", [1, 3])

@@ -35,6 +35,39 @@ def run_vector(env_id: str, copies: int, seed: int, actions: np.ndarray, reward:
         venv.close()
 
 
+def test_copy_i_info_is_the_single_environment_info():
+    """The info is built once for both (abts.envs.env.step_info): copy i's entries are the single env's values."""
+    copies = 4
+    cases = [
+        {"ego_speed": v, "foe_speed": 14.0, "ego_distance": 45.0, "foe_distance": 45.0, "case": f"c{i}"}
+        for i, v in enumerate((8.0, 14.0, 20.0, 26.0))
+    ]
+    actions = np.random.default_rng(3).uniform(-1, 1, (12, copies, 1))
+    venv = gym.make_vec("abts/Intersection-v0", num_envs=copies)
+    try:
+        vector = [venv.reset(options={"cases": cases})[1]] + [venv.step(a)[4] for a in actions]
+    finally:
+        venv.close()
+    env = AbtsEnv(net=net_path("intersection"))
+    try:
+        for i, case in enumerate(cases):
+            single = [env.reset(options={"case": case})[1]] + [env.step(a[i])[4] for a in actions]
+            for step, (one, many) in enumerate(zip(single, vector)):
+                assert set(one) - {"case"} == set(many), step
+                for key, value in many.items():  # positions 10 km apart: equal to rounding
+                    if key == "reward_terms":
+                        expected = {term: pytest.approx(float(v[i]), abs=1e-9) for term, v in value.items()}
+                        assert one[key] == expected, (step, key)
+                    elif key in ("outcome", "sumo_collision"):
+                        assert one[key] == value[i], (step, key)
+                    else:
+                        assert one[key] == pytest.approx(float(value[i]), abs=1e-9), (step, key)
+                if one["outcome"] != "safe":
+                    break  # the vector env resets this copy next step (a sampled case)
+    finally:
+        env.close()
+
+
 #: Every optional term switched on (the td3 preset's comfort weights, the need share, the peak and a progress term).
 ALL_TERMS = {
     "brake_effort": 0.5,

@@ -1,8 +1,8 @@
 """The networks' forward and backward passes by hand, into preallocated buffers (the update's fast path).
 
 Autograd builds a graph per call and allocates every intermediate; at the paper's sizes
-(minibatch 16, hidden 400-200-100-200-400) that bookkeeping costs about as much as the
-arithmetic.  Here each layer is one ``addmm`` forward and, backward, one ``mm`` for the
+(minibatch 16, hidden 400-200-100-200-400) that bookkeeping is a large share of an
+update's cost.  Here each layer is one ``addmm`` forward and, backward, one ``mm`` for the
 weight gradient, one ``sum`` for the bias gradient and one ``mm`` plus the leaky-ReLU mask
 for the input gradient, all written into buffers made once.  The maths is autograd's
 (:meth:`abts.agent.ddpg.DDPG.update_autograd` is the reference, and ``tests/test_backprop.py`` holds
@@ -10,12 +10,12 @@ the two together over a few hundred updates).
 
 :class:`FlatParameters` keeps a group of networks' parameters as views of one contiguous
 tensor, gradients likewise, so that one fused Adam call and one ``lerp_`` (the soft update)
-cover a whole group.  A weight is stored as its transpose, (in, out): an Intel machine's MKL
-ran the forward ``x @ W`` about 1.7× faster with that layout than through a transposed view
-(this AMD one runs both alike), and the forward runs more often than the input-gradient
-product, which then pays for it.  The ``nn.Linear`` modules keep working unchanged (their
+cover a whole group.  A weight is stored as its transpose, (in, out): the forward ``x @ W``
+then reads it in the layout it multiplies by, not through a transposed view, which some
+BLAS builds run slower; the forward runs more often than the input-gradient product, which
+reads the transposed view instead.  The ``nn.Linear`` modules keep working unchanged (their
 ``weight`` is the (out, in) view), so ``state_dict``, policy files and ``module(x)`` see
-exactly the tensors they always did.
+the tensors of any ``nn.Linear``.
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ class FlatParameters:
 
     def pack(self, tensors: list[torch.Tensor]) -> torch.Tensor:
         """Per-parameter tensors in the modules' parameter order (weight (out, in), bias, …) as one flat tensor
-        of this layout (an optimiser state saved per parameter, say)."""
+        of this layout (autograd's gradients of the modules' parameters, say)."""
         if len(tensors) != 2 * len(self.layers):
             raise ValueError(f"{len(tensors)} tensors for {2 * len(self.layers)} parameters")
         parts = []
@@ -148,7 +148,7 @@ def tanh_backward(grad_output: torch.Tensor, tanh_output: torch.Tensor, out: tor
 
 def adam_step(optimizer: torch.optim.Adam) -> None:
     """``optimizer.step()`` for a fused Adam over one parameter, without ``Optimizer.step``'s Python layer
-    (hooks, grad checks, per-group bookkeeping: about 130 µs a call here, half the kernel's own time).
+    (hooks, grad checks, per-group bookkeeping), which at this size costs a good part of the kernel's own time.
 
     The same kernel and state as ``step()``, so checkpoints and ``state_dict`` are unchanged; any other
     optimiser falls back to ``step()``.

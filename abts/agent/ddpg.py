@@ -12,9 +12,9 @@ One update, top to bottom (:meth:`DDPG.update`):
    critic's weight gradients are neither touched nor computed;
 4. soft update of both targets, ``θ' ← θ' + τ·(θ − θ')``, one ``lerp_`` per group.
 
-The passes are written out by hand into preallocated buffers (:mod:`abts.agent.backprop`):
-about twice as fast as autograd at these sizes.  :meth:`DDPG.update_autograd` is the
-same update through autograd, the reference the fast one is tested against.
+The passes are written out by hand into preallocated buffers (:mod:`abts.agent.backprop`),
+which at these small sizes saves autograd's per-call bookkeeping.  :meth:`DDPG.update_autograd`
+is the same update through autograd, the reference the fast one is tested against.
 
 TD3 (Fujimoto, van Hoof & Meger 2018, "Addressing Function Approximation Error
 in Actor-Critic Methods") changes three things, each off by default (the paper's
@@ -61,19 +61,39 @@ from abts.agent.replay_buffer import Batch
 
 @dataclass(frozen=True)
 class DDPGConfig:
-    """What shapes the agent: networks, optimisers, the target and TD3's options (defaults: the paper's DDPG)."""
+    """What shapes the agent: networks, optimisers, the target and TD3's options (defaults: the paper's DDPG).
+
+    ``abts.training.config.TrainConfig`` inherits these fields: each is a flag of ``abts-train``, and its
+    docstring here is that flag's help and its line in docs/configuration.md.
+    """
 
     hidden: tuple[int, ...] = PAPER_HIDDEN
+    """Hidden layer sizes of actor and critic, leaky ReLU (paper: 400,200,100,200,400)."""
     actor_lr: float = 5e-5
+    """Adam learning rate of the actor (paper: 5e-5)."""
     critic_lr: float = 5e-4
+    """Adam learning rate of the critic (paper: 5e-4)."""
     gamma: float = 0.99
+    """Discount factor γ (paper: 0.99)."""
     tau: float = 0.001
+    """Soft target update factor τ (paper: 0.001). After every update, target ← (1 − τ)·target + τ·online."""
     critics: int = 1
+    """Critics: 1 is DDPG (paper), 2 is TD3's clipped double Q. With 2, the target is the smaller of the two target
+    critics' values."""
     target_noise: float = 0.0
+    """TD3's target policy smoothing: std of the noise on the target action (paper: 0). Gaussian, in action units."""
     target_noise_clip: float = 0.5
+    """Bound of the target policy noise (TD3: 0.5)."""
     policy_delay: int = 1
+    """Actor and target updates run every this many critic updates (paper, DDPG: 1; TD3: 2)."""
     pre_activation_weight: float = 0.0
-    action_dim: int = 1
+    """Weight of the actor's pre-activation penalty (paper: 0). Adds w·mean(x²) of the pre-tanh output to the actor
+    loss, which keeps tanh out of saturation."""
+
+    @property
+    def action_dim(self) -> int:
+        """One action, the pedal in [-1, 1] (brake below 0, throttle above): not a setting."""
+        return 1
 
     def __post_init__(self) -> None:
         if self.critics not in (1, 2):
@@ -87,7 +107,7 @@ def soft_update(targets: list[torch.Tensor], sources: list[torch.Tensor], tau: f
 
 
 def _adam(param: nn.Parameter, lr: float) -> torch.optim.Adam:
-    # The fused CPU kernel does the same arithmetic as the default loop in one call (measured ~25% faster here).
+    # The fused CPU kernel does the same arithmetic as the default loop, in one call instead of one per tensor.
     try:
         return torch.optim.Adam([param], lr=lr, fused=True)
     except (RuntimeError, TypeError):  # a torch build without the fused CPU Adam
@@ -106,7 +126,8 @@ class DDPG:
         self.config = c = config
         self.actor = Actor(obs_scale, c.hidden, c.action_dim)
         self.critic = Critic(obs_scale, c.hidden, c.action_dim)
-        # The second critic is built after the first, so critics=1 initialises exactly as before.
+        # The second critic is built after the first: the actor and first critic of critics=1 and of critics=2
+        # start from the same weights for one torch seed.
         self.critic2 = Critic(obs_scale, c.hidden, c.action_dim) if c.critics == 2 else None
         self.target_actor = copy.deepcopy(self.actor).requires_grad_(False)
         self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
@@ -304,23 +325,8 @@ class DDPG:
 
     def load_state_dict(self, state: dict) -> None:
         self.load_networks(state)
-        self.updates_done = int(state.get("updates_done", 0))
+        self.updates_done = int(state["updates_done"])
         # Optimizer.load_state_dict keeps the given tensors (no copy when dtype and device match):
         # copy them so that this agent never shares Adam moments with the state's owner.
-        for name, flat in (("actor_optimizer", self._actor_flat), ("critic_optimizer", self._critic_flat)):
-            getattr(self, name).load_state_dict(_flat_adam_state(copy.deepcopy(state[name]), flat))
-
-
-def _flat_adam_state(state: dict, flat: FlatParameters) -> dict:
-    """An Adam state saved per parameter (checkpoints of abts before the flat parameters) in the flat layout."""
-    group = state["param_groups"][0]
-    if len(group["params"]) == 1:
-        return state
-    moments = [state["state"][i] for i in group["params"] if i in state["state"]]
-    packed = {}
-    if moments:
-        packed[0] = {
-            "step": moments[0]["step"],
-            **{key: flat.pack([m[key] for m in moments]) for key in ("exp_avg", "exp_avg_sq")},
-        }
-    return {"state": packed, "param_groups": [dict(group, params=[0])]}
+        for name in ("actor_optimizer", "critic_optimizer"):
+            getattr(self, name).load_state_dict(copy.deepcopy(state[name]))

@@ -39,12 +39,12 @@ class Constant:
 
 
 class Escape:
-    """An oracle policy: hold speed until the other mover can be seen, then a constant action.
+    """An oracle policy: hold speed until the foe can be seen, then a constant action.
 
     The oracle decides whether a case is avoidable.  Against a pedestrian hidden behind a parked car a
     constant action from the start would brake for someone no sensor sees; an avoidable case is one that
-    some constant action avoids *from the first moment the pedestrian is visible*.  Where the other mover is
-    always visible this is the constant action itself.
+    some constant action avoids *from the first moment the pedestrian is visible*.  Where the foe is always
+    visible (and in scenario 1, which has none) this is the constant action itself.
     """
 
     def __init__(self, scenario: Scenario, action: float | None):
@@ -91,9 +91,6 @@ class TtcAeb:
     * Euro NCAP AEB Car-to-Car test protocol: the stationary-target test (CCRs)
       that scenario 1 mirrors, and the warning/autonomous-braking split it scores.
 
-    The figures above are the commonly quoted ones; they were not re-checked
-    against the primary documents here.
-
     A fixed TTC cascade only mitigates at high speed: at 27.8 m/s, full braking
     from TTC 0.6 s removes 4 m/s of 28.  So, as in Brännström, Coelingh & Sjöberg
     (2010), "Model-based threat assessment for avoiding arbitrary vehicle
@@ -109,7 +106,7 @@ class TtcAeb:
     to stop ``STOP_MARGIN_M`` before the safety box.  Once braking has started it
     holds (to a standstill if need be) until the danger has passed: in scenario 1,
     until driving on at the resume speed would not even warn; in scenario 2, until
-    the crossing car has left the safety box.  Then it returns to the case's
+    the foe has left the safety box (or the ego has).  Then it returns to the case's
     initial speed at up to ``RESUME_ACCEL_MPS2``.
     """
 
@@ -192,8 +189,8 @@ class Idm:
     The leader is stopped.  In scenario 1 it is the obstacle, and the gap s is
     measured to the safety distance (breaching it is the collision), so IDM's jam
     distance s0 stays on top of it.  In scenario 2 it is the safety box's near side.
-    This holds while the crossing car has not left the box and the ego, at its
-    current speed, would not clear the box before the crossing car reaches it.
+    This holds while the foe is seen and has not left the box, and the ego, at its
+    current speed, would not clear the box before the foe reaches it.
     Once the ego's front is in the box it drives on.  IDM brakes harder than B
     when it must; the vehicle's full brake is the only bound.
     """
@@ -240,7 +237,7 @@ class Idm:
 
 
 class TargetSpeed:
-    """A plan: track ``target_mps`` (gain 5/s, within the full brake and throttle) until the other mover has
+    """A plan: track ``target_mps`` (gain 5/s, within the full brake and throttle) until the foe has
     left the safety box, then go on at ``resume_mps`` (the drivability check's family, scenario 2)."""
 
     GAIN_PER_S = 5.0

@@ -5,10 +5,11 @@ saved with ``torch.save``:
 
 ====================  ==========================================================
 ``format``            ``"abts-policy-1"``
-``actor_state``       the actor's ``state_dict`` (its ``obs_scale`` buffer included)
+``actor_state``       the actor's ``state_dict``; its ``obs_scale`` buffer may be absent (the shipped
+                      intersection, static_obstacle and stop_sign policies hold none)
 ``hidden``            hidden layer sizes
-``obs_scale``         per-feature divisor the actor applies to the raw observation (list of floats;
-                      also in ``actor_state``, and the only copy in files older than that buffer)
+``obs_scale``         per-feature divisor the actor applies to the raw observation (list of floats),
+                      which the actor is built with
 ``scenario``          ``{"name", "kind", "history_steps", "features"}``; a policy trained on a mixture
                       has kind ``"unified"`` and lists its ``"scenarios"``
 ``config``            the resolved training configuration (a plain dict)
@@ -119,7 +120,7 @@ def from_dict(data: dict, path: Path | None = None) -> Policy:
         raise PolicyError(f"{path or 'policy'}: not an abts policy (format {data.get('format')!r}, expected {FORMAT!r})")
     scale = np.asarray(data["obs_scale"], dtype=np.float32)
     actor = Actor(scale, tuple(data["hidden"]))
-    actor.load_state_dict({"obs_scale": actor.obs_scale, **data["actor_state"]})
+    actor.load_state_dict({"obs_scale": actor.obs_scale, **data["actor_state"]})  # obs_scale fills a missing buffer
     return Policy(actor.eval(), data["scenario"], data.get("config", {}), path)
 
 

@@ -2,30 +2,27 @@
 
 ``ad-rss`` (``pip install 'abts[rss]'``) checks a world model of road segments and the cars on them and
 answers with the *proper response*: the range of longitudinal accelerations the ego may use now.  abts
-builds that world model every step from the situation the environment reports (the same
-:class:`abts.control.shield.Threat` the safety filter reads):
+builds that world model every step from the state the environment reports, read as the safety filter
+reads it (:func:`abts.control.shield.filter_state`, which refuses an ``info`` that lacks a key):
 
 * scenario 1 is RSS's *same direction* case: a stopped leader at the safety distance before the
   obstacle (breaching it is the collision);
-* the intersection and the pedestrian are RSS's intersection case with the **other mover having
-  priority** (the crossing car ignores the ego's right of way; a person on the road has it): each on
-  its own road, the conflict area being the safety box along each path.  While the other mover is
-  in the box, it is a stopped leader at the box's edge instead: across the ego's lane it does not
-  move along it, and RSS's intersection logic, fed a mover already inside, answered "safe" to an ego
-  driving in after it.  With the ego given priority
-  RSS never brakes for a car that ignores it (measured: both arrive together and collide).
+* the intersection and the pedestrian are RSS's intersection case with the **foe having priority**
+  (the crossing car ignores the ego's right of way; a person on the road has it): each on its own
+  road, the conflict area being the safety box along each path.  While the foe is in the box, it is a
+  stopped leader at the box's edge instead: across the ego's lane it does not move along it, and
+  RSS's intersection logic, fed a foe already inside, answers "safe" to an ego driving in after it.
+  With the ego given priority RSS would never brake for a car that ignores it.
 
 The parameters are RSS's: the ego may still accelerate at ``accel_max`` for the response time ρ, then
 brakes at least ``brake_min``; a leader brakes at most ``brake_max``.  abts's defaults
 (:data:`DEFAULT_DYNAMICS`) are the vehicle's full drive, its full brake within the road's grip for both
-brakes, and ρ = 0.2 s: of the four settings measured (ρ 0.5 / 0.1 / 0.1 / 0.2 s with 4 / 4 / 8 / 8 m/s²),
-the only one without a collision at the static obstacle.  ``ad-rss``'s safe distance equals the closed
-form v·ρ + a·ρ²/2 + (v + ρ·a)²/(2·b_min) to the last digit (checked over 5–28 m/s).
+brakes, and ρ = 0.2 s, chosen on the static obstacle (docs/experiments.md).  ``ad-rss``'s safe distance is
+the closed form v·ρ + a·ρ²/2 + (v + ρ·a)²/(2·b_min) (tests/test_rss.py).
 
-Measured, RSS is no safety filter for the intersection (docs/experiments.md): the cases start inside
-its safe distance, and RSS keeps a safe state but does not recover one; it knows no escape by crossing
-first; and its promise rests on the other party's proper response, while abts's crossing car ignores the
-ego.  (Telling RSS the other mover cannot brake made it never brake at all.)
+RSS is no safety filter for the intersection: the cases start inside its safe distance, and RSS keeps a
+safe state but does not recover one; it knows no escape by crossing first; and its promise rests on the
+foe's proper response, while abts's crossing car ignores the ego.
 
 Two users: the ``rss`` baseline (drive at the case's speed within RSS's range) and the ``+rss`` filter,
 which clamps any policy's acceleration to that range.  The check is stateful (RSS remembers the last
@@ -40,12 +37,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from abts.control.shield import Threat, threat_from_info
+from abts.control.shield import FilterState, filter_state
 from abts.world.scenario import Scenario
 from abts.world.vehicle import action_for_acceleration, brake_limit_mps2, commanded_mps2, split_action
 from abts.xp import scalar
 
-_EGO, _OTHER = 0, 1
+_EGO, _FOE = 0, 1
 
 
 def _library():
@@ -61,11 +58,11 @@ def _library():
 
 @dataclass(frozen=True)
 class Dynamics:
-    """RSS's parameters for the ego and the other mover (accelerations as positive magnitudes, m/s²)."""
+    """RSS's parameters for the ego and the foe (accelerations as positive magnitudes, m/s²)."""
 
     response_time_s: float = 0.2
-    """Ours: two control steps (RSS's textbook 0.5 s, with 4 m/s², let 39 % of the static cases collide: they start
-    closer than RSS's safe distance, and RSS only keeps a safe state, it does not recover one)."""
+    """Ours: two control steps, shorter than RSS's textbook 0.5 s, which lets the static cases that start closer
+    than its safe distance collide (RSS only keeps a safe state, it does not recover one)."""
     accel_max_mps2: float | None = None
     """Acceleration during the response time; None: the vehicle's full drive."""
     brake_min_mps2: float | None = None
@@ -150,7 +147,8 @@ class RssMonitor:
         return r
 
     def _road(self, first_id: int, near_m: float, box_m: float, length_m: float, width_m: float):
-        """A mover's road: approach, the conflict area (the safety box along its path), exit; and its body on it."""
+        """The ego's or the foe's road: approach, the conflict area (the safety box along its path), exit; and its
+        body on it."""
         W = self.ad.rss.world
         lane_w = max(self.scenario.road.lane_width_m, width_m + 0.2)
         lateral = ((lane_w - width_m) / 2 / lane_w, (lane_w + width_m) / 2 / lane_w)
@@ -165,11 +163,11 @@ class RssMonitor:
                 regions.append(self._region(seg_id, (lo - a) / (b - a), (hi - a) / (b - a), lateral))
         return road, regions
 
-    def _constellation(self, threat: Threat):
+    def _constellation(self, threat: FilterState):
         W = self.ad.rss.world
         v, c = self.vehicle, W.Constellation()
-        if self.scenario.is_static or threat.other_near_m < 0.0 < threat.other_far_m:
-            # A stopped leader at the box's edge: the obstacle (its safety distance), or a mover in the ego's path,
+        if self.scenario.is_static or threat.foe_near_m < 0.0 < threat.foe_far_m:
+            # A stopped leader at the box's edge: the obstacle (its safety distance), or the foe in the ego's path,
             # which along the ego's lane does not move.
             gap = threat.ego_near_m
             lane_w = self.scenario.road.lane_width_m
@@ -181,29 +179,29 @@ class RssMonitor:
             )
             lead = (v.length_m + max(gap, 0.0)) / total
             c.object = self._object(
-                _OTHER, 0.0, [self._region(1, lead, lead + v.length_m / total, lateral)], v.length_m, v.width_m
+                _FOE, 0.0, [self._region(1, lead, lead + v.length_m / total, lateral)], v.length_m, v.width_m
             )
             c.ego_vehicle_road.append(self._segment(1, W.RoadSegmentType.Normal, total, lane_w))
             return c
-        other_length, other_width = self._other_body()
+        foe_length, foe_width = self._foe_body()
         ego_box = threat.ego_far_m - threat.ego_near_m - v.length_m
-        other_box = threat.other_far_m - threat.other_near_m - other_length
+        foe_box = threat.foe_far_m - threat.foe_near_m - foe_length
         ego_road, ego_regions = self._road(10, threat.ego_near_m, ego_box, v.length_m, v.width_m)
-        other_road, other_regions = self._road(20, threat.other_near_m, other_box, other_length, other_width)
+        foe_road, foe_regions = self._road(20, threat.foe_near_m, foe_box, foe_length, foe_width)
         c.constellation_type = W.ConstellationType.IntersectionObjectHasPriority
         c.ego_vehicle = self._object(_EGO, threat.ego_speed, ego_regions, v.length_m, v.width_m)
-        c.object = self._object(_OTHER, threat.other_speed, other_regions, other_length, other_width)
-        c.ego_vehicle_road, c.intersecting_road = ego_road, other_road
+        c.object = self._object(_FOE, threat.foe_speed, foe_regions, foe_length, foe_width)  # ad-rss's "object"
+        c.ego_vehicle_road, c.intersecting_road = ego_road, foe_road
         return c
 
-    def _other_body(self) -> tuple[float, float]:
-        """(length along its path, width) of the other mover: the crossing car, or the pedestrian walking across."""
+    def _foe_body(self) -> tuple[float, float]:
+        """(length along its path, width) of the foe: the crossing car, or the pedestrian walking across."""
         if self.scenario.kind == "pedestrian":
             street = self.scenario.street
             return street.pedestrian_depth_m, street.pedestrian_width_m
         return self.vehicle.length_m, self.vehicle.width_m
 
-    def allowed_mps2(self, threat: Threat | None) -> tuple[float, float]:
+    def allowed_mps2(self, threat: FilterState | None) -> tuple[float, float]:
         """The proper response's longitudinal acceleration range [low, high] (m/s²); the whole range without a threat."""
         if threat is None:
             return -math.inf, math.inf
@@ -227,13 +225,12 @@ class RssMonitor:
         return float(allowed.minimum.mAcceleration), float(allowed.maximum.mAcceleration)
 
 
-def _threat(scenario: Scenario, info: dict) -> Threat | None:
-    """The situation as RSS needs it: None when no threat is seen, or the ego is already in the box (RSS's
+def _threat(scenario: Scenario, state: FilterState) -> FilterState | None:
+    """The state as RSS needs it: None when no threat is seen, or the ego is already in the box (RSS's
     intersection model has the ego approach the conflict area; once inside, only crossing on is left)."""
-    threat = threat_from_info(scenario, info)
-    if threat is None or (not scenario.is_static and threat.ego_near_m < 0.0):
+    if not state.conflict_possible() or (not scenario.is_static and state.ego_near_m < 0.0):
         return None
-    return threat
+    return state
 
 
 class RssShield:
@@ -250,8 +247,9 @@ class RssShield:
     def filter(self, action: float, info: dict) -> tuple[float, bool]:
         """(the action to apply, whether it overrode ``action``)."""
         proposed = float(np.clip(action, -1.0, 1.0))
-        low, high = self.monitor.allowed_mps2(_threat(self.scenario, info))
-        v, friction = info["ego_speed"], info.get("friction")
+        state = filter_state(self.scenario, info)
+        low, high = self.monitor.allowed_mps2(_threat(self.scenario, state))
+        v, friction = state.ego_speed, state.friction
         accel = float(commanded_mps2(self.vehicle, *split_action(proposed, scalar), v, scalar, friction))
         if low <= accel <= high:
             return proposed, False
@@ -274,7 +272,8 @@ class Rss:
         self.desired_mps = case.ego_speed
 
     def act(self, obs, info: dict, view) -> float:
-        v = info["ego_speed"]
-        low, high = self.monitor.allowed_mps2(_threat(self.scenario, info))
+        state = filter_state(self.scenario, info)
+        v = state.ego_speed
+        low, high = self.monitor.allowed_mps2(_threat(self.scenario, state))
         cruise = float(np.clip(self.GAIN_PER_S * (self.desired_mps - v), -self.CRUISE_ACCEL_MPS2, self.CRUISE_ACCEL_MPS2))
-        return action_for_acceleration(self.vehicle, min(max(cruise, low), high), v, info.get("friction"))
+        return action_for_acceleration(self.vehicle, min(max(cruise, low), high), v, state.friction)

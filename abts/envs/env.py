@@ -29,6 +29,8 @@ from abts.xp import array, scalar
 
 OBS_FEATURES = rules.OBS_FEATURES
 _SAFE = rules.OUTCOMES.index("safe")
+OUTCOME_NAMES = np.array(rules.OUTCOMES, dtype=object)
+"""The outcomes' names by index, as an array: K copies' ``info["outcome"]`` is ``OUTCOME_NAMES[outcome]``."""
 
 
 def default_net(name: str) -> Path:
@@ -89,7 +91,7 @@ class ScenarioCore:
             )
             street = self.scenario.street
             self._nothing = np.array([street.sensor_range_m, 0.0, 0.0, 0.0], np.float32)
-            """What the sensor reports when it sees no one: an object at its range, straight ahead, moving with the ego."""
+            """What the sensor reports when it sees no one: something at its range, straight ahead, moving with the ego."""
         elif self.scenario.has_box:
             self.box = rules.BoxCoordinates(*(np.full(k, np.nan) if vectorised else np.nan for _ in range(6)))
 
@@ -125,8 +127,10 @@ class ScenarioCore:
             )
             names = ("origin_x", "origin_y", "along_x", "along_y", "line_m", "sign", "occluded")
         else:
-            values = (*site.ego.box_m, *site.ego.crossing_m, *site.foe.box_m)
-            names = ("ego_box_in", "ego_box_out", "ego_crossing_in", "ego_crossing_out", "other_box_in", "other_box_out")
+            conflict = self.scenario.episode.zone == "conflict"
+            ego_box, foe_box = (site.ego.zone_m, site.foe.zone_m) if conflict else (site.ego.box_m, site.foe.box_m)
+            values = (*ego_box, *site.ego.crossing_m, *foe_box)
+            names = ("ego_box_in", "ego_box_out", "ego_crossing_in", "ego_crossing_out", "foe_box_in", "foe_box_out")
         for name, value in zip(names, values):
             if self.vectorised:
                 getattr(self.box, name)[copy] = value
@@ -160,7 +164,7 @@ class ScenarioCore:
         self.peak_decel_mps2 = xp.maximum(self.peak_decel_mps2, decel)
         self.ego_speed, self.last_action, self.last_accel = r.ego_speed, actions, accel
         self.steps = self.steps + 1
-        self.cleared_steps = xp.where(sit.other_to_clear_m > 0, 0, self.cleared_steps + 1)
+        self.cleared_steps = xp.where(sit.foe_to_clear_m > 0, 0, self.cleared_steps + 1)
         at_limit = (self.steps >= self.scenario.max_steps) | r.path_end  # the path's end: far past the junction
         outcome = rules.outcomes(self.scenario, sit, r.ego_speed, r.sumo_collision, at_limit, self.cleared_steps, xp)
         terms = rules.reward_terms(
@@ -249,52 +253,112 @@ def observation_space(scenario: Scenario, observe_friction: bool = False) -> gym
 ACTION_SPACE = gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
 
 
+def reset_options(options: dict | None, allowed: tuple[str, ...]) -> dict:
+    """``options`` of a reset (None: none), checked: a key not in ``allowed`` is an error, not ignored."""
+    options = options or {}
+    unknown = set(options) - set(allowed)
+    if unknown:
+        expected = ", ".join(repr(key) for key in allowed)
+        raise ValueError(f"reset options: unknown key(s) {sorted(unknown)} (expected {expected})")
+    return options
+
+
+def given_case(scenario: Scenario, given, where: str) -> Case:
+    """A case given to a reset: a :class:`Case` as it is, a mapping of case keys read and checked as one."""
+    return given if isinstance(given, Case) else case_from_mapping(scenario, dict(given), where)
+
+
+def _as_is(value):
+    return value
+
+
+def step_info(core: ScenarioCore, result: StepResult) -> dict:
+    """One step's ``info`` (its keys: :class:`AbtsEnv`'s Info), built here for one copy and for K alike.
+
+    One copy: plain values.  K copies (:class:`abts.envs.vector.AbtsVectorEnv`): one (K,) array per key, entry i
+    for copy i, as Gymnasium's vector environments give ``info``; the values the core keeps and changes in
+    place are copied, so an ``info`` stays as it was given.  The case is not here: :class:`AbtsEnv` adds
+    ``case``, the vector environment holds its copies' cases in ``cases``.
+    """
+    scenario, sit, readings = core.scenario, result.situation, core.readings
+    if core.vectorised:
+        outcome, kept, flag = OUTCOME_NAMES[result.outcome], np.copy, np.copy
+    else:
+        outcome, kept, flag = rules.OUTCOMES[result.outcome], _as_is, bool
+    throttle, brake = split_action(core.last_action, core.xp)
+    info = {
+        "outcome": outcome,
+        "reward_terms": dict(zip(rules.REWARD_TERMS, result.terms)),
+        "time_s": core.steps * scenario.episode.step_s,
+        "gap_m": sit.gap_m,
+        "distance_m": sit.distance_m,
+        "ego_speed": kept(core.ego_speed),
+        "acceleration_mps2": core.last_accel,
+        "actuator_mps2": kept(core.model.applied_mps2),
+        "throttle": throttle,
+        "brake": brake,
+        "ttc_s": sit.ttc_s,
+        "sumo_collision": flag(readings.sumo_collision),
+        "friction": kept(core.model.friction),
+    }
+    if not scenario.is_static:
+        info |= {
+            "ego_to_clear_m": sit.ego_to_clear_m,
+            "foe_to_box_m": sit.foe_to_box_m,
+            "foe_to_clear_m": sit.foe_to_clear_m,
+            "foe_speed": kept(readings.other_speed),
+        }
+    if scenario.kind == "pedestrian":
+        info["visible"] = flag(sit.visible)
+    return info
+
+
 class AbtsEnv(gym.Env):
     """Autonomous braking and throttle on a SUMO scenario (Dubey, Agrawal, Kasad).
 
     ## Description
-    The ego drives straight at a stopped car or a stop line (scenario 1:
-    ``abts/StaticObstacle-v0``, ``abts/StopSign-v0``) or at an intersection that a
-    crossing car enters ignoring the ego's right of way (scenario 2:
-    ``abts/Intersection-v0``), or at a street that a pedestrian crosses, stepping out
-    from a footpath on the near or the far side, maybe from behind a parked car
-    (scenario 3: ``abts/Pedestrian-v0``, :mod:`abts.world.pedestrian`).  Every 0.1 s the agent
-    applies throttle or brake.  SUMO (libsumo) moves both cars (and the person); the ego
-    is commanded its acceleration.
-
-    ## Observation Space
-    ``Box(-b, b, (40,), float32)``: the last 10 steps, oldest first, of 4 values:
-
-    | index | meaning                                                            | min   | max  | unit |
-    |-------|--------------------------------------------------------------------|-------|------|------|
-    | 4i+0  | object − ego front bumper, ego frame, x forward                    | -1000 | 1000 | m    |
-    | 4i+1  | object − ego front bumper, ego frame, y left                       | -1000 | 1000 | m    |
-    | 4i+2  | object velocity − ego velocity, ego frame, x                       | -150  | 150  | m/s  |
-    | 4i+3  | object velocity − ego velocity, ego frame, y                       | -150  | 150  | m/s  |
-
-    The object is the stopped car's rear bumper, the stop line, the crossing car's
-    front bumper, or the pedestrian.  A pedestrian the sensor cannot see (behind the
-    parked car) reads as ``(sensor_range_m, 0, 0, 0)``: nothing near, nothing closing.
-    At reset the history is filled with the first reading.
+    The ego drives straight at an *obstacle*, a stopped car or a stop line (scenario 1:
+    ``abts/StaticObstacle-v0``, ``abts/StopSign-v0``), or meets a *foe*, the other road user:
+    a car that crosses an intersection ignoring the ego's right of way (scenario 2:
+    ``abts/Intersection-v0``), or a pedestrian who crosses the street, stepping out from a
+    footpath on the near or the far side, maybe from behind a parked car (scenario 3:
+    ``abts/Pedestrian-v0``, :mod:`abts.world.pedestrian`).  Every 0.1 s the agent applies
+    throttle or brake.  SUMO (libsumo) moves everyone: the ego with exactly the acceleration
+    of abts's vehicle model (speed mode 32), the crossing car at its initial speed, the
+    pedestrian at its own; the stopped car stays stopped.
 
     ## Action Space
     ``Box(-1, 1, (1,), float32)``: below 0 brake = −a, above 0 throttle = a.
-    :mod:`abts.world.vehicle` turns them into an acceleration (drive and brake limits,
-    rolling and air resistance, optional actuator lag).
+    :mod:`abts.world.vehicle` turns them into an acceleration (drive and brake limits, the
+    road's grip, rolling and air resistance, optional actuator lag).
 
-    ## Transition Dynamics
-    SUMO with 0.1 s steps; the ego is given exactly the model's acceleration
-    (speed mode 32); the crossing car holds its initial speed; the stopped car
-    stays stopped.
+    ## Observation Space
+    ``Box(-b, b, (40,), float32)``: the last 10 steps, oldest first, step i at indices 4i to
+    4i + 3, of the obstacle or foe relative to the ego's front bumper, in the ego's frame (x
+    forward, y to the left):
 
-    ## Reward
-    The paper's, term by term in ``info["reward_terms"]`` (weights from the scenario
-    file's ``[reward]``; d is the distance to the object, v the ego speed, a the action):
+    | index  | meaning                                              | unit | bound b |
+    |--------|------------------------------------------------------|------|---------|
+    | 4i + 0 | obstacle or foe − ego front bumper, x                | m    | 1000    |
+    | 4i + 1 | obstacle or foe − ego front bumper, y                | m    | 1000    |
+    | 4i + 2 | obstacle's or foe's velocity − ego's velocity, x     | m/s  | 150     |
+    | 4i + 3 | obstacle's or foe's velocity − ego's velocity, y     | m/s  | 150     |
+    | 40     | the road's friction μ (only with ``observe_friction``) | –  | 0 to 1.5 |
+
+    The point observed is the stopped car's rear bumper, the stop line, the crossing car's
+    front bumper, or the pedestrian.  A pedestrian the sensor cannot see (behind the parked
+    car) reads as ``(sensor_range_m, 0, 0, 0)``: nothing near, nothing closing.  At reset the
+    history is filled with the first reading.
+
+    ## Rewards
+    The paper's, term by term in ``info["reward_terms"]`` (weights from the scenario file's
+    ``[reward]``; d is the distance to the obstacle or foe, v the ego's speed, a the action):
 
     * ``collision``: −(α·d² + β)·|a| − (η·v² + λ) on the step that ends in a collision
-      (scenario 2: v is the speed difference of the two cars);
-    * ``early_stop``: −(α·d² + γ) on the step that ends in an early stop;
-    * ``high_speed`` (scenario 2): −(α·v² + μ) on the step that crosses too fast;
+      (scenario 2: v is the ego's speed minus the foe's);
+    * ``early_stop``: −(α·d² + γ) on the step that ends in an early stop (scenarios 2 and
+      3: d is the gap to the safety box);
+    * ``high_speed``: −(α·v² + μ) on the step that crosses too fast;
     * ``safe``: +δ on every other step, a safe stop included;
     * ``brake_effort``, ``jerk``, ``hard_brake``, ``peak_decel``, ``progress``: comfort
       and progress terms that are not the paper's, 0 unless weighted (``reward=``).
@@ -303,41 +367,74 @@ class AbtsEnv(gym.Env):
     ``reset(seed=...)`` samples a case (on another network: a site first) from the scenario
     file's ranges inside its TTC window with ``self.np_random``; ``reset(options={"case": {...}})`` runs an
     explicit case (keys ``ego_speed``, ``obstacle_distance`` / ``foe_speed``,
-    ``ego_distance``, ``foe_distance``; SI units).  ``options={"fcd": path}`` also
+    ``ego_distance``, ``foe_distance``; the pedestrian's ``pedestrian_speed``,
+    ``pedestrian_side``, ``impact_offset``, ``occluded``; SI units).  ``options={"fcd": path}`` also
     records the episode as SUMO FCD output (with acceleration) in ``path``; the
     file is complete after the next reset, :meth:`flush_fcd` or :meth:`close`.
 
     ## Episode End
-    Termination on ``collision``, ``early_stop`` and (scenario 2) ``high_speed``;
-    truncation at the scenario's time limit (12 s, 12 s, 7.5 s, 12 s).  A safe stop
-    does not end the episode (see :mod:`abts.envs.rules` for why).  ``info["outcome"]``
-    is one of ``collision``, ``early_stop``, ``high_speed``, ``safe``.
+    The episode terminates on the first step with one of these outcomes (``info["outcome"]``;
+    the thresholds are the scenario file's ``[episode]``):
+
+    1. ``collision``: SUMO reports one, or scenario 1's gap along the ego's path falls below
+       the safety distance, or both bodies are in the safety box at once (scenario 2: the
+       junction's outline widened by the safety distance; scenario 3: the ego's body in the
+       box around the pedestrian while the pedestrian is in the band the ego sweeps);
+    2. ``early_stop``: the ego stops (below ``stopped_speed_mps``) farther than
+       ``early_stop_gap_m`` from the obstacle or before the safety box; scenario 1: or is
+       still that far at the time limit; scenarios 2 and 3: or is still stopped
+       ``restart_grace_s`` after the foe has left the box;
+    3. ``high_speed`` (scenarios 2 and 3, when ``intersection_speed_limit_mps`` is set): the
+       ego's body is on the crossing faster than that limit.
+
+    Every other step is ``safe``: a safe stop does not end the episode (see
+    :mod:`abts.envs.rules` for why).
+
+    The episode is truncated at the scenario's time limit (12 s; the intersection 7.5 s), or
+    when the ego nears the end of its path (on a network abts did not make, far past the
+    junction), unless it terminates on that step.
 
     ## Info
-    ``outcome``, ``reward_terms``, ``time_s``, ``gap_m`` (scenario 1: to the obstacle
-    along the heading; scenario 2: to the safety box), ``distance_m``, ``ego_speed``,
-    ``acceleration_mps2``, ``actuator_mps2`` (the actuator's state: the acceleration it delivers before the
-    lag and the stop at zero speed; the safety filter's forward model starts from it), ``throttle``,
-    ``brake``, ``friction`` (the road's μ), ``ttc_s`` (constant-speed time to
-    collision: scenario 1 until the gap falls below the safety distance, scenario 2 until
-    both cars are in the safety box), ``sumo_collision`` (SUMO's own report) and ``case``; scenario 2 adds
-    ``ego_to_clear_m``, ``foe_to_box_m``, ``foe_to_clear_m`` (along each car's heading,
-    to entering / its rear leaving the safety box) and ``foe_speed``; scenario 3 the same
-    for the pedestrian (its walk into and out of the band the ego sweeps) and ``visible``.
+    Built by :func:`step_info`; distances in m, speeds in m/s, accelerations in m/s².
+
+    | key | meaning | scenarios |
+    |-----|---------|-----------|
+    | ``outcome`` | ``collision``, ``early_stop``, ``high_speed`` or ``safe`` | all |
+    | ``reward_terms`` | the reward's terms by name (above) | all |
+    | ``time_s`` | time since reset | all |
+    | ``gap_m`` | scenario 1: to the obstacle along the ego's path; else: to the safety box | all |
+    | ``distance_m`` | ego front bumper to the obstacle or foe, straight line | all |
+    | ``ego_speed``, ``acceleration_mps2`` | the ego's speed; the acceleration of the last step | all |
+    | ``actuator_mps2`` | the actuator's state: what it delivers before the lag and the stop at zero speed | all |
+    | ``throttle``, ``brake`` | the last action, split (each 0 to 1) | all |
+    | ``ttc_s`` | constant-speed time to collision (scenario 1: to the safety distance; else: both in the box) | all |
+    | ``sumo_collision`` | SUMO's own collision report | all |
+    | ``friction`` | the road's μ | all |
+    | ``case`` | the episode's case (its keys) | all |
+    | ``ego_to_clear_m`` | what the ego still drives until its rear leaves the safety box (≤ 0: cleared) | 2, 3 |
+    | ``foe_to_box_m`` | the foe's front to the box (the pedestrian: to the band) | 2, 3 |
+    | ``foe_to_clear_m`` | what the foe still goes until its rear leaves the box (≤ 0: cleared) | 2, 3 |
+    | ``foe_speed`` | the foe's speed | 2, 3 |
+    | ``visible`` | whether the ego's sensor sees the foe | 3 |
+
+    The safety filter (:mod:`abts.control.shield`) reads its state from these keys, and
+    refuses an ``info`` that lacks one.
 
     ## Arguments
     ``net``: a SUMO network file (``.net.xml`` or ``.net.xml.gz``; default: the scenario's
-    network in ``sumo_nets/``).  On a network abts did not make, every junction approach
-    that fits the scenario is a site (:mod:`abts.world.sites`), each episode draws one, and a case
-    names its site (``junction, ego_from, ego_to`` and, at the intersection, ``foe_from,
-    foe_to``); ``junctions`` restricts the sites to these junction ids.  ``scenario``: its
-    scenario file (default: the one the network records; ``scenarios/intersection.toml``
-    on any other network); ``sumo_seed``: SUMO's ``--seed``; ``reward``: reward weights
-    to override, e.g. ``{"brake_effort": 0.2, "jerk": 1.0}`` (the tuned preset's);
-    ``fast_case_share``: the share of sampled cases whose ego speed comes from the top
-    quarter of its range (a training option, :func:`abts.envs.cases.sample_training_case`; 0: uniform);
-    ``gui``: run in sumo-gui, drawn live, ``gui_delay_ms`` of wall time per simulated second
-    (1000: real time; no FCD recording then).
+    network in ``sumo_nets/``, named by the registered id's ``default_name``).  On a network
+    abts did not make, every junction approach that fits the scenario is a site
+    (:mod:`abts.world.sites`), each episode draws one, and a case names its site
+    (``junction, ego_from, ego_to`` and, at the intersection, ``foe_from, foe_to``);
+    ``junctions`` restricts the sites to these junction ids.  ``scenario``: its scenario file
+    (default: the one the network records; ``scenarios/intersection.toml`` on any other
+    network); ``sumo_seed``: SUMO's ``--seed``; ``reward``: reward weights to override, e.g.
+    ``{"brake_effort": 0.2, "jerk": 1.0}`` (the tuned preset's); ``fast_case_share``: the
+    share of sampled cases whose ego speed comes from the top quarter of its range (a
+    training option, :func:`abts.envs.cases.sample_training_case`; 0: uniform);
+    ``observe_friction``: append the road's μ to the observation; ``gui``: run in sumo-gui,
+    drawn live, ``gui_delay_ms`` of wall time per simulated second (1000: real time; no FCD
+    recording then).
 
     ## Version History
     * v0: initial release.
@@ -389,10 +486,7 @@ class AbtsEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        options = options or {}
-        unknown = set(options) - {"case", "fcd"}
-        if unknown:
-            raise ValueError(f"reset options: unknown key(s) {sorted(unknown)} (expected 'case', 'fcd')")
+        options = reset_options(options, ("case", "fcd"))
         if options.get("fcd") is not None:
             # SUMO writes FCD from simulation start: a recorded episode gets a fresh simulation.
             self.core.stepper.restart(fcd_path=str(options["fcd"]))
@@ -401,51 +495,21 @@ class AbtsEnv(gym.Env):
             self.flush_fcd()
         self.case = None  # a rejected case leaves no episode to step
         if options.get("case") is not None:
-            case = options["case"]
-            case = case if isinstance(case, Case) else case_from_mapping(self.scenario, dict(case), "reset case")
+            case = given_case(self.scenario, options["case"], "reset case")
             if case.net is not None and Path(case.net).resolve() != self.core.network.path.resolve():
                 raise CaseError(f"reset case: plays on {case.net}, not on this environment's {self.core.network.path}")
         else:
             case = sample_training_case(self.scenario, self.np_random, self.fast_case_share, self.core.sampling_sites)
         result = self.core.step(0.0, {0: case})
         self.case, self._case_dict = case, asdict(case)
-        return result.obs[0], self._info(result)
+        return result.obs[0], step_info(self.core, result) | {"case": dict(self._case_dict)}
 
     def step(self, action):
         if self.case is None:
             raise RuntimeError("call reset() before step()")
         result = self.core.step(action)
-        return result.obs[0], float(result.reward), bool(result.terminated), bool(result.truncated), self._info(result)
-
-    def _info(self, result: StepResult) -> dict:
-        core, sit = self.core, result.situation
-        throttle, brake = split_action(core.last_action, scalar)
-        info = {
-            "outcome": rules.OUTCOMES[result.outcome],
-            "reward_terms": dict(zip(rules.REWARD_TERMS, result.terms)),
-            "time_s": core.steps * self.scenario.episode.step_s,
-            "gap_m": sit.gap_m,
-            "distance_m": sit.distance_m,
-            "ego_speed": core.ego_speed,
-            "acceleration_mps2": core.last_accel,
-            "actuator_mps2": core.model.applied_mps2,
-            "throttle": throttle,
-            "brake": brake,
-            "ttc_s": sit.ttc_s,
-            "sumo_collision": bool(core.readings.sumo_collision),
-            "friction": core.model.friction,
-            "case": dict(self._case_dict),
-        }
-        if not self.scenario.is_static:
-            info |= {
-                "ego_to_clear_m": sit.ego_to_clear_m,
-                "foe_to_box_m": sit.other_to_box_m,
-                "foe_to_clear_m": sit.other_to_clear_m,
-                "foe_speed": core.readings.other_speed,
-            }
-        if self.scenario.kind == "pedestrian":
-            info["visible"] = bool(sit.visible)
-        return info
+        info = step_info(self.core, result) | {"case": dict(self._case_dict)}
+        return result.obs[0], float(result.reward), bool(result.terminated), bool(result.truncated), info
 
     def close(self):
         self.core.close()

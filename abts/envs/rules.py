@@ -4,6 +4,12 @@ Every function takes an array namespace ``xp`` (:mod:`abts.xp`): the single
 environment runs them on plain floats, the vectorised one on NumPy arrays with
 one entry per scenario copy, so both share one implementation.
 
+Names: the **foe** is the other road user, the one the ego must not hit: the crossing car
+(scenario 2) or the pedestrian.  Scenario 1 has none; its **obstacle** (the stopped car's rear
+bumper or the stop line) stands where the foe would, as a foe that never moves: the observation
+and ``distance_m`` are to the obstacle or the foe.  (The stepper's readings call either
+``other_*``: :class:`abts.world.stepper.Readings`.)
+
 Episode rules (thresholds from the scenario file; docs/design.md explains why):
 
 * scenario 1 (``static_obstacle``, ``stop_sign``) — the gap is measured along the
@@ -30,14 +36,14 @@ Episode rules (thresholds from the scenario file; docs/design.md explains why):
   - ``high_speed``: the ego's body overlaps the junction's outline at a speed above
     ``intersection_speed_limit_mps``;
   - ``early_stop``: stopped farther than ``early_stop_gap_m`` before the safety box,
-    or still stopped ``restart_grace_s`` after the crossing car has left the box
+    or still stopped ``restart_grace_s`` after the foe (the crossing car) has left the box
     (waiting when there is nothing to wait for);
   - otherwise the episode runs to the time limit (truncation, 7.5 s).
 
 * the pedestrian (``pedestrian``) — scenario 2's logic applied to a person: the safety box is
   the pedestrian's own body widened by the safety distance along the road, and the band across
   the road the ego's body sweeps, widened by it to each side (:func:`pedestrian_situation`,
-  from both movers' positions every step):
+  from the ego's and the foe's positions every step):
 
   - ``collision``: the ego's body in the box while the pedestrian's is in the band, or SUMO
     reports the car hitting the person (``type="crossing"``);
@@ -51,8 +57,8 @@ Episode rules (thresholds from the scenario file; docs/design.md explains why):
 
 Reward (paper, Sec. 4.2/4.3; terms named as in ``info["reward_terms"]``):
 ``collision`` −(α·d² + β)·|a| − (η·v² + λ) with v the ego speed (scenario 2:
-v_ego − v_obj), ``early_stop`` −(α·d² + γ), ``high_speed`` −(α·v_ego² + μ), else
-``safe`` +δ; d is the Euclidean distance from the ego's front bumper to the object,
+v_ego − v_foe), ``early_stop`` −(α·d² + γ), ``high_speed`` −(α·v_ego² + μ), else
+``safe`` +δ; d is the Euclidean distance from the ego's front bumper to the obstacle or foe,
 except for scenario 2's early stop, where it is the gap to the safety box.
 Four comfort terms that are not the paper's, ``brake_effort``, ``jerk``, ``hard_brake``
 (the first and the third optionally weighted by the ego's speed) and ``peak_decel``, and
@@ -68,7 +74,7 @@ from abts.world import pedestrian
 from abts.world.scenario import Scenario
 
 OBS_FEATURES = 4
-"""Per step: relative x, y (m) and vx, vy (m/s) of the object in the ego's frame."""
+"""Per step: relative x, y (m) and vx, vy (m/s) of the obstacle or foe in the ego's frame."""
 OUTCOMES = ("collision", "early_stop", "high_speed", "safe")
 #: The paper's four terms (one per outcome), then the optional ones: comfort, progress (0 in the paper's reward).
 REWARD_TERMS = (*OUTCOMES, "brake_effort", "jerk", "hard_brake", "peak_decel", "progress")
@@ -80,26 +86,27 @@ class Situation:
     """Geometry of each copy after a step (floats for one copy, arrays of shape (K,) for many)."""
 
     rel_x: object
-    """Object minus ego front bumper, ego frame: x forward (m)."""
+    """Obstacle or foe minus ego front bumper, ego frame: x forward (m)."""
     rel_y: object
     """... y to the left (m)."""
     rel_vx: object
     rel_vy: object
     distance_m: object
+    """Euclidean, ego front bumper to the obstacle or foe (m)."""
     gap_m: object
     """Scenario 1: along the ego's path to the obstacle.  Scenario 2: ego front to the safety box."""
     ttc_s: object
     ego_in_box: object
-    other_in_box: object
+    foe_in_box: object
     ego_on_crossing: object
     ego_to_clear_m: object
     """Scenario 2: distance the ego still drives until its rear leaves the safety box (≤ 0: cleared)."""
-    other_to_box_m: object
-    """Scenario 2: the crossing car's front bumper to the safety box's near side."""
-    other_to_clear_m: object
-    """Scenario 2: distance the crossing car still drives until its rear leaves the safety box (≤ 0: cleared)."""
+    foe_to_box_m: object
+    """Scenario 2: the foe's front to the safety box's near side (the pedestrian: to the band the ego sweeps)."""
+    foe_to_clear_m: object
+    """Scenario 2: distance the foe still goes until its rear leaves the safety box (≤ 0: cleared)."""
     visible: object = True
-    """Whether the ego's sensor sees the object (the pedestrian behind a parked car: not until it steps out)."""
+    """Whether the ego's sensor sees the foe (the pedestrian behind a parked car: not until it steps out)."""
 
 
 def _time_to(xp, distance, speed, already):
@@ -117,12 +124,13 @@ class BoxCoordinates:
     ego_box_out: object
     ego_crossing_in: object
     ego_crossing_out: object
-    other_box_in: object
-    other_box_out: object
+    foe_box_in: object
+    foe_box_out: object
 
 
 def _relative(r, xp):
-    """The object's position and velocity relative to the ego's front bumper in the ego's frame, and its distance."""
+    """The obstacle's or foe's position and velocity relative to the ego's front bumper in the ego's frame, and its
+    distance (the stepper's ``other_*`` readings are the obstacle's or the foe's)."""
     c, s = xp.cos(r.ego_heading), xp.sin(r.ego_heading)
     dx, dy = r.other_x - r.ego_x, r.other_y - r.ego_y
     ovx = r.other_speed * xp.cos(r.other_heading) - r.ego_speed * c
@@ -159,10 +167,10 @@ def pedestrian_situation(scenario: Scenario, r, frame: WalkFrame, xp) -> Situati
     reach = street.pedestrian_width_m / 2 + s
     ego_near, ego_far = along - reach - front, along + reach + v.length_m - front
     band = v.width_m / 2 + s
-    other_near = -band - frame.sign * lateral - street.pedestrian_depth_m / 2
-    other_far = band - frame.sign * lateral + street.pedestrian_depth_m / 2
-    start = xp.maximum(_time_to(xp, ego_near, r.ego_speed, 0.0), _time_to(xp, other_near, r.other_speed, 0.0))
-    end = xp.minimum(_time_to(xp, ego_far, r.ego_speed, -xp.inf), _time_to(xp, other_far, r.other_speed, -xp.inf))
+    foe_near = -band - frame.sign * lateral - street.pedestrian_depth_m / 2
+    foe_far = band - frame.sign * lateral + street.pedestrian_depth_m / 2
+    start = xp.maximum(_time_to(xp, ego_near, r.ego_speed, 0.0), _time_to(xp, foe_near, r.other_speed, 0.0))
+    end = xp.minimum(_time_to(xp, ego_far, r.ego_speed, -xp.inf), _time_to(xp, foe_far, r.other_speed, -xp.inf))
     ttc = xp.where(start < end, start, xp.inf)
     hidden = frame.occluded & (lateral < pedestrian.hidden_behind_m(scenario))
     visible = xp.logical_not(hidden) & (distance <= street.sensor_range_m)
@@ -177,11 +185,11 @@ def pedestrian_situation(scenario: Scenario, r, frame: WalkFrame, xp) -> Situati
         ego_near,
         ttc,
         (ego_near < 0) & (ego_far > 0),
-        (other_near < 0) & (other_far > 0),
+        (foe_near < 0) & (foe_far > 0),
         on_crossing,
         ego_far,
-        other_near,
-        other_far,
+        foe_near,
+        foe_far,
         visible,
     )
 
@@ -200,11 +208,11 @@ def situation(scenario: Scenario, r, box, xp) -> Situation:
         return Situation(rel_x, rel_y, rel_vx, rel_vy, distance, gap, ttc, no, no, no, never, never, never)
 
     ego_near, ego_far = box.ego_box_in - r.ego_route_m, box.ego_box_out - r.ego_route_m
-    other_near, other_far = box.other_box_in - r.other_route_m, box.other_box_out - r.other_route_m
+    foe_near, foe_far = box.foe_box_in - r.other_route_m, box.foe_box_out - r.other_route_m
     on_crossing = (box.ego_crossing_in - r.ego_route_m < 0) & (box.ego_crossing_out - r.ego_route_m > 0)
     # Constant-speed time to collision: when both cars' stays in the safety box overlap.
-    start = xp.maximum(_time_to(xp, ego_near, r.ego_speed, 0.0), _time_to(xp, other_near, r.other_speed, 0.0))
-    end = xp.minimum(_time_to(xp, ego_far, r.ego_speed, -xp.inf), _time_to(xp, other_far, r.other_speed, -xp.inf))
+    start = xp.maximum(_time_to(xp, ego_near, r.ego_speed, 0.0), _time_to(xp, foe_near, r.other_speed, 0.0))
+    end = xp.minimum(_time_to(xp, ego_far, r.ego_speed, -xp.inf), _time_to(xp, foe_far, r.other_speed, -xp.inf))
     ttc = xp.where(start < end, start, xp.inf)
     return Situation(
         rel_x,
@@ -215,18 +223,18 @@ def situation(scenario: Scenario, r, box, xp) -> Situation:
         ego_near,
         ttc,
         (ego_near < 0) & (ego_far > 0),
-        (other_near < 0) & (other_far > 0),
+        (foe_near < 0) & (foe_far > 0),
         on_crossing,
         ego_far,
-        other_near,
-        other_far,
+        foe_near,
+        foe_far,
     )
 
 
 def outcomes(scenario: Scenario, sit: Situation, ego_speed, sumo_collision, at_time_limit, cleared_steps, xp):
     """Outcome index per copy (into :data:`OUTCOMES`); ``safe`` means the episode goes on.
 
-    ``cleared_steps``: steps since the crossing car left the safety box (scenario 2).
+    ``cleared_steps``: steps since the foe left the safety box (scenario 2).
     """
     e = scenario.episode
     stopped = ego_speed < e.stopped_speed_mps
@@ -235,7 +243,7 @@ def outcomes(scenario: Scenario, sit: Situation, ego_speed, sumo_collision, at_t
         early = (sit.gap_m > e.early_stop_gap_m) & (stopped | at_time_limit)
         high = collision & False
     else:
-        collision = (sit.ego_in_box & sit.other_in_box) | sumo_collision
+        collision = (sit.ego_in_box & sit.foe_in_box) | sumo_collision
         grace_steps = round(e.restart_grace_s / e.step_s)
         early = stopped & ((sit.gap_m > e.early_stop_gap_m) | (cleared_steps >= grace_steps))
         if e.intersection_speed_limit_mps is None:  # a scenario without a speed rule on its crossing
@@ -246,7 +254,7 @@ def outcomes(scenario: Scenario, sit: Situation, ego_speed, sumo_collision, at_t
 
 
 def reward_terms(
-    scenario: Scenario, outcome, sit: Situation, action, previous_action, ego_speed, other_speed, decel_rise_mps2, xp
+    scenario: Scenario, outcome, sit: Situation, action, previous_action, ego_speed, foe_speed, decel_rise_mps2, xp
 ) -> tuple:
     """The reward terms in the order of :data:`REWARD_TERMS`; the reward is their sum.
 
@@ -255,11 +263,11 @@ def reward_terms(
     w = scenario.reward
     d2 = sit.distance_m * sit.distance_m
     # Scenario 2's early stop is measured to where the ego should have gone on to, the safety
-    # box, not to the crossing car, which may be 100 m away by then: −(α·130² + γ) ≈ −190 would
+    # box, not to the foe, which may be 100 m away by then: −(α·130² + γ) ≈ −190 would
     # make yielding far costlier than a crash (−50 … −58).  Ours; the paper names one "distance".
     early_d2 = d2 if scenario.is_static else xp.maximum(sit.gap_m, 0.0) * xp.maximum(sit.gap_m, 0.0)
     # A person's speed runs across the car's: the impact is the ego's own speed (scenario 2: the difference).
-    impact = ego_speed - other_speed if scenario.kind == "intersection" else ego_speed
+    impact = ego_speed - foe_speed if scenario.kind == "intersection" else ego_speed
     brake = xp.maximum(-action, 0.0)
     threshold = w.comfort_decel_mps2
     if w.hard_brake_need_share:  # only then: this runs every step
@@ -271,9 +279,9 @@ def reward_terms(
     charge = (ego_speed / w.comfort_ref_speed_mps) ** w.comfort_speed_power if w.comfort_speed_power else 1.0
     if scenario.is_static or not w.progress:  # scenario 1's task is to stop: no progress term
         progress = 0.0 * ego_speed
-    else:  # paid once the crossing car has left the box, so it never urges the ego to cross first
+    else:  # paid once the foe has left the box, so it never urges the ego to cross first
         limit = scenario.episode.intersection_speed_limit_mps or scenario.road.speed_limit_mps  # the street's, for a person
-        progress = xp.where(sit.other_to_clear_m <= 0.0, w.progress * xp.minimum(ego_speed, limit) / limit, 0.0)
+        progress = xp.where(sit.foe_to_clear_m <= 0.0, w.progress * xp.minimum(ego_speed, limit) / limit, 0.0)
     return (
         xp.where(
             outcome == _COLLISION, -(w.alpha * d2 + w.beta) * xp.abs(action) - (w.eta * impact * impact + w.lambda_), 0.0

@@ -11,10 +11,14 @@ keys (the case keys that name it), the junction's type and traffic light, each c
 distance from its stop line to where the two paths meet (``*_conflict_m``), the run-up
 before the stop line and the exit after it along each car's path, the safety box's length
 along it (``*_box_m``: where the body overlaps the junction widened by the safety
-distance; all in m), and ``usable``: ``yes``, or why the scenario cannot play there.  On
+distance), the conflict zone's stretch along each path (``*_zone_m``: from where to where,
+counted from the stop line, the body lengthened by the safety distance overlaps the other
+car's corridor; :mod:`abts.world.conflict`; all in m), and ``usable``: ``yes``, or why the scenario cannot play there.  On
 abts's own networks it lists each scenario copy's one site.
 
-Bad input is one line ``abts-sites: error: ...`` and exit status 2.
+A network without a site for the scenario gets one line saying why (exit status 0).  Bad
+input, a malformed or truncated network file among it, is one line ``abts-sites: error: ...``
+and exit status 2.
 """
 
 from __future__ import annotations
@@ -25,6 +29,8 @@ import io
 import os
 import sys
 import time
+import xml.sax
+import zlib
 from pathlib import Path
 
 from lxml import etree
@@ -35,7 +41,7 @@ from abts.world.case import Case, stop_distances
 from abts.world.generate import GUI_WINDOW_SIZE, REAL_TIME_DELAY_MS, representative_case, scene_types
 from abts.world.network import FOREIGN_SPEED_FACTOR, NetworkError, read_network, recorded_origin, scenario_path_for
 from abts.world.scenario import ScenarioError, load_scenario
-from abts.world.sites import SiteError, needs_of, network_sites, site_columns, usable
+from abts.world.sites import SiteError, needs_of, network_sites, site_columns, usable, why_no_sites
 
 COLUMNS = (
     "junction",
@@ -53,6 +59,8 @@ COLUMNS = (
     "foe_exit_m",
     "ego_box_m",
     "foe_box_m",
+    "ego_zone_m",
+    "foe_zone_m",
     "usable",
 )
 
@@ -107,10 +115,18 @@ def site_rows(sites, needs) -> list[dict]:
             "foe_exit_m": _number(foe.exit_m) if foe else "",
             "ego_box_m": _number(ego.box_m[1] - ego.box_m[0]) if foe else "",
             "foe_box_m": _number(foe.box_m[1] - foe.box_m[0]) if foe else "",
+            "ego_zone_m": _stretch(ego) if foe else "",
+            "foe_zone_m": _stretch(foe) if foe else "",
             "usable": usable(site, needs) or "yes",
         }
         rows.append(row)
     return rows
+
+
+def _stretch(path) -> str:
+    """The conflict zone's stretch as ``start..end`` from the stop line (m; negative: before it)."""
+    start, end = path.zone_m
+    return f"{_number(start - path.stop_m)}..{_number(end - path.stop_m)}"
 
 
 def _table(rows, columns) -> str:
@@ -234,6 +250,36 @@ def _write(root, path: Path) -> None:
     os.replace(tmp, path)
 
 
+#: What a malformed or truncated network file raises while it is read: lxml's or SAX's parse errors, a gzip stream
+#: that ends early or is damaged.
+_MALFORMED = (etree.LxmlError, xml.sax.SAXException, EOFError, zlib.error)
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split())
+
+
+def foreign_sites(net: Path, needs) -> list:
+    """The sites of a network abts did not make (:func:`abts.world.sites.network_sites`); a file that cannot be read
+    raises :class:`NetworkError` naming it, in one line."""
+    try:
+        return network_sites(net, needs)
+    except _MALFORMED as err:
+        what = "damaged gzip file" if isinstance(err, (EOFError, zlib.error)) else "malformed network XML"
+        raise NetworkError(f"{net}: {what} ({_one_line(err)})") from None
+    except (OSError, ValueError, KeyError) as err:
+        raise NetworkError(f"{net}: cannot read its junctions ({type(err).__name__}: {_one_line(err)})") from None
+
+
+def _why_none(net: Path, needs, candidates) -> str:
+    """The one clause ``abts-sites`` prints when it has no site to list: why the network has none, or (``--usable``)
+    why none of its ``candidates`` is usable."""
+    if not candidates:
+        return why_no_sites(net, needs)
+    reasons = sorted(usable(s, needs) for s in candidates)
+    return f"none of its {len(candidates)} sites is usable (e.g. {reasons[0]})"
+
+
 def run(options) -> int:
     net = network_file(options.net)
     scenario_path = Path(options.scenario) if options.scenario else scenario_path_for(net)
@@ -248,26 +294,28 @@ def run(options) -> int:
     if recorded_origin(net) is not None:  # abts's own network: one site per scenario copy
         sites = list(read_network(net, scenario).sites)
     else:
-        try:
-            sites = network_sites(net, needs)
-        except (OSError, ValueError, KeyError) as err:
-            raise NetworkError(f"{net}: cannot read its junctions ({type(err).__name__}: {err})") from None
+        sites = foreign_sites(net, needs)
     if options.junction:
         missing = [j for j in options.junction if j not in {s.junction for s in sites}]
         if missing:
             raise InputError(f"--junction {missing[0]}: {net} has no {scenario.kind} site there")
         sites = [s for s in sites if s.junction in set(options.junction)]
     elapsed_s = time.perf_counter() - started
+    candidates = sites
     if options.usable:
         sites = [s for s in sites if not usable(s, needs)]
     columns = COLUMNS if scenario.kind == "intersection" else tuple(c for c in COLUMNS if not c.startswith("foe_"))
     rows = site_rows(sites, needs)
     good = [s for s in sites if not usable(s, needs)]
-    print(_table(rows, columns) if rows else f"{net}: no {scenario.kind} site")
-    print(
-        f"{len(good)} of {len(sites)} sites usable for {scenario.name} at {len({s.junction for s in good})} junctions "
-        f"(read in {elapsed_s:.2f} s: derived once, then from the cache)"
-    )
+    if rows:
+        print(_table(rows, columns))
+        print(
+            f"{len(good)} of {len(sites)} sites usable for {scenario.name} at {len({s.junction for s in good})} "
+            f"junctions (read in {elapsed_s:.2f} s: derived once, then from the cache)"
+        )
+    else:  # one line: why there is none
+        usable_word = "usable " if candidates else ""
+        print(f"{net}: no {usable_word}{scenario.kind} site: {_why_none(net, needs, candidates)}")
     if options.csv:
         write_csv(options.csv, rows, columns)
     if options.sumocfg:

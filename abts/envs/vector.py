@@ -35,16 +35,21 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from abts.envs import rules
 from abts.envs.cases import check_fast_share, sample_training_case
-from abts.envs.env import ACTION_SPACE, ScenarioCore, StepResult, default_net, load_world, observation_space
-from abts.world.case import Case, case_from_mapping
+from abts.envs.env import (
+    ACTION_SPACE,
+    ScenarioCore,
+    default_net,
+    given_case,
+    load_world,
+    observation_space,
+    reset_options,
+    step_info,
+)
+from abts.world.case import Case
 from abts.world.generate import generate
 from abts.world.network import recorded_origin, scenario_path_for
 from abts.world.sites import cache_dir
-from abts.world.vehicle import split_action
-
-_OUTCOME_NAMES = np.array(rules.OUTCOMES, dtype=object)
 
 
 def copies_network(net: str | Path, scenario_path: str | Path | None, copies: int) -> tuple[Path, Path]:
@@ -70,7 +75,30 @@ def copies_network(net: str | Path, scenario_path: str | Path | None, copies: in
 
 
 class AbtsVectorEnv(VectorEnv):
-    """K independent copies of an abts scenario stepped by one libsumo simulation."""
+    """K independent copies of an abts scenario stepped by one libsumo simulation.
+
+    ## Description
+    Copy i is :class:`abts.envs.env.AbtsEnv` (how the copies share one network: this module's docstring).
+
+    ## Action Space, Observation Space, Rewards
+    :class:`~abts.envs.env.AbtsEnv`'s, batched: actions (K, 1), observations (K, 40) (K, 41 with
+    ``observe_friction``), rewards (K,).
+
+    ## Starting State
+    ``reset(seed=s)`` seeds copy i's case generator with ``s + i`` (or ``seed=[s0, ..., s(K-1)]``);
+    ``reset(options={"cases": [case_or_None, ...]})`` gives one case per copy (None: sampled).
+
+    ## Episode End
+    Each copy's, as :class:`~abts.envs.env.AbtsEnv`'s; the step after a copy's episode ends resets that
+    copy (``NEXT_STEP`` autoreset).
+
+    ## Info
+    :class:`~abts.envs.env.AbtsEnv`'s keys, each a (K,) array (:func:`abts.envs.env.step_info`), but ``case``:
+    the copies' cases are :attr:`cases`.
+
+    ## Arguments
+    ``num_envs``: K; the others are :class:`~abts.envs.env.AbtsEnv`'s (no ``gui``).
+    """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
@@ -133,7 +161,7 @@ class AbtsVectorEnv(VectorEnv):
                 )
                 sites = [site for site in sites if not site.footprint & taken]
             return sample_training_case(self.scenario, self._rngs[copy], self.fast_case_share, sites)
-        return given if isinstance(given, Case) else case_from_mapping(self.scenario, dict(given), f"reset cases[{copy}]")
+        return given_case(self.scenario, given, f"reset cases[{copy}]")
 
     def _site_of(self, copy: int, placing: dict | None):
         """The site copy ``copy`` plays at (or is about to)."""
@@ -142,10 +170,7 @@ class AbtsVectorEnv(VectorEnv):
         return self.core.stepper.sites[copy]
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
-        options = options or {}
-        unknown = set(options) - {"cases"}
-        if unknown:
-            raise ValueError(f"reset options: unknown key(s) {sorted(unknown)} (expected 'cases')")
+        options = reset_options(options, ("cases",))
         if seed is not None:
             seeds = seed if isinstance(seed, (list, tuple)) else [seed + i for i in range(self.num_envs)]
             if len(seeds) != self.num_envs:
@@ -161,7 +186,7 @@ class AbtsVectorEnv(VectorEnv):
         self.cases = list(place.values())
         result = self.core.step(np.zeros(self.num_envs), place)
         self._done[:] = False
-        return result.obs, self._infos(result)
+        return result.obs, step_info(self.core, result)
 
     def step(self, actions):
         place = {}
@@ -171,37 +196,7 @@ class AbtsVectorEnv(VectorEnv):
             self.cases[i] = case
         result = self.core.step(actions, place)
         self._done = result.terminated | result.truncated
-        return result.obs, result.reward, result.terminated, result.truncated, self._infos(result)
-
-    def _infos(self, result: StepResult) -> dict:
-        """The single environment's ``info`` keys as arrays (``case`` is in :attr:`cases`)."""
-        core, sit = self.core, result.situation
-        throttle, brake = split_action(core.last_action)
-        info = {
-            "outcome": _OUTCOME_NAMES[result.outcome],
-            "reward_terms": dict(zip(rules.REWARD_TERMS, result.terms)),
-            "time_s": core.steps * self.scenario.episode.step_s,
-            "gap_m": sit.gap_m,
-            "distance_m": sit.distance_m,
-            "ego_speed": core.ego_speed.copy(),
-            "acceleration_mps2": core.last_accel,
-            "actuator_mps2": np.array(core.model.applied_mps2, dtype=float, copy=True),
-            "ttc_s": sit.ttc_s,
-            "sumo_collision": core.readings.sumo_collision.copy(),
-            "friction": core.model.friction.copy(),
-            "throttle": throttle,
-            "brake": brake,
-        }
-        if not self.scenario.is_static:
-            info |= {
-                "ego_to_clear_m": sit.ego_to_clear_m,
-                "foe_to_box_m": sit.other_to_box_m,
-                "foe_to_clear_m": sit.other_to_clear_m,
-                "foe_speed": core.readings.other_speed.copy(),
-            }
-        if self.scenario.kind == "pedestrian":
-            info["visible"] = np.asarray(sit.visible).copy()
-        return info
+        return result.obs, result.reward, result.terminated, result.truncated, step_info(self.core, result)
 
     def close_extras(self, **kwargs):
         self.core.close()

@@ -88,9 +88,9 @@ def get_options(argv=None) -> argparse.Namespace:
     p.add_argument(
         "--gui",
         action="store_true",
-        help=f"play the episodes live in sumo-gui, in this process: 1 case unless --episodes or --cases say "
-        f"otherwise, at most {GUI_MAX_CASES}; the oracle's constant-policy episodes show too "
-        "(to replay an FCD file: abts-view)",
+        help=f"play the policies' episodes live in sumo-gui: 1 case unless --episodes or --cases say "
+        f"otherwise, at most {GUI_MAX_CASES}; the episodes that decide whether a case is avoidable or drivable "
+        "play headless meanwhile (to replay an FCD file: abts-view)",
     )
     p.add_argument(
         "--gui-delay",
@@ -134,7 +134,7 @@ def get_options(argv=None) -> argparse.Namespace:
 
 
 def check_gui_options(options) -> None:
-    """--gui's limits and needs; it plays in this process (``--workers 1``), one case unless told otherwise."""
+    """--gui's limits and needs; its policies play in one window (``--workers 1``), one case unless told otherwise."""
     from abts.world.generate import REAL_TIME_DELAY_MS
 
     if not options.gui and options.gui_delay is not None:
@@ -391,40 +391,77 @@ def main(argv=None) -> int:
 
 
 def run(argv) -> int:
-    from abts.envs.env import load_world
-    from abts.world.network import NetworkError
-    from abts.world.scenario import ScenarioError
-
+    """abts-eval's steps in order: every input is checked before the first simulation, the outputs written after
+    the last."""
     options = get_options(argv)
-    try:
-        scenario, network = load_world(options.net, options.scenario, junctions=options.junction)
-    except (NetworkError, ScenarioError) as err:
-        raise InputError(str(err)) from None
+    scenario, network = load_world(options)
     cases, source = load_cases(options, scenario, network)
     policies = resolve_policies(options.policy, scenario)
     if options.gui:
-        check_gui_case_count(len(cases))
-        check_gui_runs()
-        print(
-            f"abts-eval: sumo-gui also shows the episodes of {', '.join(baselines.ORACLE)}, which decide whether a "
-            "case is avoidable, and where none drives it safely those of the plans that decide whether it is drivable "
-            "(--gui-delay 0 plays them at full speed)",
-            file=sys.stderr,
-        )
+        prepare_gui(cases)
+    check_ray(options)
+    out = prepare_out(options.out, options.fcd)
+    shown = traced_cases(cases, options)
+    spec = eval_spec(options, policies, out, shown)
+
+    from abts.evaluate.runner import EvalError
+
+    try:
+        results, elapsed = play(spec, cases, options, out)
+    except EvalError as err:
+        print(f"abts-eval: error: {err}", file=sys.stderr)
+        return 1
+    rows = [row for _, case_rows, _ in results for row in case_rows]
+    labels = [label for label, _ in policies]
+    compare = write_tables(out, argv, options, scenario, network, spec, source, cases, policies, rows, elapsed)
+    write_plots(out, scenario, shown, results, rows, labels)
+    print(compare, end="")
+    print(
+        f"\n{len(cases)} cases × {len(labels)} policies in {elapsed:.1f} s ({len(cases) / elapsed:.0f} cases/s); "
+        f"results in {out}"
+    )
+    return 0
+
+
+def load_world(options):
+    """(scenario, network) of --net and --scenario (and --junction on a foreign network)."""
+    from abts.envs.env import load_world as load
+    from abts.world.network import NetworkError
+    from abts.world.scenario import ScenarioError
+
+    try:
+        return load(options.net, options.scenario, junctions=options.junction)
+    except (NetworkError, ScenarioError) as err:
+        raise InputError(str(err)) from None
+
+
+def prepare_gui(cases) -> None:
+    """--gui: the case count fits and sumo-gui can open a window."""
+    check_gui_case_count(len(cases))
+    check_gui_runs()
+
+
+def check_ray(options) -> None:
+    """--ray: Ray is installed (it is an extra)."""
     if options.ray:
         try:
             import ray  # noqa: F401
         except ImportError:
             raise InputError("--ray needs Ray: pip install 'abts[ray]'") from None
-    out = prepare_out(options.out, options.fcd)
 
-    from tqdm import tqdm
 
-    from abts.evaluate import metrics, plots
-    from abts.evaluate.runner import EvalError, EvalSpec
+def traced_cases(cases, options) -> list:
+    """The representative cases whose traces are kept for the trajectory plots (--plots of them)."""
+    from abts.evaluate import plots
 
-    shown = plots.representative_cases(cases, options.plots) if options.plots else []
-    spec = EvalSpec(
+    return plots.representative_cases(cases, options.plots) if options.plots else []
+
+
+def eval_spec(options, policies, out: Path, shown):
+    """What every worker needs to play a case (:class:`abts.evaluate.runner.EvalSpec`)."""
+    from abts.evaluate.runner import EvalSpec
+
+    return EvalSpec(
         net=str(Path(options.net).resolve()),
         scenario=None if options.scenario is None else str(Path(options.scenario).resolve()),
         policies=tuple(policies),
@@ -435,24 +472,34 @@ def run(argv) -> int:
         gui_delay_ms=options.gui_delay,
         junctions=tuple(options.junction or ()),
     )
-    labels = [label for label, _ in policies]
+
+
+def play(spec, cases, options, out: Path):
+    """(results of :func:`run_cases`, seconds taken): every case with every policy, behind a progress bar.
+
+    FCD files a worker left half-written when it died are removed (its case was played again).
+    """
+    from tqdm import tqdm
+
     started = time.perf_counter()
     with tqdm(total=len(cases), desc="cases", unit="case", disable=None, file=sys.stderr) as bar:
-        try:
-            results = run_cases(spec, cases, options, progress=bar.update)
-        except EvalError as err:
-            print(f"abts-eval: error: {err}", file=sys.stderr)
-            return 1
+        results = run_cases(spec, cases, options, progress=bar.update)
     elapsed = time.perf_counter() - started
     if options.fcd:
         for leftover in (out / "fcd").glob(".*.tmp"):  # from a worker that died mid-episode
             leftover.unlink(missing_ok=True)
+    return results, elapsed
 
-    rows = [row for _, case_rows, _ in results for row in case_rows]
+
+def write_tables(out: Path, argv, options, scenario, network, spec, source: str, cases, policies, rows, elapsed) -> str:
+    """episodes.csv (one row per case and policy), summary.json and compare.md; returns compare.md's text."""
+    from abts.evaluate import metrics
+
+    labels = [label for label, _ in policies]
     atomic.write_text(out / "episodes.csv", csv_text(metrics.episode_columns(scenario, sites=not network.generated), rows))
     summary = metrics.summarise(rows, labels, scenario.is_static)
-    avoidable = sum(r["avoidable"] for r in rows if r["policy"] == labels[0])
-    drivable = sum(r["drivable"] for r in rows if r["policy"] == labels[0])
+    # whether a case is avoidable or drivable is the case's, not the policy's: read off the first policy's rows
+    avoidable, drivable = (sum(r[key] for r in rows if r["policy"] == labels[0]) for key in ("avoidable", "drivable"))
     report = {
         "scenario": scenario.name,
         "net": spec.net,
@@ -476,17 +523,21 @@ def run(argv) -> int:
         "command": ["abts-eval", *argv],
     }
     atomic.write_text(out / "summary.json", json.dumps(report, indent=2) + "\n")
-    table = metrics.compare_table(summary, labels)
-    header = (
+    compare = (
         f"# {scenario.name}: {len(cases)} cases ({source}), {avoidable} avoidable by a constant policy, "
-        f"{drivable} drivable safely\n\n"
+        f"{drivable} drivable safely\n\n" + metrics.compare_table(summary, labels)
     )
-    atomic.write_text(out / "compare.md", header + table)
+    atomic.write_text(out / "compare.md", compare)
+    return compare
 
-    traced = {case.case: case for case in shown}
+
+def write_plots(out: Path, scenario, shown, results, rows, labels) -> None:
+    """trajectory_<case>.png per traced case, their traces step by step in trajectories.csv, and outcome_map.png."""
+    from abts.evaluate import plots
+
     trajectory_rows = []
     by_case = {case_rows[0]["case"]: (case_rows, traces) for _, case_rows, traces in results if traces}
-    for name, case in traced.items():
+    for name, case in {case.case: case for case in shown}.items():
         case_rows, traces = by_case[name]
         plots.trajectory(out / f"trajectory_{_label(name)}.png", case, traces, {r["policy"]: r for r in case_rows}, scenario)
         for label, trace in traces.items():
@@ -496,13 +547,6 @@ def run(argv) -> int:
         header_cols = ["case", "policy", *[k for k in trajectory_rows[0] if k not in ("case", "policy")]]
         atomic.write_text(out / "trajectories.csv", csv_text(header_cols, trajectory_rows))
     plots.outcome_map(out / "outcome_map.png", rows, labels, scenario)
-
-    print(header + table, end="")
-    print(
-        f"\n{len(cases)} cases × {len(labels)} policies in {elapsed:.1f} s ({len(cases) / elapsed:.0f} cases/s); "
-        f"results in {out}"
-    )
-    return 0
 
 
 if __name__ == "__main__":

@@ -1,11 +1,11 @@
-"""Scenario 2's safety-box view for the rule-based baselines, taken from the environment's ``info``.
+"""The safety-box view for the rule-based baselines (scenarios 2 and 3), taken from the environment's ``info``.
+
+The environment reports, along the ego's and the foe's (the crossing car's, the pedestrian's) paths, how far
+each is from entering the safety box and from its rear leaving it (:func:`abts.envs.rules.situation`); yielding
+and "time to clear" need exactly that, so the baselines see what the rules judge.
 
 A pedestrian the ego's sensor does not see (``info["visible"]`` false) is no threat to a baseline:
 it brakes for what it can see, as the learned policy does.
-
-The environment reports, along each car's heading, how far it is from entering the
-safety box and from its rear leaving it (:func:`abts.envs.rules.situation`); yielding and
-"time to clear" need exactly that, so the baselines see what the rules judge.
 """
 
 from __future__ import annotations
@@ -16,18 +16,19 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class BoxView:
-    """Scenario 2, along each car's heading (m, m/s); negative distances lie behind the car's front."""
+    """Scenarios 2 and 3, along the ego's and the foe's paths (m, m/s); negative distances lie behind one's front."""
 
     ego_near_m: float
     """Ego front bumper to the safety box's near side (= ``info["gap_m"]``)."""
     ego_far_m: float
     """Distance the ego still drives until its rear bumper leaves the safety box (≤ 0: cleared)."""
     foe_near_m: float
+    """The foe's front to the safety box (= ``info["foe_to_box_m"]``)."""
     foe_far_m: float
-    """Distance the crossing car still drives until its rear leaves the safety box (≤ 0: cleared)."""
+    """Distance the foe still goes until its rear leaves the safety box (≤ 0: cleared)."""
     foe_speed: float
     sensed: bool = True
-    """Whether the ego's sensor sees the other mover now (a pedestrian behind a parked car: not yet)."""
+    """Whether the ego's sensor sees the foe now (a pedestrian behind a parked car: not yet)."""
 
     @property
     def ego_cleared(self) -> bool:
@@ -38,7 +39,7 @@ class BoxView:
         return self.foe_far_m <= 0.0
 
     def ego_clears_first(self, ego_speed: float) -> bool:
-        """At constant speeds, the ego's rear leaves the box before the crossing car's front enters it."""
+        """At constant speeds, the ego's rear leaves the box before the foe's front enters it."""
         if self.ego_cleared:
             return True
         if ego_speed <= 0.0:
@@ -48,7 +49,8 @@ class BoxView:
 
 
 def box_view(info: dict) -> BoxView | None:
-    """The box geometry of one step's ``info`` (None in scenario 1, which has no safety box)."""
+    """The box geometry of one step's ``info`` (None in scenario 1, which has no safety box; ``visible`` is in the
+    pedestrian's ``info`` only, the one foe that can be hidden)."""
     if "ego_to_clear_m" not in info:
         return None
     return BoxView(

@@ -12,10 +12,10 @@ With ``--ray`` each batch is a Ray task (retried up to three times if its worker
 dies).  On a cluster every node needs abts installed and the network, scenario
 and policy files, and the output folder (for FCD), at the same absolute paths.
 
-Test hook (used by the test suite to kill a worker): with
-``ABTS_EVAL_TEST_DIE_ON_CASE=<case name>`` and ``ABTS_EVAL_TEST_DIE_MARKER=<path>``
-a process that reaches that case while ``<path>`` does not exist creates it and
-exits at once with ``os._exit``.
+With ``--gui`` (:func:`run_in_window`) the window shows only the requested policies: they play
+in sumo-gui in a process of its own, while this process plays the oracle's and the drivability
+plans' episodes headless.  The window's process ends with ``os._exit`` once it has sent its
+results: under sumo-gui ``libsumo.close`` can wait for ever (:mod:`abts.world.stepper`).
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ class EvalSpec:
     """Cases whose full step traces come back (for plots); the others return metrics only."""
     sumo_seed: int = 0
     gui: bool = False
-    """Play the episodes live in sumo-gui (one process; no FCD)."""
+    """Play the requested policies live in sumo-gui (:func:`run_in_window`; no FCD)."""
     gui_delay_ms: float = REAL_TIME_DELAY_MS
     """sumo-gui's --delay: wall-clock ms per simulated second (1000: real time)."""
     junctions: tuple[str, ...] = ()
@@ -83,7 +83,7 @@ def make_policy(source: str, scenario):
     from abts.control.policy import load
 
     # One observation at a time: torch's intra-op threads only spin against the other workers
-    # (measured: 200 cases took 530 s with the default 2 threads beside a training run).
+    # (docs/experiments.md).
     torch.set_num_threads(1)
     return wrappers.Learned(load(source, scenario))
 
@@ -120,6 +120,11 @@ class _LastInfo:
 
     def record(self, info: dict, reward: float, view) -> None:
         self.info = info
+
+
+def case_rows(spec: EvalSpec, case: Case, classes: tuple[bool, bool], metrics: dict) -> list[dict]:
+    """episodes.csv's rows of one case: one per requested policy, in order; ``classes``: (avoidable, drivable)."""
+    return [episode_row(case, label, *classes, metrics[label]) for label, _ in spec.policies]
 
 
 class Worker:
@@ -168,7 +173,6 @@ class Worker:
         the case safely (outcome ``safe``: no collision, early stop or high speed); one of the oracle's, else
         the first of :func:`abts.control.baselines.drivable_plans` that does.
         """
-        _maybe_die(case)
         outcomes = [self._oracle_outcome(case, name) for name in baselines.ORACLE]
         avoidable = any(outcome != "collision" for outcome in outcomes)
         drivable = avoidable and (
@@ -178,6 +182,11 @@ class Worker:
 
     def run_case(self, index: int, case: Case, classes: tuple[bool, bool]):
         """The requested policies on one case; ``classes``: its (avoidable, drivable)."""
+        metrics, traces = self.play_policies(case)
+        return index, case_rows(self.spec, case, classes, metrics), traces
+
+    def play_policies(self, case: Case) -> tuple[dict, dict | None]:
+        """The requested policies on one case: {label: metrics}, and {label: trace columns} for a traced case."""
         metrics, traces = {}, {}
         for label, _source in self.spec.policies:
             fcd = None
@@ -194,8 +203,7 @@ class Worker:
             }
             if case.case in self.spec.trace_cases:
                 traces[label] = trace.columns()
-        rows = [episode_row(case, label, *classes, metrics[label]) for label, _ in self.spec.policies]
-        return index, rows, traces or None
+        return metrics, traces or None
 
     def run_batch(self, items):
         # The oracle's episodes of the whole batch come first, so the recorded episodes follow one
@@ -232,14 +240,6 @@ def close_local_worker() -> None:
         _WORKER = None
 
 
-def _maybe_die(case: Case) -> None:
-    target = os.environ.get("ABTS_EVAL_TEST_DIE_ON_CASE")
-    marker = os.environ.get("ABTS_EVAL_TEST_DIE_MARKER")
-    if target and marker and case.case == target and not os.path.exists(marker):
-        Path(marker).write_text(str(os.getpid()))
-        os._exit(3)
-
-
 def batches(cases: list[Case], workers: int) -> list[list[tuple[int, Case]]]:
     """Consecutive chunks, about four per worker (load balance) but at most BATCH_MAX_CASES cases each."""
     size = max(1, min(BATCH_MAX_CASES, math.ceil(len(cases) / (4 * max(workers, 1)))))
@@ -249,6 +249,8 @@ def batches(cases: list[Case], workers: int) -> list[list[tuple[int, Case]]]:
 
 def run_all(spec: EvalSpec, cases: list[Case], workers: int, use_ray: bool = False, progress=None):
     """Every case's result, in case order: a list of (index, rows, traces)."""
+    if spec.gui:
+        return run_in_window(spec, cases, progress)
     chunks = dict(enumerate(batches(cases, workers)))
     if use_ray:
         done = _run_ray(spec, chunks, workers, progress)
@@ -266,6 +268,79 @@ def run_all(spec: EvalSpec, cases: list[Case], workers: int, use_ray: bool = Fal
     results = [result for bid in sorted(done) for result in done[bid]]
     assert [r[0] for r in results] == list(range(len(cases))), "lost or repeated cases"
     return results
+
+
+def run_in_window(spec: EvalSpec, cases: list[Case], progress=None):
+    """Every case's result, in case order, the requested policies played in sumo-gui.
+
+    The window plays in a process of its own (:func:`_play_in_window`), so that it shows only those
+    policies and this process can classify the cases headless meanwhile (:meth:`Worker.classify`, the
+    same episodes as without the GUI); each case's rows join the two.
+    """
+    from dataclasses import replace
+
+    context = multiprocessing.get_context("spawn")
+    receiver, sender = context.Pipe(duplex=False)
+    window = context.Process(target=_play_in_window, args=(spec, cases, sender), name="abts-eval sumo-gui", daemon=True)
+    window.start()
+    sender.close()  # the window's process holds the only sending end: its exit ends the pipe
+    try:
+        classifier = Worker(replace(spec, gui=False, policies=()))
+        try:
+            classes = [classifier.classify(case) for case in cases]
+        finally:
+            classifier.close()
+        results = []
+        for index, case in enumerate(cases):
+            try:
+                kind, value = receiver.recv()
+            except EOFError:
+                window.join(5)
+                raise EvalError(
+                    f"sumo-gui's process ended (exit status {window.exitcode}) before case {case.case} was played; "
+                    "was its window closed?"
+                ) from None
+            if kind == "error":
+                raise value
+            metrics, traces = value
+            results.append((index, case_rows(spec, case, classes[index], metrics), traces))
+            if progress:
+                progress(1)
+        window.join()
+        return results
+    finally:
+        receiver.close()
+        if window.is_alive():
+            window.kill()
+            window.join()
+
+
+def _play_in_window(spec: EvalSpec, cases: list[Case], sender) -> None:
+    """The window's process: the requested policies on each case in sumo-gui, each case's (metrics, traces) sent when
+    it has played (or the error that stopped it); then the process ends at once, the window with it, without
+    ``libsumo.close``, which can wait for ever under sumo-gui."""
+    import pickle
+
+    status = 0
+    try:
+        worker = Worker(spec)
+        for case in cases:
+            sender.send(("case", worker.play_policies(case)))
+    except BaseException as err:  # whatever it is, the other process reports it
+        status = 1
+        try:
+            pickle.dumps(err)
+        except Exception:  # libsumo's exceptions do not pickle
+            err = RuntimeError(f"{type(err).__name__}: {err}")
+        try:
+            sender.send(("error", err))
+        except OSError:
+            pass  # the other process is gone (interrupted)
+    finally:
+        sender.close()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
 
 
 def _run_pool(spec, chunks, workers, progress):

@@ -1,8 +1,9 @@
 """Trainer configuration: one typed, frozen dataclass, its presets and its command line.
 
 Every field of :class:`TrainConfig` is a flag of ``abts-train`` (``actor_lr`` is
-``--actor-lr``); the help text is the field's docstring, read from this file, so
-it cannot drift from the code.  ``--preset paper`` is the paper's table (the
+``--actor-lr``); the help text is the field's docstring, read from the source (this
+file, and :mod:`abts.agent.ddpg` for the agent's fields, which TrainConfig inherits
+from ``DDPGConfig``), so it cannot drift from the code.  ``--preset paper`` is the paper's table (the
 dataclass defaults); ``--preset td3``, the default, is what made every shipped
 policy.  What the paper leaves open is marked "ours" with the reason.
 """
@@ -20,7 +21,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from abts.agent.actor_critic import PAPER_HIDDEN
 from abts.agent.ddpg import DDPGConfig
 from abts.envs.rules import OBS_FEATURES
 
@@ -48,28 +48,22 @@ BEST_BY = ("success", "collisions")
 
 
 @dataclass(frozen=True)
-class TrainConfig:
-    """Everything that decides a training run's result (the run folder's ``config.json``)."""
+class TrainConfig(DDPGConfig):
+    """Everything that decides a training run's result (the run folder's ``config.json``).
+
+    The agent's settings are :class:`abts.agent.ddpg.DDPGConfig`'s fields, inherited (their docstrings are there);
+    the fields below are the run's: its length and seeds, replay, exploration, reward terms, evaluations.
+    """
 
     episodes: int = 2000
     """Training episodes (paper: 2000 per scenario)."""
     seed: int = 0
     """The run's one seed. It seeds NumPy (replay sampling, noise, case sampling), torch (network initialisation)
     and SUMO's --seed."""
-    hidden: tuple[int, ...] = PAPER_HIDDEN
-    """Hidden layer sizes of actor and critic, leaky ReLU (paper: 400,200,100,200,400)."""
-    actor_lr: float = 5e-5
-    """Adam learning rate of the actor (paper: 5e-5)."""
-    critic_lr: float = 5e-4
-    """Adam learning rate of the critic (paper: 5e-4)."""
     buffer_size: int = 20_000
     """Replay buffer capacity in transitions (paper: 20000)."""
     batch_size: int = 16
     """Minibatch size of one update (paper: 16)."""
-    gamma: float = 0.99
-    """Discount factor γ (paper: 0.99)."""
-    tau: float = 0.001
-    """Soft target update factor τ (paper: 0.001). After every update, target ← (1 − τ)·target + τ·online."""
     learning_starts: int = 16
     """Transitions collected before the first update (ours: one minibatch; the paper states no warm-up)."""
     random_steps: int = 0
@@ -77,18 +71,6 @@ class TrainConfig:
     varied experience instead of the actor's."""
     updates_per_step: int = 1
     """Gradient updates per environment step (paper, DDPG: 1)."""
-    critics: int = 1
-    """Critics: 1 is DDPG (paper), 2 is TD3's clipped double Q. With 2, the target is the smaller of the two target
-    critics' values."""
-    target_noise: float = 0.0
-    """TD3's target policy smoothing: std of the noise on the target action (paper: 0). Gaussian, in action units."""
-    target_noise_clip: float = 0.5
-    """Bound of the target policy noise (TD3: 0.5)."""
-    policy_delay: int = 1
-    """Actor and target updates run every this many critic updates (paper, DDPG: 1; TD3: 2)."""
-    pre_activation_weight: float = 0.0
-    """Weight of the actor's pre-activation penalty (paper: 0). Adds w·mean(x²) of the pre-tanh output to the actor
-    loss, which keeps tanh out of saturation."""
     ou_theta: float = 0.15
     """Ornstein-Uhlenbeck mean reversion θ per unit of ou_dt (ours: the DDPG paper's, 2015; the braking paper
     names the process only)."""
@@ -99,8 +81,7 @@ class TrainConfig:
     noise_scale: float = 1.0
     """Multiplier on the OU noise at the first episode (paper: 1, the process as given)."""
     noise_decay: float = 1.0
-    """Per-episode multiplicative decay of noise_scale (paper: none; decay changed nothing in a probe of the paper's
-    set-up)."""
+    """Per-episode multiplicative decay of noise_scale (paper: none)."""
     noise_scale_min: float = 0.0
     """Lower bound of the decayed noise_scale."""
     obs_scale_position_m: float = 50.0
@@ -157,8 +138,8 @@ class TrainConfig:
     checkpoint_every: int = 10
     """Write last.pt every this many episodes. Also at every evaluation, on Ctrl-C and at the end."""
     torch_threads: int = 1
-    """torch intra-op threads. 1 when runs share the cores (tools/results.py --jobs 2); a lone run on 2 idle cores
-    trains about 1.2× faster with 2, with the same logs here (docs/performance.md)."""
+    """torch intra-op threads. 1 when runs share the cores (tools/results.py --jobs 2); a lone run on idle cores
+    may train faster with more (docs/performance.md)."""
     envs: int = 1
     """Scenario copies stepped in one libsumo simulation (abts.envs.vector). 1 is the paper's single environment."""
 
@@ -177,7 +158,7 @@ class TrainConfig:
 
     def agent_config(self) -> DDPGConfig:
         """The agent's settings (:class:`abts.agent.ddpg.DDPGConfig`) in this configuration."""
-        return DDPGConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(DDPGConfig) if hasattr(self, f.name)})
+        return DDPGConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(DDPGConfig)})
 
     def observation_scale(self, history_steps: int) -> np.ndarray:
         """Per-input divisor of the observation: positions by obs_scale_position_m, velocities by obs_scale_velocity_mps
@@ -256,7 +237,7 @@ PRESETS: dict[str, dict] = {
         "episodes": 1000,  # paper 2000: learning levels off well before (the paper: after 700–750)
         "actor_lr": 1e-4,  # paper 5e-5; 1e-4 / 1e-3 are Lillicrap et al.'s DDPG values
         "critic_lr": 1e-3,  # paper 5e-4
-        "batch_size": 64,  # paper 16; Lillicrap et al.'s 64: less noisy gradients for about 1.3× the update cost
+        "batch_size": 64,  # paper 16; Lillicrap et al.'s 64: less noisy gradients for a dearer update
         "random_steps": 2000,  # paper: none; a uniformly random warm-up before the actor acts
         "learning_starts": 2000,  # paper: not stated (ours 16); first update after the warm-up
         "noise_decay": 0.997,  # paper: constant noise; decays to noise_scale_min
@@ -274,8 +255,8 @@ PRESETS: dict[str, dict] = {
         "reward_jerk": 0.5,  # paper: no comfort term; penalises sudden pedal changes
         "reward_hard_brake": 2.0,  # paper: no comfort term; braking harder than 3.4 m/s² costs quadratically more,
         # so a stop spreads its braking more evenly over its length
-        "eval_cases": 200,  # ours, not the paper's (trainer default 50): 50 cases saturate at 100 % safe,
-        # so best.pt stopped improving; 200 still separate the checkpoints
+        "eval_cases": 200,  # ours, not the paper's (trainer default 50): on 50 cases good checkpoints all reach
+        # 100 % safe and best.pt cannot tell them apart; 200 separate them
     },
 }
 
@@ -350,14 +331,14 @@ def preset(name: str, **overrides) -> TrainConfig:
 
 
 def field_docs(cls=TrainConfig) -> dict[str, str]:
-    """Each field's docstring (the string literal after it in the class body)."""
-    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-    body = tree.body[0].body
+    """Each field's docstring (the string literal after it in the body of the class that declares it)."""
     docs = {}
-    for node, after in zip(body, body[1:]):
-        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
-            if isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str):
-                docs[node.target.id] = " ".join(after.value.value.split())
+    for declaring in reversed([c for c in cls.__mro__ if dataclasses.is_dataclass(c)]):  # DDPGConfig's, then ours
+        body = ast.parse(textwrap.dedent(inspect.getsource(declaring))).body[0].body
+        for node, after in zip(body, body[1:]):
+            doc = after.value.value if isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant) else None
+            if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(doc, str):
+                docs[node.target.id] = " ".join(doc.split())
     return docs
 
 

@@ -35,8 +35,7 @@ from abts.world.scenario import Scenario
 
 PROG = "abts-train"
 CHECKPOINT_FORMAT = "abts-train-2"
-"""Version 2 keeps raw observations in the replay buffer (the networks scale them); version 1 kept scaled ones."""
-OLDER_FORMATS = ("abts-train-1",)
+"""The ``format`` entry of a checkpoint; ``--resume`` and ``--init-from`` take no other."""
 METRICS_COLUMNS = (
     "episode",
     "return",
@@ -225,20 +224,14 @@ def checkpoint_format(state) -> str | None:
 
 
 def load_checkpoint(run_dir: Path) -> dict:
-    """``run_dir/last.pt``, to resume from; an older abts's or a foreign file is refused."""
+    """``run_dir/last.pt``, to resume from; a file of another format is refused."""
     path = run_dir / "last.pt"
     if not run_dir.is_dir():
         raise TrainError(f"--resume {run_dir}: no such run folder")
     if not path.is_file():
         raise TrainError(f"--resume {run_dir}: no checkpoint last.pt in it (not an abts-train run folder?)")
     state = read_checkpoint(path)
-    found = checkpoint_format(state)
-    if found in OLDER_FORMATS:
-        raise TrainError(
-            f"{path}: written by an older abts (format {found!r}); continue the run with that version, "
-            "or start a new one from its networks with --init-from"
-        )
-    if found != CHECKPOINT_FORMAT:
+    if checkpoint_format(state) != CHECKPOINT_FORMAT:
         raise TrainError(f"{path}: not an abts-train checkpoint (expected format {CHECKPOINT_FORMAT!r})")
     return state
 
@@ -280,11 +273,6 @@ def check_out(out: Path) -> None:
         raise TrainError(f"--out {out}: {what}; choose a new folder, or continue it with --resume {out}")
 
 
-def _with_obs_scale(networks: dict, names: tuple[str, ...], obs_scale: torch.Tensor) -> dict:
-    """An older checkpoint's network states, given the ``obs_scale`` buffer the networks now carry."""
-    return {**networks, **{name: {"obs_scale": obs_scale, **networks[name]} for name in names if name in networks}}
-
-
 def load_init(source: Path, config: TrainConfig, scenario: Scenario, obs_scale: np.ndarray) -> tuple[dict, dict]:
     """(agent state, what the run records of it) of ``--init-from SOURCE``: a run folder or a checkpoint file."""
     path = source / "last.pt" if source.is_dir() else source
@@ -295,7 +283,7 @@ def load_init(source: Path, config: TrainConfig, scenario: Scenario, obs_scale: 
         state = read_checkpoint(path, data)
     except TrainError as err:
         raise TrainError(f"--init-from {err}") from None
-    if checkpoint_format(state) not in (CHECKPOINT_FORMAT, *OLDER_FORMATS):
+    if checkpoint_format(state) != CHECKPOINT_FORMAT:
         raise TrainError(
             f"--init-from {path}: not an abts-train checkpoint (a policy file such as evals/ or "
             "policies/ holds no critics: give a run's last.pt or best.pt)"
@@ -309,9 +297,8 @@ def load_init(source: Path, config: TrainConfig, scenario: Scenario, obs_scale: 
             )
     policy_from_dict(state["policy"]).check_layout(scenario, f"--init-from {path}")  # the kind may differ
     agent = DDPG(obs_scale, config.agent_config(), config.batch_size)
-    networks = _with_obs_scale(state["agent"], agent.network_names(), agent.actor.obs_scale)
     try:  # the shapes fit now; a damaged file still may not
-        agent.load_networks(networks)
+        agent.load_networks(state["agent"])
     except (KeyError, RuntimeError) as err:
         raise TrainError(f"--init-from {path}: its networks do not load ({str(err).splitlines()[0]})") from None
     record = {
@@ -320,7 +307,7 @@ def load_init(source: Path, config: TrainConfig, scenario: Scenario, obs_scale: 
         "scenario_name": state["run"].get("scenario_name"),
         "sha256": hashlib.sha256(data).hexdigest(),
     }
-    return networks, record
+    return state["agent"], record
 
 
 def write_config(out: Path, resolved: dict) -> None:

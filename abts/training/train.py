@@ -188,7 +188,7 @@ def evaluation_result(scenarios: list, episode: int, played: list) -> dict:
 
 
 def run_nets(run: dict) -> list[str]:
-    """The run's network files (older runs record one as a string)."""
+    """The run's network files: ``run["net"]`` is the path of its one network, or the list of several."""
     return [run["net"]] if isinstance(run["net"], str) else list(run["net"])
 
 
@@ -222,9 +222,8 @@ def make_env(config: TrainConfig, run: dict):
     )
 
 
-def evaluation_cases(env, count: int, seed: int):
-    """The trainer's fixed evaluation cases, drawn where the training environment plays."""
-    single = env.env if isinstance(env, OneCopy) else env
+def evaluation_cases(single, count: int, seed: int):
+    """The trainer's fixed evaluation cases, drawn where the training environment (``Trainer.single_env``) plays."""
     if hasattr(single, "sample_cases"):  # several networks
         return single.sample_cases(count, seed)
     return sample_cases(single.scenario, count, seed, single.core.sampling_sites)
@@ -258,8 +257,8 @@ class Trainer:
             config.envs, config.ou_theta, config.ou_sigma, config.ou_dt, np.random.default_rng(noise_seed)
         )
         self.rollout = Rollout(self.env, self.agent, replay, noise, config)
-        self.eval_cases = evaluation_cases(self.env, config.eval_cases, config.eval_seed)
-        single = self.env.env if isinstance(self.env, OneCopy) else self.env
+        self.eval_cases = evaluation_cases(self.single_env, config.eval_cases, config.eval_seed)
+        single = self.single_env
         self.eval_scenarios = [
             single.scenario_of(case) if getattr(single, "mixture", False) else self.scenario for case in self.eval_cases
         ]
@@ -278,11 +277,18 @@ class Trainer:
     def episodes_done(self) -> int:
         return self.rollout.episodes_done
 
+    @property
+    def single_env(self):
+        """The environment itself: a single copy's (an AbtsEnv, or a NetworkChoice of several networks) without
+        its :class:`abts.training.rollout.OneCopy` view; K copies' vector environment as it is.  The evaluations
+        play in it, and it knows the cases and scenarios of a mixture."""
+        return self.env.env if isinstance(self.env, OneCopy) else self.env
+
     # -- checkpoints --
 
     def policy(self) -> Policy:
         info = {**self.config.to_dict(), "net": self.run_info["net"], "scenario": self.run_info["scenario"]}
-        single = self.env.env if isinstance(self.env, OneCopy) else self.env
+        single = self.single_env
         mixture = single.scenario_names if getattr(single, "mixture", False) else None
         return Policy(self.agent.actor, describe_scenario(self.scenario, self.config.observe_friction, mixture), info)
 
@@ -318,8 +324,7 @@ class Trainer:
 
     def evaluate(self) -> dict:
         """Greedy (noise-free) episodes on the fixed case set; the training generators are not touched."""
-        single = self.env.env if isinstance(self.env, OneCopy) else self.env
-        played = play_cases(single, self.eval_cases, self.policy())
+        played = play_cases(self.single_env, self.eval_cases, self.policy())
         self.rollout.restart()  # the copies were used for the evaluation: training episodes start afresh
         return evaluation_result(self.eval_scenarios, self.episodes_done, played)
 

@@ -1,2 +1,1 @@
-"""The world abts simulates: scenario files, SUMO networks (generated or read), sites, the vehicle model, the libsumo
-stepper."""
+"""The world abts simulates: scenarios, cases, SUMO networks, sites, the vehicle model and the libsumo stepper."""

@@ -23,6 +23,8 @@ KINDS = ("static_obstacle", "stop_sign", "intersection", "pedestrian")
 STATIC_KINDS = ("static_obstacle", "stop_sign")
 #: Kinds judged by the paper's scenario-2 logic: a safety box that both movers must not occupy at once.
 BOX_KINDS = ("intersection", "pedestrian")
+#: What the intersection's collision is judged on (``[episode] zone``): the paper's box, or the paths' conflict zone.
+ZONES = ("box", "conflict")
 
 
 #: A road friction coefficient above this is a typo, not a road (racing slicks on a dry track reach about 1.5).
@@ -110,6 +112,10 @@ class Episode:
     stopped_speed_mps: float
     intersection_speed_limit_mps: float | None = None
     restart_grace_s: float | None = None
+    zone: str = "box"
+    """The intersection: where "both cars in it at once" is a collision.  ``box``, the paper's: the junction's
+    area widened by the safety distance on every side; ``conflict``: each path's stretch of the two paths'
+    conflict zone (:mod:`abts.world.conflict`), which does not grow with the junction."""
 
 
 @dataclass(frozen=True)
@@ -225,14 +231,6 @@ class Scenario:
 
 _SECTIONS = {"road": Road, "cases": CaseRanges, "vehicle": Vehicle, "episode": Episode, "reward": RewardWeights}
 _TOML_NAME = {"lambda_": "lambda"}
-_RENAMED = {
-    "ego_speed_mps": "ego_speed",
-    "foe_speed_mps": "foe_speed",
-    "obstacle_distance_m": "obstacle_distance",
-    "ego_distance_m": "ego_distance",
-    "foe_distance_m": "foe_distance",
-}
-"""[cases] keys of older scenario files: the ranges now carry the names of the case keys they sample."""
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -300,9 +298,7 @@ def _build(cls, table: dict, where: str):
     by_toml = {_TOML_NAME.get(name, name): name for name in fields}
     for key in table:
         if key not in by_toml:
-            renamed = _RENAMED.get(key)
-            hint = f"; it is now '{renamed}', the case key's name" if renamed in by_toml else ""
-            raise ScenarioError(f"{where} unknown key '{key}' (expected one of {sorted(by_toml)}){hint}")
+            raise ScenarioError(f"{where} unknown key '{key}' (expected one of {sorted(by_toml)})")
     values = {}
     for toml_key, name in by_toml.items():
         field = fields[name]
@@ -322,6 +318,10 @@ def _coerce(value, hint, where: str):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ScenarioError(f"{where}: expected a finite number, got {value!r}")
         return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ScenarioError(f"{where}: expected a string, got {value!r}")
+        return value
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ScenarioError(f"{where}: expected an integer, got {value!r}")
@@ -409,6 +409,10 @@ def _check_kind_keys(s: Scenario, fail) -> None:
         fail("episode", "intersection_speed_limit_mps", "required for kind 'intersection'")
     if not s.has_box and s.episode.intersection_speed_limit_mps is not None:
         fail("episode", "intersection_speed_limit_mps", f"does not apply to kind '{s.kind}'")
+    if s.episode.zone not in ZONES:
+        fail("episode", "zone", f"must be one of {list(ZONES)}, got {s.episode.zone!r}")
+    if s.kind != "intersection" and s.episode.zone != "box":
+        fail("episode", "zone", f"applies to kind 'intersection' only (the pedestrian's box is its own body), not '{s.kind}'")
 
 
 def _check_room(s: Scenario, fail) -> None:

@@ -4,9 +4,14 @@ A **site** is a junction approach for the ego and, for the intersection kind, a 
 approach whose connection conflicts with the ego's (``node.areFoes`` over the junction's
 ``<request>`` bits, the relation libsumo's ``lane.getInternalFoes`` reports).  Merges
 (both connections into the same outgoing edge) are left out; straight crossings and
-turns across oncoming traffic are in.  For the stop-sign kind the ego's stop line is the
-end of its approach lane; for the static-obstacle kind a stopped car waits there, its
-front bumper at the stop line.
+turns across oncoming traffic are in.  A junction SUMO writes no ``<request>`` for (an
+``unregulated`` one: nobody yields, and libsumo reports no internal foes there either)
+has its conflicts read from its connections' own shapes: two connections conflict when
+their centre lines through the junction come closer than a car's width, so two such
+cars could touch (:func:`_conflicting_pairs`; docs/experiments.md compares the rule with
+the ``<request>`` bits of every junction that has them).  For the stop-sign kind the
+ego's stop line is the end of its approach lane; for the static-obstacle kind a stopped
+car waits there, its front bumper at the stop line.
 
 Each car follows a :class:`CarPath`: a run-up of upstream edges, the approach, the junction's
 internal lanes, and an exit of downstream edges, lane by lane, in **route coordinates**
@@ -34,13 +39,15 @@ from pathlib import Path
 
 import numpy as np
 
+from abts.world.conflict import conflict_stretches
+
 #: Passenger cars only: sidewalks, rails and bus lanes are no approach for the ego.
 VCLASS = "passenger"
 #: How far upstream and downstream paths are searched beyond what the scenario needs (m): listing shows more room.
 SEARCH_EXTRA_M = 40.0
 _SAMPLE_STEP_M = 0.5
 """Grid of front positions the safety box is first searched on; a body is 5 m long, so none slips through."""
-_CACHE_VERSION = "sites-1"
+_CACHE_VERSION = "sites-2"
 
 
 class SiteError(ValueError):
@@ -67,6 +74,10 @@ class CarPath:
     """The same for the junction's own outline (no safety distance)."""
     conflict_m: float = math.nan
     """Where this path first meets the other car's (intersection kind), from the start of ``edges[0]``."""
+    zone_m: tuple[float, float] = (math.nan, math.nan)
+    """The conflict zone's stretch (intersection kind): front coordinates from which the body, lengthened by the
+    safety distance at both ends, overlaps the other car's corridor, and after which it has left it
+    (:mod:`abts.world.conflict`); (nan, nan) where the two paths never come that close."""
 
     @property
     def run_up_m(self) -> float:
@@ -490,15 +501,72 @@ def _passenger_connections(node):
     ]
 
 
-def _conflicting_pairs(node, connections):
-    """(ego connection, foe connection) pairs from different approaches that conflict, merges left out."""
+def _centre_line(net, connection) -> np.ndarray:
+    """A connection's centre line through the junction: its internal lanes, else (a network built without internal
+    links) the straight gap from the end of its approach lane to the start of its outgoing lane."""
+    points = [p[:2] for lane in _via_lanes(net, connection) for p in lane.getShape()]
+    if len(points) < 2:
+        points = [connection.getFromLane().getShape()[-1][:2], connection.getToLane().getShape()[0][:2]]
+    return np.asarray(points, float)
+
+
+def _polyline_gap(a: np.ndarray, b: np.ndarray) -> float:
+    """Least distance between two polylines (m); 0 where they cross."""
+    ax, ay, bx, by = (v[:, None] for v in (a[:-1, 0], a[:-1, 1], a[1:, 0], a[1:, 1]))
+    px, py, qx, qy = (v[None, :] for v in (b[:-1, 0], b[:-1, 1], b[1:, 0], b[1:, 1]))
+    d1 = _cross(bx - ax, by - ay, px - ax, py - ay)
+    d2 = _cross(bx - ax, by - ay, qx - ax, qy - ay)
+    d3 = _cross(qx - px, qy - py, ax - px, ay - py)
+    d4 = _cross(qx - px, qy - py, bx - px, by - py)
+    crossing = ((d1 * d2) < 0) & ((d3 * d4) < 0)
+    gap = np.minimum.reduce(
+        [
+            _point_segment_distance(ax, ay, px, py, qx, qy),
+            _point_segment_distance(bx, by, px, py, qx, qy),
+            _point_segment_distance(px, py, ax, ay, bx, by),
+            _point_segment_distance(qx, qy, ax, ay, bx, by),
+        ]
+    )
+    return float(np.where(crossing, 0.0, gap).min())
+
+
+def _junction_foes(node, link_a: int, link_b: int) -> bool | None:
+    """The junction's own answer, from its ``<request>`` rows; None for a link without one.
+
+    SUMO writes no ``<request>`` for an ``unregulated`` junction (netconvert builds no right-of-way logic there),
+    and sumolib's ``areFoes`` then raises KeyError.
+    """
+    try:
+        return node.areFoes(link_a, link_b)
+    except KeyError:
+        return None
+
+
+def _conflicting_pairs(net, node, connections, width_m: float):
+    """(ego connection, foe connection) pairs from different approaches that conflict, merges left out.
+
+    The junction's ``<request>`` bits say which conflict; where it has none, two connections conflict when their
+    centre lines come closer than ``width_m`` (a car's width): two cars driving them could touch.  On the junctions
+    that do have ``<request>`` rows this geometric rule gives their answer for 99 % of such pairs
+    (docs/experiments.md).
+    """
     index = {id(c): node.getLinkIndex(c) for c in connections}
+    lines = {}
+
+    def line(connection):
+        if id(connection) not in lines:
+            lines[id(connection)] = _centre_line(net, connection)
+        return lines[id(connection)]
+
     pairs = {}
     for a in connections:
         for b in connections:
             if a.getFrom() == b.getFrom() or a.getTo() == b.getTo() or index[id(a)] < 0 or index[id(b)] < 0:
                 continue
-            if not node.areFoes(index[id(a)], index[id(b)]):
+            foes = _junction_foes(node, index[id(a)], index[id(b)])
+            if foes is None:
+                foes = _polyline_gap(line(a), line(b)) < width_m
+            if not foes:
                 continue
             key = (a.getFrom().getID(), a.getTo().getID(), b.getFrom().getID(), b.getTo().getID())
             pairs.setdefault(key, (a, b))  # the lowest lanes of each approach (connections come in lane order)
@@ -522,7 +590,7 @@ def derive_sites(net_path: str | Path, needs: Needs, junctions=None, fixed=None)
         if fixed is not None:
             chosen = _fixed_at(node, connections, fixed, needs.kind)
         elif needs.kind == "intersection":
-            chosen = list(_conflicting_pairs(node, connections).values())
+            chosen = list(_conflicting_pairs(net, node, connections, needs.width_m).values())
         else:
             chosen = _approaches(connections)
         memo = {}
@@ -531,6 +599,34 @@ def derive_sites(net_path: str | Path, needs: Needs, junctions=None, fixed=None)
             if site is not None:
                 sites.append(site)
     return sites
+
+
+def why_no_sites(net_path: str | Path, needs: Needs) -> str:
+    """Why :func:`derive_sites` finds no site on a network, in one clause: the first of its steps nothing passes.
+
+    The network is read again (only asked when there is no site, so the site cache keeps its format).
+    """
+    import sumolib
+
+    net = sumolib.net.readNet(str(net_path), withInternal=True)
+    nodes = [n for n in net.getNodes() if n.getType() not in ("internal", "dead_end")]
+    if not nodes:
+        return "it has no junction but dead ends" if net.getNodes() else "it has no junction"
+    driven = [(n, cs) for n in nodes if (cs := _passenger_connections(n))]
+    if not driven:
+        return f"passenger cars may drive through none of its {len(nodes)} junctions"
+    if needs.kind != "intersection":  # each approach passenger cars drive is a site of the static kinds
+        return f"its {len(driven)} junctions passenger cars drive through give no {needs.kind} site"
+    crossings = [(n, cs) for n, cs in driven if len({c.getFrom().getID() for c in cs}) >= 2]
+    if not crossings:
+        return f"none of the {len(driven)} junctions passenger cars drive through has two approaches"
+    pairs = sum(len(_conflicting_pairs(net, n, cs, needs.width_m)) for n, cs in crossings)
+    if not pairs:
+        return (
+            f"at none of its {len(crossings)} junctions with two or more approaches does a path conflict with one "
+            "from another approach (merges and forks only)"
+        )
+    return f"none of its {pairs} pairs of conflicting paths reaches the junction's outline"
 
 
 def _approaches(connections):
@@ -575,8 +671,11 @@ def _site(net, node, connections, pair, needs: Needs, memo: dict) -> Site | None
     if math.isnan(ego.box_m[0]) or math.isnan(foe.box_m[0]):
         return None  # a path that never touches the junction's outline: no safety box to judge
     ego_conflict, foe_conflict = _conflict(ego_line, ego, foe_line, foe)
-    ego = CarPath(**{**asdict(ego), "conflict_m": ego_conflict})
-    foe = CarPath(**{**asdict(foe), "conflict_m": foe_conflict})
+    ego_zone, foe_zone = conflict_stretches(
+        ego_line, ego, foe_line, foe, needs.length_m, needs.width_m, needs.safety_distance_m
+    )
+    ego = CarPath(**{**asdict(ego), "conflict_m": ego_conflict, "zone_m": ego_zone})
+    foe = CarPath(**{**asdict(foe), "conflict_m": foe_conflict, "zone_m": foe_zone})
     footprint |= set(foe.edges) | foe_nodes | ({tls} if tls else set())
     return Site(
         **values,
@@ -668,6 +767,8 @@ def usable(site: Site, needs: Needs) -> str:
             continue
         if path.run_up_m + 1e-9 < needs.run_up_m:
             return f"{name} run-up {path.run_up_m:.1f} m < {needs.run_up_m:.1f} m"
+        if site.foe is not None and math.isnan(path.zone_m[0]):
+            return "the two paths never come within a car's width of each other: no conflict zone"
         need = 0.0 if math.isnan(path.box_m[1]) else path.box_m[1] - path.stop_m + EXIT_BEYOND_BOX_M
         if path.exit_m + 1e-9 < need:
             return f"{name} exit {path.exit_m:.1f} m < {need:.1f} m"

@@ -25,7 +25,18 @@ over raises a clear error when used again.
 With ``gui=True`` libsumo runs ``sumo-gui`` (from the eclipse-sumo wheel) instead: the
 same simulation, stepped by the same calls, drawn live.  sumo-gui cannot reload
 (``libsumo.load`` is not implemented for it, SUMO 1.28), so such a stepper records no
-FCD; its episodes replace the cars in the one running simulation.
+FCD; its episodes replace the cars in the one running simulation.  Two more facts of
+libsumo under sumo-gui (SUMO 1.28):
+
+* ``libsumo.start`` returns once the window's thread has the network, before that thread
+  has read the route file (the vehicle types) and started the simulation: a car added at
+  once may find no type.  The first step waits for both, so a GUI stepper takes it
+  before it places any car;
+* ``libsumo.close`` tells the window's event loop to stop but does not wake it, and then
+  waits for it: once the window has drawn the last step its loop sleeps until the next
+  X event, and the wait can last for ever (the likelier, the longer sumo-gui's ``--delay``
+  lets it rest between steps).  A process that has no SUMO output to finish can end
+  without closing instead (:func:`abts.evaluate.runner.run_in_window`).
 """
 
 from __future__ import annotations
@@ -245,6 +256,8 @@ class SumoStepper:
         _take_over()
         libsumo.start(self._command())
         _owner, self._running, self._taken_over = self, True, False
+        if self.gui:  # sumo-gui has read the route file (the cars' vehicle types) once it steps
+            _simulation_step(0.0)
         self._forget_vehicles()
 
     def restart(self, fcd_path: str | None = None) -> None:

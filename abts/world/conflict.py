@@ -1,0 +1,121 @@
+"""The conflict zone of two paths: along each car's path, the stretch where the car can meet the other one.
+
+The paper's safety box is the junction's area widened by the safety distance, so it grows with the junction:
+on a wide junction two cars "in the box at once" may be 40 m apart.  The conflict zone asks the question on
+the paths themselves (as CommonRoad-RL's conflict zones do on lanelets): the **stretch** of a car's path is
+the range of front-bumper route coordinates at which its body, lengthened by the safety distance at both
+ends, overlaps the other car's **corridor**: every point within half the other car's width of the other
+path's centre line.  Both cars inside their stretches at the same time is a collision.  At a right-angle
+crossing the stretch is the car's length, twice the safety distance and the corridor's width long.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: Front positions a stretch is first searched on (m); a lengthened body is 15 m long, so none slips through.
+_SAMPLE_STEP_M = 0.25
+#: How far beyond the junction (m) a corridor and a stretch are sought, beyond the lengthened body's reach.
+_REACH_M = 20.0
+
+
+def _cross(ax, ay, bx, by):
+    return ax * by - ay * bx
+
+
+def _point_segment_distance(px, py, ax, ay, bx, by):
+    dx, dy = bx - ax, by - ay
+    length2 = np.maximum(dx * dx + dy * dy, 1e-18)
+    t = np.clip(((px - ax) * dx + (py - ay) * dy) / length2, 0.0, 1.0)
+    return np.hypot(px - (ax + t * dx), py - (ay + t * dy))
+
+
+def centre_segments(line, lo_m: float, hi_m: float) -> np.ndarray:
+    """The centre line of ``line`` between route coordinates ``lo_m`` and ``hi_m`` as segments (M, 2, 2)."""
+    inner = line.s[(line.s > lo_m) & (line.s < hi_m)]
+    x, y, _ = line.at(np.concatenate([[lo_m], inner, [hi_m]]))
+    points = np.stack([x, y], -1)
+    return np.stack([points[:-1], points[1:]], axis=1)
+
+
+def rectangle_segment_distance(rects: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """Distance (N,) from each rectangle (N, 4, 2) to the nearest of the segments (M, 2, 2); 0 where one touches."""
+    a, b = rects, np.roll(rects, -1, axis=1)
+    ax, ay, bx, by = (v[:, :, None] for v in (a[..., 0], a[..., 1], b[..., 0], b[..., 1]))
+    px, py, qx, qy = (v[None, None, :] for v in (segments[:, 0, 0], segments[:, 0, 1], segments[:, 1, 0], segments[:, 1, 1]))
+    d1 = _cross(bx - ax, by - ay, px - ax, py - ay)
+    d2 = _cross(bx - ax, by - ay, qx - ax, qy - ay)
+    d3 = _cross(qx - px, qy - py, ax - px, ay - py)
+    d4 = _cross(qx - px, qy - py, bx - px, by - py)
+    crossing = ((d1 * d2) <= 0) & ((d3 * d4) <= 0)
+    gap = np.minimum.reduce(
+        [
+            _point_segment_distance(ax, ay, px, py, qx, qy),
+            _point_segment_distance(bx, by, px, py, qx, qy),
+            _point_segment_distance(px, py, ax, ay, bx, by),
+            _point_segment_distance(qx, qy, ax, ay, bx, by),
+        ]
+    )
+    gap = np.where(crossing, 0.0, gap).min(axis=(1, 2))
+    # a segment wholly inside a (convex) rectangle: its first point on the inner side of all four edges
+    side = _cross(bx - ax, by - ay, px - ax, py - ay)
+    inside = ((side >= 0).all(axis=1) | (side <= 0).all(axis=1)).any(axis=1)
+    return np.where(inside, 0.0, gap)
+
+
+def _bodies(line, s, length_m: float, width_m: float) -> np.ndarray:
+    """Corners (N, 4, 2) of car bodies whose front bumper is at coordinates ``s``, along the path's heading there."""
+    x, y, h = line.at(s)
+    c, sn = np.cos(h), np.sin(h)
+    nx, ny = -sn * width_m / 2, c * width_m / 2
+    rx, ry = x - length_m * c, y - length_m * sn
+    corners = [(x + nx, y + ny), (x - nx, y - ny), (rx - nx, ry - ny), (rx + nx, ry + ny)]
+    return np.stack([np.stack(corner, -1) for corner in corners], axis=1)
+
+
+def stretch(
+    line, lo_m: float, hi_m: float, other: np.ndarray, half_width_m: float, length_m: float, width_m: float, margin_m: float
+) -> tuple[float, float]:
+    """(first, last) front coordinates in [lo_m, hi_m] at which the body, lengthened by ``margin_m`` at both ends,
+    comes within ``half_width_m`` of the centre segments ``other``; (nan, nan) if it never does.
+    Boundaries are refined to about 1e-5 m."""
+
+    def touches(s):
+        s = np.atleast_1d(np.asarray(s, float))
+        bodies = _bodies(line, s + margin_m, length_m + 2 * margin_m, width_m)
+        return rectangle_segment_distance(bodies, other) <= half_width_m
+
+    grid = np.arange(lo_m, hi_m + _SAMPLE_STEP_M, _SAMPLE_STEP_M)
+    hits = np.flatnonzero(touches(grid))
+    if not len(hits):
+        return math.nan, math.nan
+
+    def refine(outside, inside):
+        for _ in range(3):
+            points = np.linspace(outside, inside, 41)
+            hit = np.flatnonzero(touches(points))[0]
+            outside, inside = points[max(hit - 1, 0)], points[hit]
+        return float(inside)
+
+    first, last = hits[0], hits[-1]
+    start = float(grid[first]) if first == 0 else refine(grid[first - 1], grid[first])
+    end = float(grid[last]) if last == len(grid) - 1 else refine(grid[last + 1], grid[last])
+    return start, end
+
+
+def _window(path, reach_m: float) -> tuple[float, float]:
+    """Route coordinates from ``reach_m`` before a path's stop line to ``reach_m`` past its way through the junction."""
+    return max(path.stop_m - reach_m, 0.0), path.edge_start_m[path.approach + 1] + reach_m
+
+
+def conflict_stretches(line_a, path_a, line_b, path_b, length_m: float, width_m: float, margin_m: float):
+    """Each path's stretch against the other's corridor: ((a_first, a_last), (b_first, b_last))."""
+    reach = length_m + 2 * margin_m + _REACH_M
+    windows = [_window(path_a, reach), _window(path_b, reach)]
+    centres = [centre_segments(line, *window) for line, window in zip((line_a, line_b), windows)]
+    return tuple(
+        stretch(line, *window, other, width_m / 2, length_m, width_m, margin_m)
+        for line, window, other in zip((line_a, line_b), windows, centres[::-1])
+    )

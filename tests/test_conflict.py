@@ -1,0 +1,64 @@
+"""The conflict zone's geometry on paths whose answer is known by hand, and on abts's own junction."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from abts.world.conflict import centre_segments, rectangle_segment_distance, stretch
+from abts.world.sites import _Polyline
+
+LENGTH_M, WIDTH_M, MARGIN_M = 5.0, 1.8, 5.0
+
+
+def _straight(x0, y0, x1, y1):
+    length = math.hypot(x1 - x0, y1 - y0)
+    return _Polyline([(0.0, length, [(x0, y0), (x1, y1)])])
+
+
+def test_a_right_angle_crossing_is_the_body_the_margins_and_the_corridor_long():
+    ego = _straight(0.0, -100.0, 0.0, 100.0)  # northbound through (0, 0) at s = 100
+    foe = _straight(-100.0, 0.0, 100.0, 0.0)
+    first, last = stretch(ego, 50.0, 150.0, centre_segments(foe, 50.0, 150.0), WIDTH_M / 2, LENGTH_M, WIDTH_M, MARGIN_M)
+    # the lengthened front reaches the corridor's near edge at s = 100 − 0.9 − 5; its lengthened rear leaves
+    # the far edge at s = 100 + 0.9 + 5 + 5
+    assert first == pytest.approx(100.0 - WIDTH_M / 2 - MARGIN_M, abs=1e-4)
+    assert last == pytest.approx(100.0 + WIDTH_M / 2 + MARGIN_M + LENGTH_M, abs=1e-4)
+
+
+def test_a_shallow_crossing_has_a_longer_stretch():
+    ego = _straight(0.0, -100.0, 0.0, 100.0)
+    angle = math.radians(30.0)
+    foe = _straight(-100 * math.cos(angle), -100 * math.sin(angle), 100 * math.cos(angle), 100 * math.sin(angle))
+    first, last = stretch(ego, 0.0, 200.0, centre_segments(foe, 0.0, 200.0), WIDTH_M / 2, LENGTH_M, WIDTH_M, MARGIN_M)
+    # two strips of width W crossing at 60°: along the ego's path they overlap over W·(1 + sin 30°) / cos 30°
+    # (the corridor's round ends lie far outside)
+    along = WIDTH_M * (1 + math.sin(angle)) / math.cos(angle)
+    assert last - first == pytest.approx(LENGTH_M + 2 * MARGIN_M + along, abs=1e-3)
+
+
+def test_parallel_lanes_side_by_side_never_conflict():
+    ego = _straight(0.0, -100.0, 0.0, 100.0)
+    oncoming = _straight(3.2, 100.0, 3.2, -100.0)  # the next lane, 3.2 m to the right
+    first, last = stretch(ego, 0.0, 200.0, centre_segments(oncoming, 0.0, 200.0), WIDTH_M / 2, LENGTH_M, WIDTH_M, MARGIN_M)
+    assert math.isnan(first) and math.isnan(last)
+
+
+def test_the_corridor_follows_a_bend_without_a_gap():
+    bend = _Polyline([(0.0, 20.0, [(0.0, 0.0), (10.0, 0.0), (10.0, 10.0)])])
+    segments = centre_segments(bend, 0.0, 20.0)
+
+    def probe(x, y):  # a tiny square at (x, y)
+        return np.array([[[x + d, y + e] for d, e in ((1e-3, 1e-3), (-1e-3, 1e-3), (-1e-3, -1e-3), (1e-3, -1e-3))]])
+
+    inner_corner, outer_corner = probe(9.5, 0.5), probe(10.5, -0.5)
+    assert rectangle_segment_distance(inner_corner, segments)[0] <= WIDTH_M / 2
+    assert rectangle_segment_distance(outer_corner, segments)[0] == pytest.approx(math.hypot(0.5, 0.5), abs=2e-3)
+    assert rectangle_segment_distance(probe(5.0, 2.0), segments)[0] == pytest.approx(2.0, abs=2e-3)
+
+
+def test_a_segment_inside_a_body_touches_it():
+    body = np.array([[[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]]])
+    assert rectangle_segment_distance(body, np.array([[[-0.5, 0.0], [0.5, 0.0]]]))[0] == 0.0
