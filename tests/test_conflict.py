@@ -62,3 +62,54 @@ def test_the_corridor_follows_a_bend_without_a_gap():
 def test_a_segment_inside_a_body_touches_it():
     body = np.array([[[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]]])
     assert rectangle_segment_distance(body, np.array([[[-0.5, 0.0], [0.5, 0.0]]]))[0] == 0.0
+
+
+def test_at_abts_junction_the_stretch_stays_within_2_m_of_the_box():
+    from conftest import net_path
+
+    from abts.world.network import read_network
+    from abts.world.scenario import load_scenario
+
+    (site,) = read_network(net_path("intersection"), load_scenario("intersection")).sites
+    for path in (site.ego, site.foe):
+        assert abs(path.zone_m[0] - path.box_m[0]) <= 2.0 and abs(path.zone_m[1] - path.box_m[1]) <= 2.0
+        assert path.zone_m[1] - path.zone_m[0] == pytest.approx(LENGTH_M + 2 * MARGIN_M + WIDTH_M, abs=0.05)
+
+
+@pytest.mark.parametrize("zone", ["box", "conflict"])
+def test_the_environment_judges_on_the_zone_it_is_given(zone):
+    from conftest import net_path
+
+    from abts.envs.env import AbtsEnv
+
+    env = AbtsEnv(net=net_path("intersection"), zone=zone)
+    try:
+        env.reset(seed=3)
+        site = env.core.network.sites[0]
+        ego, foe = (site.ego.zone_m, site.foe.zone_m) if zone == "conflict" else (site.ego.box_m, site.foe.box_m)
+        box = env.core.box
+        assert (box.ego_box_in, box.ego_box_out, box.foe_box_in, box.foe_box_out) == (*ego, *foe)
+        assert env.scenario.episode.zone == zone
+    finally:
+        env.close()
+
+
+def test_a_zone_is_an_intersection_word():
+    from abts.world.scenario import ScenarioError, load_scenario, scenario_from_dict, with_zone
+
+    static = load_scenario("static_obstacle")
+    assert with_zone(static, "conflict") is static  # a training preset's zone leaves the other kinds alone
+    with pytest.raises(ScenarioError, match="zone: applies to kind 'intersection' only"):
+        scenario_from_dict(
+            {**_table("static_obstacle"), "episode": {**_table("static_obstacle")["episode"], "zone": "conflict"}}
+        )
+    with pytest.raises(ScenarioError, match="zone: must be one of"):
+        with_zone(load_scenario("intersection"), "square")
+
+
+def _table(name: str) -> dict:
+    import tomllib
+
+    from abts.data import scenario_file
+
+    return tomllib.loads(scenario_file(name).read_text(encoding="utf-8"))

@@ -71,7 +71,11 @@ def test_first_observation_shows_requested_speed_and_distance(make_env, name, ca
         np.testing.assert_allclose(
             history[-1], [0.0 - ego_front_y, 0.0 - foe_front_x, -case["ego_speed"], -case["foe_speed"]], atol=1e-4
         )
-        assert info["gap_m"] == pytest.approx(case["ego_distance"] - env.scenario.episode.safety_distance_m, abs=1e-4)
+        # the gap runs to the ego's stretch of the conflict zone, which starts 4.3 m before its stop line here
+        site = env.core.network.sites[0]
+        assert env.scenario.episode.zone == "conflict"
+        assert info["gap_m"] == pytest.approx(case["ego_distance"] + site.ego.zone_m[0] - site.ego.stop_m, abs=1e-4)
+        assert site.ego.stop_m - site.ego.zone_m[0] == pytest.approx(env.scenario.episode.safety_distance_m - 0.7, abs=0.05)
 
 
 def test_holding_speed_into_the_obstacle_collides_on_time(make_env):

@@ -13,7 +13,7 @@ from tools import feasibility
 
 @pytest.fixture(scope="module")
 def env():
-    e = AbtsEnv(net=str(net_path("intersection")))
+    e = AbtsEnv(net=str(net_path("intersection")), zone="box")  # the survey's probe cases were picked under the box
     yield e
     e.close()
 

@@ -574,8 +574,9 @@ def test_td3_preset_is_the_paper_with_td3s_fixes_and_comfort_terms():
         "reward_jerk",
         "reward_hard_brake",
         "eval_cases",
+        "zone",
     }
-    assert (td3.reward_hard_brake, td3.eval_cases) == (2.0, 200)
+    assert (td3.reward_hard_brake, td3.eval_cases, td3.zone, paper.zone) == (2.0, 200, "conflict", "box")
     assert (td3.critics, td3.target_noise, td3.target_noise_clip, td3.policy_delay) == (2, 0.2, 0.5, 2)
 
 

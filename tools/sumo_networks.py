@@ -34,7 +34,7 @@ from abts import atomic
 from abts.envs.sites_cli import foreign_sites
 from abts.evaluate import cli as eval_cli
 from abts.world.network import DEFAULT_FOREIGN_SCENARIO, NetworkError
-from abts.world.scenario import load_scenario
+from abts.world.scenario import ZONES, load_scenario
 from abts.world.sites import needs_of, read_net_bytes, usable, why_no_sites
 
 #: Short name → the network's path inside the wheel's SUMO folder.
@@ -75,6 +75,7 @@ def get_options(argv=None) -> argparse.Namespace:
     )
     p.add_argument("--policy", action="append", metavar="P", help="as abts-eval's --policy (repeatable; default pretrained)")
     p.add_argument("--scenario", help="scenario file (default: scenarios/intersection.toml)")
+    p.add_argument("--zone", choices=ZONES, help="as abts-eval's --zone (default: the scenario file's)")
     p.add_argument("--episodes", type=int, default=200, help="cases per network (default 200)")
     p.add_argument("--seed", type=int, default=0, help="seed of the cases (default 0)")
     p.add_argument("--workers", type=int, default=1, help="abts-eval's worker processes (default 1)")
@@ -193,6 +194,7 @@ def main(argv=None) -> int:
         ]
         argv += [word for policy in options.policy or ["pretrained"] for word in ("--policy", policy)]
         argv += ["--scenario", options.scenario] if options.scenario else []
+        argv += ["--zone", options.zone] if options.zone else []
         status = eval_cli.main(argv)
         if status != 0:
             return status

@@ -22,7 +22,7 @@ from abts.world import pedestrian
 from abts.world.case import Case, CaseError, case_friction, case_from_mapping, check_fits
 from abts.world.generate import REAL_TIME_DELAY_MS
 from abts.world.network import NetworkError, read_network, scenario_path_for
-from abts.world.scenario import MAX_FRICTION, Scenario, load_scenario, with_reward
+from abts.world.scenario import MAX_FRICTION, Scenario, load_scenario, with_reward, with_zone
 from abts.world.stepper import SumoStepper
 from abts.world.vehicle import LongitudinalModel, split_action
 from abts.xp import array, scalar
@@ -64,10 +64,11 @@ class ScenarioCore:
         copies: int = 1,
         junctions=None,
         observe_friction: bool = False,
+        zone: str | None = None,
     ):
         spec, self.network = load_world(net, scenario, copies=copies, junctions=junctions)
         self.observe_friction = observe_friction
-        self.scenario = with_reward(spec, reward)
+        self.scenario = with_zone(with_reward(spec, reward), zone)
         k, e = self.network.copies, self.scenario.episode
         if not vectorised and k != 1:
             raise ValueError(f"{net}: holds {k} scenario copies; use gymnasium.make_vec for several")
@@ -168,7 +169,7 @@ class ScenarioCore:
         at_limit = (self.steps >= self.scenario.max_steps) | r.path_end  # the path's end: far past the junction
         outcome = rules.outcomes(self.scenario, sit, r.ego_speed, r.sumo_collision, at_limit, self.cleared_steps, xp)
         terms = rules.reward_terms(
-            self.scenario, outcome, sit, actions, previous_action, r.ego_speed, r.other_speed, decel_rise, xp
+            self.scenario, outcome, sit, actions, previous_action, r.ego_speed, r.foe_speed, decel_rise, xp
         )
         fresh = False
         if place:
@@ -306,7 +307,7 @@ def step_info(core: ScenarioCore, result: StepResult) -> dict:
             "ego_to_clear_m": sit.ego_to_clear_m,
             "foe_to_box_m": sit.foe_to_box_m,
             "foe_to_clear_m": sit.foe_to_clear_m,
-            "foe_speed": kept(readings.other_speed),
+            "foe_speed": kept(readings.foe_speed),
         }
     if scenario.kind == "pedestrian":
         info["visible"] = flag(sit.visible)
@@ -432,7 +433,8 @@ class AbtsEnv(gym.Env):
     ``{"brake_effort": 0.2, "jerk": 1.0}`` (the tuned preset's); ``fast_case_share``: the
     share of sampled cases whose ego speed comes from the top quarter of its range (a
     training option, :func:`abts.envs.cases.sample_training_case`; 0: uniform);
-    ``observe_friction``: append the road's μ to the observation; ``gui``: run in sumo-gui,
+    ``observe_friction``: append the road's μ to the observation; ``zone``: judge the intersection's collision
+    on ``box`` or ``conflict`` instead of the scenario file's (:mod:`abts.world.conflict`); ``gui``: run in sumo-gui,
     drawn live, ``gui_delay_ms`` of wall time per simulated second (1000: real time; no FCD
     recording then).
 
@@ -454,6 +456,7 @@ class AbtsEnv(gym.Env):
         gui_delay_ms: float = REAL_TIME_DELAY_MS,
         junctions=None,
         observe_friction: bool = False,
+        zone: str | None = None,
     ):
         if net is None:
             if default_name is None:
@@ -469,6 +472,7 @@ class AbtsEnv(gym.Env):
             gui_delay_ms=gui_delay_ms,
             junctions=junctions,
             observe_friction=observe_friction,
+            zone=zone,
         )
         self.scenario = self.core.scenario
         self.fast_case_share = check_fast_share(self.scenario, fast_case_share)

@@ -132,9 +132,9 @@ def _relative(r, xp):
     """The obstacle's or foe's position and velocity relative to the ego's front bumper in the ego's frame, and its
     distance (the stepper's ``other_*`` readings are the obstacle's or the foe's)."""
     c, s = xp.cos(r.ego_heading), xp.sin(r.ego_heading)
-    dx, dy = r.other_x - r.ego_x, r.other_y - r.ego_y
-    ovx = r.other_speed * xp.cos(r.other_heading) - r.ego_speed * c
-    ovy = r.other_speed * xp.sin(r.other_heading) - r.ego_speed * s
+    dx, dy = r.foe_x - r.ego_x, r.foe_y - r.ego_y
+    ovx = r.foe_speed * xp.cos(r.foe_heading) - r.ego_speed * c
+    ovy = r.foe_speed * xp.sin(r.foe_heading) - r.ego_speed * s
     return c * dx + s * dy, c * dy - s * dx, c * ovx + s * ovy, c * ovy - s * ovx, xp.hypot(dx, dy)
 
 
@@ -160,7 +160,7 @@ def pedestrian_situation(scenario: Scenario, r, frame: WalkFrame, xp) -> Situati
     """The pedestrian kind's geometry: the safety box around the pedestrian's body, the band the ego sweeps."""
     street, v, s = scenario.street, scenario.vehicle, scenario.episode.safety_distance_m
     rel_x, rel_y, rel_vx, rel_vy, distance = _relative(r, xp)
-    px, py = r.other_x - frame.origin_x, r.other_y - frame.origin_y
+    px, py = r.foe_x - frame.origin_x, r.foe_y - frame.origin_y
     along = px * frame.along_x + py * frame.along_y
     lateral = py * frame.along_x - px * frame.along_y
     front = r.ego_route_m - frame.line_m  # the ego's front bumper in the walk frame
@@ -169,8 +169,8 @@ def pedestrian_situation(scenario: Scenario, r, frame: WalkFrame, xp) -> Situati
     band = v.width_m / 2 + s
     foe_near = -band - frame.sign * lateral - street.pedestrian_depth_m / 2
     foe_far = band - frame.sign * lateral + street.pedestrian_depth_m / 2
-    start = xp.maximum(_time_to(xp, ego_near, r.ego_speed, 0.0), _time_to(xp, foe_near, r.other_speed, 0.0))
-    end = xp.minimum(_time_to(xp, ego_far, r.ego_speed, -xp.inf), _time_to(xp, foe_far, r.other_speed, -xp.inf))
+    start = xp.maximum(_time_to(xp, ego_near, r.ego_speed, 0.0), _time_to(xp, foe_near, r.foe_speed, 0.0))
+    end = xp.minimum(_time_to(xp, ego_far, r.ego_speed, -xp.inf), _time_to(xp, foe_far, r.foe_speed, -xp.inf))
     ttc = xp.where(start < end, start, xp.inf)
     hidden = frame.occluded & (lateral < pedestrian.hidden_behind_m(scenario))
     visible = xp.logical_not(hidden) & (distance <= street.sensor_range_m)
@@ -202,17 +202,17 @@ def situation(scenario: Scenario, r, box, xp) -> Situation:
     rel_x, rel_y, rel_vx, rel_vy, distance = _relative(r, xp)
     no = r.sumo_collision & False
     if scenario.is_static:  # time until the safety distance is breached, the collision of scenario 1
-        gap = r.other_route_m - r.ego_route_m
+        gap = r.foe_route_m - r.ego_route_m
         ttc = _time_to(xp, gap - scenario.episode.safety_distance_m, r.ego_speed, 0.0)
         never = rel_x * 0.0 + xp.inf  # no safety box in scenario 1
         return Situation(rel_x, rel_y, rel_vx, rel_vy, distance, gap, ttc, no, no, no, never, never, never)
 
     ego_near, ego_far = box.ego_box_in - r.ego_route_m, box.ego_box_out - r.ego_route_m
-    foe_near, foe_far = box.foe_box_in - r.other_route_m, box.foe_box_out - r.other_route_m
+    foe_near, foe_far = box.foe_box_in - r.foe_route_m, box.foe_box_out - r.foe_route_m
     on_crossing = (box.ego_crossing_in - r.ego_route_m < 0) & (box.ego_crossing_out - r.ego_route_m > 0)
     # Constant-speed time to collision: when both cars' stays in the safety box overlap.
-    start = xp.maximum(_time_to(xp, ego_near, r.ego_speed, 0.0), _time_to(xp, foe_near, r.other_speed, 0.0))
-    end = xp.minimum(_time_to(xp, ego_far, r.ego_speed, -xp.inf), _time_to(xp, foe_far, r.other_speed, -xp.inf))
+    start = xp.maximum(_time_to(xp, ego_near, r.ego_speed, 0.0), _time_to(xp, foe_near, r.foe_speed, 0.0))
+    end = xp.minimum(_time_to(xp, ego_far, r.ego_speed, -xp.inf), _time_to(xp, foe_far, r.foe_speed, -xp.inf))
     ttc = xp.where(start < end, start, xp.inf)
     return Situation(
         rel_x,

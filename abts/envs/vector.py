@@ -113,6 +113,7 @@ class AbtsVectorEnv(VectorEnv):
         fast_case_share: float = 0.0,
         junctions=None,
         observe_friction: bool = False,
+        zone: str | None = None,
     ):
         if num_envs < 1:
             raise ValueError(f"num_envs must be ≥ 1, got {num_envs}")
@@ -129,6 +130,7 @@ class AbtsVectorEnv(VectorEnv):
             copies=num_envs,
             junctions=junctions,
             observe_friction=observe_friction,
+            zone=zone,
         )
         self.scenario = self.core.scenario
         self.fast_case_share = check_fast_share(self.scenario, fast_case_share)

@@ -26,7 +26,7 @@ from pathlib import Path
 from abts import atomic, data
 from abts.control import baselines, wrappers
 from abts.envs.protocols import PROTOCOLS, protocol_cases
-from abts.world.scenario import MAX_FRICTION
+from abts.world.scenario import MAX_FRICTION, ZONES
 
 PRETRAINED = "pretrained"
 UNIFIED = "unified"
@@ -107,6 +107,12 @@ def get_options(argv=None) -> argparse.Namespace:
         metavar="MU",
         help="road friction μ for every case, e.g. 0.3 (snow), instead of the scenario's or the cases' "
         "(dry asphalt about 0.9, wet 0.5–0.7, ice about 0.1)",
+    )
+    p.add_argument(
+        "--zone",
+        choices=ZONES,
+        help="the intersection: judge 'both cars at once' on the paper's safety box or on the two paths' conflict "
+        "zone (default: the scenario file's)",
     )
     p.add_argument("--sumo-seed", type=int, default=0, help="SUMO's --seed (default 0)")
     p.add_argument("--plots", type=int, default=3, help="trajectory plots for this many representative cases (0–3, default 3)")
@@ -471,6 +477,7 @@ def eval_spec(options, policies, out: Path, shown):
         gui=options.gui,
         gui_delay_ms=options.gui_delay,
         junctions=tuple(options.junction or ()),
+        zone=options.zone,
     )
 
 
@@ -504,6 +511,7 @@ def write_tables(out: Path, argv, options, scenario, network, spec, source: str,
         "scenario": scenario.name,
         "net": spec.net,
         "scenario_file": str(scenario.path) if scenario.path else None,
+        "zone": options.zone or scenario.episode.zone if scenario.kind == "intersection" else None,
         "cases_source": source,
         "cases": len(cases),
         "avoidable_cases": avoidable,

@@ -70,6 +70,8 @@ class EvalSpec:
     """sumo-gui's --delay: wall-clock ms per simulated second (1000: real time)."""
     junctions: tuple[str, ...] = ()
     """On a network abts did not make: only these junctions' sites (empty: all)."""
+    zone: str | None = None
+    """The intersection's collision judged on ``box`` or ``conflict`` (None: the scenario file's)."""
 
 
 def make_policy(source: str, scenario):
@@ -142,6 +144,7 @@ class Worker:
             gui=spec.gui,
             gui_delay_ms=spec.gui_delay_ms,
             junctions=list(spec.junctions) or None,
+            zone=spec.zone,
         )
         self.scenario = self.env.scenario
         self.policies = {label: make_policy(source, self.scenario) for label, source in spec.policies}

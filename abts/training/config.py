@@ -23,6 +23,7 @@ import numpy as np
 
 from abts.agent.ddpg import DDPGConfig
 from abts.envs.rules import OBS_FEATURES
+from abts.world.scenario import ZONES
 
 
 class ConfigError(ValueError):
@@ -90,6 +91,10 @@ class TrainConfig(DDPGConfig):
     conditions the optimisation (inputs of order 1 instead of 60 m).  Saved in the policy."""
     obs_scale_velocity_mps: float = 30.0
     """Divisor of the relative-velocity inputs (m/s). See obs_scale_position_m."""
+    zone: str = "box"
+    """The intersection: what "both cars at once" is judged on in training, box (paper: the junction widened by the
+    safety distance) or conflict (ours: the two paths' conflict zone, abts.world.conflict, which does not grow with
+    the junction). It replaces the scenario file's."""
     observe_friction: bool = False
     """The agent also sees the road's friction μ: one input after the paper's 40, as from a road-condition estimate
     (ours; the paper's state has none). Saved in the policy, which then needs it wherever it drives."""
@@ -203,6 +208,7 @@ class TrainConfig(DDPGConfig):
         need(0 <= self.fast_case_share <= 1, "fast_case_share", "must lie in [0, 1]")
         need(self.critics in (1, 2), "critics", "must be 1 (DDPG) or 2 (TD3)")
         need(self.best_by in BEST_BY, "best_by", f"must be one of {', '.join(BEST_BY)}")
+        need(self.zone in ZONES, "zone", f"must be one of {', '.join(ZONES)}")
         need(0 <= self.gamma <= 1, "gamma", "must lie in [0, 1]")
         need(0 < self.tau <= 1, "tau", "must lie in (0, 1]")
         need(0 < self.noise_decay <= 1, "noise_decay", "must lie in (0, 1]")
@@ -247,6 +253,7 @@ PRESETS: dict[str, dict] = {
     },
     # The paper's hyperparameters with TD3's three fixes (Fujimoto et al. 2018) and milder comfort terms:
     "td3": {
+        "zone": "conflict",  # paper: the safety box, which grows with the junction; the two paths' conflict zone does not
         "critics": 2,  # paper: one critic; the smaller of two target critics' values curbs overestimation
         "target_noise": 0.2,  # paper: none; TD3's target policy smoothing (σ 0.2, clipped at ±0.5): no bang-bang
         "policy_delay": 2,  # paper: 1; the actor and targets follow every second critic step (TD3's value)
@@ -306,6 +313,7 @@ GROUPS = {
         "obs_scale_velocity_mps",
         "observe_friction",
     ),
+    "environment": ("zone",),
     "exploration": (
         "random_steps",
         "ou_theta",

@@ -202,6 +202,7 @@ def make_env(config: TrainConfig, run: dict):
             "sumo_seed": config.seed,
             "junctions": run.get("junctions"),
             "observe_friction": config.observe_friction,
+            "zone": config.zone,
         },
     )
     nets = run_nets(run)

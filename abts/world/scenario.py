@@ -263,6 +263,17 @@ def with_reward(scenario: Scenario, overrides: dict | None) -> Scenario:
     return changed
 
 
+def with_zone(scenario: Scenario, zone: str | None) -> Scenario:
+    """The scenario with the intersection's collision judged on ``zone`` (``box`` or ``conflict``; None: unchanged).
+
+    Other kinds have no zone to judge on: they come back unchanged, so one training preset serves every kind."""
+    if zone is None or zone == scenario.episode.zone or (scenario.kind != "intersection" and zone in ZONES):
+        return scenario
+    changed = dataclasses.replace(scenario, episode=dataclasses.replace(scenario.episode, zone=zone))
+    _validate(changed, "zone")
+    return changed
+
+
 def scenario_from_dict(data: dict, source: Path | str = "<scenario>") -> Scenario:
     where = str(source)
     known = {"name", "kind", "street", *_SECTIONS}

@@ -86,9 +86,9 @@ class Readings:
     """State of every copy after a step: arrays of shape (K,) (plain floats from a scalar stepper),
     in SUMO coordinates (x east, y north).
 
-    ``other`` is the stopped car (its rear bumper), the stop line, or the crossing
-    car (its front bumper); positions in m, speeds in m/s, headings in radians
-    counter-clockwise from east.  ``ego_route_m`` and ``other_route_m`` are the front
+    ``foe`` is the crossing car (its front bumper) or the pedestrian, and in scenario 1 the obstacle that
+    takes its place (the stopped car's rear bumper, or the stop line); positions in m, speeds in m/s, headings in radians
+    counter-clockwise from east.  ``ego_route_m`` and ``foe_route_m`` are the front
     bumpers' route coordinates along their site's paths (:class:`abts.world.sites.CarPath`; the
     obstacle's for scenario 1), and ``path_end`` says the ego is about to reach the end of
     its path (its episode must end: a network's edge of the map, long after the junction).
@@ -98,13 +98,13 @@ class Readings:
     ego_y: np.ndarray
     ego_speed: np.ndarray
     ego_heading: np.ndarray
-    other_x: np.ndarray
-    other_y: np.ndarray
-    other_speed: np.ndarray
-    other_heading: np.ndarray
+    foe_x: np.ndarray
+    foe_y: np.ndarray
+    foe_speed: np.ndarray
+    foe_heading: np.ndarray
     sumo_collision: np.ndarray
     ego_route_m: np.ndarray
-    other_route_m: np.ndarray
+    foe_route_m: np.ndarray
     path_end: np.ndarray
 
     @classmethod
@@ -174,13 +174,13 @@ class SumoStepper:
         """The site each copy plays at (its current episode's)."""
         self._obstacle_xy = [site.target_xy for site in self.sites]
         self._ego_start_m = np.zeros(k)
-        self._other_start_m = np.array([site.target_m for site in self.sites], float)
+        self._foe_start_m = np.array([site.target_m for site in self.sites], float)
         self._ego_end_m = np.full(k, np.inf)
         self._foe_end_m = np.full(k, np.inf)
         self._foe_held = [False] * k
         self._routes: dict[tuple[str, ...], str] = {}
         self._surface: dict[str, float] = {}  # lane → the μ abts set on it
-        self.readings.other_x[:], self.readings.other_y[:] = zip(*self._obstacle_xy)
+        self.readings.foe_x[:], self.readings.foe_y[:] = zip(*self._obstacle_xy)
 
     # -- lifecycle ---------------------------------------------------------------------------
 
@@ -304,15 +304,15 @@ class SumoStepper:
             self._place_pedestrian(copy, case, site)
         elif self.scenario.kind == "intersection":
             self._foe_end_m[copy] = self._add(other, site.foe, foe_m, case.foe_speed)
-            self._other_start_m[copy] = site.foe.stop_m - foe_m
+            self._foe_start_m[copy] = site.foe.stop_m - foe_m
             libsumo.vehicle.setSpeed(other, case.foe_speed)  # held every step: it drives through regardless
             self._foe_held[copy] = False
             if site.tls:
                 self._give_green(site)
         else:
             self._obstacle_xy[copy] = site.target_xy
-            self.readings.other_x[copy], self.readings.other_y[copy] = site.target_xy
-            self._other_start_m[copy] = site.target_m
+            self.readings.foe_x[copy], self.readings.foe_y[copy] = site.target_xy
+            self._foe_start_m[copy] = site.target_m
             if self._has_other_vehicle:  # the stopped car, its front bumper on the stop line
                 self._add(other, site.ego, 0.0, 0.0)
                 libsumo.vehicle.setSpeed(other, 0.0)
@@ -433,7 +433,7 @@ class SumoStepper:
             if self._foes:
                 foe = self._foes[0]
                 other = (*_position(foe), _speed(foe), _heading_from_sumo(_angle(foe)))
-                other_m = float(self._other_start_m[0]) + _distance(foe)
+                other_m = float(self._foe_start_m[0]) + _distance(foe)
                 self._hold_at_end(0, other_m, other[2])
             elif self._walker:
                 person = self._persons[0]
@@ -442,7 +442,7 @@ class SumoStepper:
                     0.0,
                 )
             else:
-                other, other_m = (*self._obstacle_xy[0], 0.0, heading), float(self._other_start_m[0])
+                other, other_m = (*self._obstacle_xy[0], 0.0, heading), float(self._foe_start_m[0])
             return Readings(
                 *_position(ego),
                 speed,
@@ -461,19 +461,19 @@ class SumoStepper:
         r.path_end[:] = self._ego_end_m - r.ego_route_m < self._end_margin_m(r.ego_speed)
         r.sumo_collision[:] = [v in colliding for v in egos] if colliding else False
         if self._foes:
-            r.other_x[:], r.other_y[:] = zip(*[_position(v) for v in self._foes])
-            r.other_speed[:] = [_speed(v) for v in self._foes]
-            r.other_heading[:] = _heading_from_sumo(np.array([_angle(v) for v in self._foes]))
-            r.other_route_m[:] = self._other_start_m + np.array([_distance(v) for v in self._foes])
-            for copy in np.flatnonzero(self._foe_end_m - r.other_route_m < self._end_margin_m(r.other_speed)):
-                self._hold_at_end(copy, r.other_route_m[copy], r.other_speed[copy])
+            r.foe_x[:], r.foe_y[:] = zip(*[_position(v) for v in self._foes])
+            r.foe_speed[:] = [_speed(v) for v in self._foes]
+            r.foe_heading[:] = _heading_from_sumo(np.array([_angle(v) for v in self._foes]))
+            r.foe_route_m[:] = self._foe_start_m + np.array([_distance(v) for v in self._foes])
+            for copy in np.flatnonzero(self._foe_end_m - r.foe_route_m < self._end_margin_m(r.foe_speed)):
+                self._hold_at_end(copy, r.foe_route_m[copy], r.foe_speed[copy])
         elif self._walker:
-            r.other_x[:], r.other_y[:] = zip(*[_person_position(p) for p in self._persons])
-            r.other_speed[:] = [_person_speed(p) for p in self._persons]
-            r.other_heading[:] = _heading_from_sumo(np.array([_person_angle(p) for p in self._persons]))
+            r.foe_x[:], r.foe_y[:] = zip(*[_person_position(p) for p in self._persons])
+            r.foe_speed[:] = [_person_speed(p) for p in self._persons]
+            r.foe_heading[:] = _heading_from_sumo(np.array([_person_angle(p) for p in self._persons]))
         else:  # the stop line, or the stopped car's rear bumper: fixed, in the ego's direction
-            r.other_heading[:] = r.ego_heading
-            r.other_route_m[:] = self._other_start_m
+            r.foe_heading[:] = r.ego_heading
+            r.foe_route_m[:] = self._foe_start_m
         return r
 
     def _end_margin_m(self, speed_mps):
