@@ -15,21 +15,12 @@ import math
 
 import numpy as np
 
+from abts.world.geometry import bodies, cross, segment_distance
+
 #: Front positions a stretch is first searched on (m); a lengthened body is 15 m long, so none slips through.
 _SAMPLE_STEP_M = 0.25
 #: How far beyond the junction (m) a corridor and a stretch are sought, beyond the lengthened body's reach.
 _REACH_M = 20.0
-
-
-def _cross(ax, ay, bx, by):
-    return ax * by - ay * bx
-
-
-def _point_segment_distance(px, py, ax, ay, bx, by):
-    dx, dy = bx - ax, by - ay
-    length2 = np.maximum(dx * dx + dy * dy, 1e-18)
-    t = np.clip(((px - ax) * dx + (py - ay) * dy) / length2, 0.0, 1.0)
-    return np.hypot(px - (ax + t * dx), py - (ay + t * dy))
 
 
 def centre_segments(line, lo_m: float, hi_m: float) -> np.ndarray:
@@ -45,34 +36,11 @@ def rectangle_segment_distance(rects: np.ndarray, segments: np.ndarray) -> np.nd
     a, b = rects, np.roll(rects, -1, axis=1)
     ax, ay, bx, by = (v[:, :, None] for v in (a[..., 0], a[..., 1], b[..., 0], b[..., 1]))
     px, py, qx, qy = (v[None, None, :] for v in (segments[:, 0, 0], segments[:, 0, 1], segments[:, 1, 0], segments[:, 1, 1]))
-    d1 = _cross(bx - ax, by - ay, px - ax, py - ay)
-    d2 = _cross(bx - ax, by - ay, qx - ax, qy - ay)
-    d3 = _cross(qx - px, qy - py, ax - px, ay - py)
-    d4 = _cross(qx - px, qy - py, bx - px, by - py)
-    crossing = ((d1 * d2) <= 0) & ((d3 * d4) <= 0)
-    gap = np.minimum.reduce(
-        [
-            _point_segment_distance(ax, ay, px, py, qx, qy),
-            _point_segment_distance(bx, by, px, py, qx, qy),
-            _point_segment_distance(px, py, ax, ay, bx, by),
-            _point_segment_distance(qx, qy, ax, ay, bx, by),
-        ]
-    )
-    gap = np.where(crossing, 0.0, gap).min(axis=(1, 2))
+    gap = segment_distance(ax, ay, bx, by, px, py, qx, qy, touching=True).min(axis=(1, 2))
     # a segment wholly inside a (convex) rectangle: its first point on the inner side of all four edges
-    side = _cross(bx - ax, by - ay, px - ax, py - ay)
+    side = cross(bx - ax, by - ay, px - ax, py - ay)
     inside = ((side >= 0).all(axis=1) | (side <= 0).all(axis=1)).any(axis=1)
     return np.where(inside, 0.0, gap)
-
-
-def _bodies(line, s, length_m: float, width_m: float) -> np.ndarray:
-    """Corners (N, 4, 2) of car bodies whose front bumper is at coordinates ``s``, along the path's heading there."""
-    x, y, h = line.at(s)
-    c, sn = np.cos(h), np.sin(h)
-    nx, ny = -sn * width_m / 2, c * width_m / 2
-    rx, ry = x - length_m * c, y - length_m * sn
-    corners = [(x + nx, y + ny), (x - nx, y - ny), (rx - nx, ry - ny), (rx + nx, ry + ny)]
-    return np.stack([np.stack(corner, -1) for corner in corners], axis=1)
 
 
 def stretch(
@@ -84,8 +52,8 @@ def stretch(
 
     def touches(s):
         s = np.atleast_1d(np.asarray(s, float))
-        bodies = _bodies(line, s + margin_m, length_m + 2 * margin_m, width_m)
-        return rectangle_segment_distance(bodies, other) <= half_width_m
+        lengthened = bodies(line, s + margin_m, length_m + 2 * margin_m, width_m)
+        return rectangle_segment_distance(lengthened, other) <= half_width_m
 
     grid = np.arange(lo_m, hi_m + _SAMPLE_STEP_M, _SAMPLE_STEP_M)
     hits = np.flatnonzero(touches(grid))

@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from abts.world.conflict import conflict_stretches
+from abts.world.geometry import bodies, cross, segment_distance
 
 #: Passenger cars only: sidewalks, rails and bus lanes are no approach for the ego.
 VCLASS = "passenger"
@@ -195,17 +196,6 @@ class _Polyline:
         return np.interp(s, self.s, self.x), np.interp(s, self.s, self.y), self.heading[segment]
 
 
-def _cross(ax, ay, bx, by):
-    return ax * by - ay * bx
-
-
-def _point_segment_distance(px, py, ax, ay, bx, by):
-    dx, dy = bx - ax, by - ay
-    length2 = np.maximum(dx * dx + dy * dy, 1e-18)
-    t = np.clip(((px - ax) * dx + (py - ay) * dy) / length2, 0.0, 1.0)
-    return np.hypot(px - (ax + t * dx), py - (ay + t * dy))
-
-
 def _inside(px, py, poly):
     """Point-in-polygon (even-odd rule) for arrays of points against one polygon."""
     x1, y1 = poly[:, 0], poly[:, 1]
@@ -217,23 +207,6 @@ def _inside(px, py, poly):
     return (np.count_nonzero(crosses & (px < x_at), axis=-1) % 2).astype(bool)
 
 
-def _rectangles(line: _Polyline, s, length_m: float, width_m: float) -> np.ndarray:
-    """Corners (N, 4, 2) of car bodies whose front bumper is at coordinates ``s``, along the path's heading there."""
-    x, y, h = line.at(s)
-    c, sn = np.cos(h), np.sin(h)
-    nx, ny = -sn * width_m / 2, c * width_m / 2
-    rx, ry = x - length_m * c, y - length_m * sn
-    return np.stack(
-        [
-            np.stack([x + nx, y + ny], -1),
-            np.stack([x - nx, y - ny], -1),
-            np.stack([rx - nx, ry - ny], -1),
-            np.stack([rx + nx, ry + ny], -1),
-        ],
-        axis=1,
-    )
-
-
 def _distance_to_polygon(rects: np.ndarray, poly) -> np.ndarray:
     """Distance from each rectangle to the polygon (0 where they overlap)."""
     poly = np.asarray(poly, float)
@@ -241,26 +214,13 @@ def _distance_to_polygon(rects: np.ndarray, poly) -> np.ndarray:
     # A polygon vertex inside a (convex) rectangle: on the inner side of all four edges.
     a, b = rects, np.roll(rects, -1, axis=1)
     ex, ey = (b - a)[..., 0][:, :, None], (b - a)[..., 1][:, :, None]
-    side = _cross(ex, ey, poly[None, None, :, 0] - a[..., 0][:, :, None], poly[None, None, :, 1] - a[..., 1][:, :, None])
+    side = cross(ex, ey, poly[None, None, :, 0] - a[..., 0][:, :, None], poly[None, None, :, 1] - a[..., 1][:, :, None])
     vertex_in = ((side >= 0).all(axis=1) | (side <= 0).all(axis=1)).any(axis=1)
     # Segment pairs: rectangle edges (N, 4) × polygon edges (M).
     p, q = poly, np.roll(poly, -1, axis=0)
     ax, ay, bx, by = (v[:, :, None] for v in (a[..., 0], a[..., 1], b[..., 0], b[..., 1]))
     px, py, qx, qy = (v[None, None, :] for v in (p[:, 0], p[:, 1], q[:, 0], q[:, 1]))
-    d1 = _cross(bx - ax, by - ay, px - ax, py - ay)
-    d2 = _cross(bx - ax, by - ay, qx - ax, qy - ay)
-    d3 = _cross(qx - px, qy - py, ax - px, ay - py)
-    d4 = _cross(qx - px, qy - py, bx - px, by - py)
-    crossing = ((d1 * d2) < 0) & ((d3 * d4) < 0)
-    gap = np.minimum.reduce(
-        [
-            _point_segment_distance(ax, ay, px, py, qx, qy),
-            _point_segment_distance(bx, by, px, py, qx, qy),
-            _point_segment_distance(px, py, ax, ay, bx, by),
-            _point_segment_distance(qx, qy, ax, ay, bx, by),
-        ]
-    )
-    gap = np.where(crossing, 0.0, gap).min(axis=(1, 2))
+    gap = segment_distance(ax, ay, bx, by, px, py, qx, qy).min(axis=(1, 2))
     return np.where(corners_in | vertex_in, 0.0, gap)
 
 
@@ -271,9 +231,9 @@ def _overlap_interval(
 
     def touches(s):
         return (
-            _distance_to_polygon(_rectangles(line, s, length_m, width_m), poly) < margin_m + 1e-12
+            _distance_to_polygon(bodies(line, s, length_m, width_m), poly) < margin_m + 1e-12
             if margin_m > 0
-            else _distance_to_polygon(_rectangles(line, s, length_m, width_m), poly) <= 0.0
+            else _distance_to_polygon(bodies(line, s, length_m, width_m), poly) <= 0.0
         )
 
     grid = np.arange(lo, hi + _SAMPLE_STEP_M, _SAMPLE_STEP_M)
@@ -514,20 +474,7 @@ def _polyline_gap(a: np.ndarray, b: np.ndarray) -> float:
     """Least distance between two polylines (m); 0 where they cross."""
     ax, ay, bx, by = (v[:, None] for v in (a[:-1, 0], a[:-1, 1], a[1:, 0], a[1:, 1]))
     px, py, qx, qy = (v[None, :] for v in (b[:-1, 0], b[:-1, 1], b[1:, 0], b[1:, 1]))
-    d1 = _cross(bx - ax, by - ay, px - ax, py - ay)
-    d2 = _cross(bx - ax, by - ay, qx - ax, qy - ay)
-    d3 = _cross(qx - px, qy - py, ax - px, ay - py)
-    d4 = _cross(qx - px, qy - py, bx - px, by - py)
-    crossing = ((d1 * d2) < 0) & ((d3 * d4) < 0)
-    gap = np.minimum.reduce(
-        [
-            _point_segment_distance(ax, ay, px, py, qx, qy),
-            _point_segment_distance(bx, by, px, py, qx, qy),
-            _point_segment_distance(px, py, ax, ay, bx, by),
-            _point_segment_distance(qx, qy, ax, ay, bx, by),
-        ]
-    )
-    return float(np.where(crossing, 0.0, gap).min())
+    return float(segment_distance(ax, ay, bx, by, px, py, qx, qy).min())
 
 
 def _junction_foes(node, link_a: int, link_b: int) -> bool | None:
