@@ -393,6 +393,8 @@ def assert_eval_matches_abts_eval(run: Path, row: dict, cases: int, tmp_path: Pa
                 "1",
                 "--plots",
                 "0",
+                "--zone",  # the judge the run was trained and evaluated with (the paper preset's box)
+                json.loads((run / "config.json").read_text())["zone"],
                 "--out",
                 str(out),
             ]
