@@ -11,11 +11,9 @@ crossing the stretch is the car's length, twice the safety distance and the corr
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from abts.world.geometry import bodies, cross, segment_distance
+from abts.world.geometry import bodies, cross, first_and_last, segment_distance
 
 #: Front positions a stretch is first searched on (m); a lengthened body is 15 m long, so none slips through.
 _SAMPLE_STEP_M = 0.25
@@ -55,22 +53,7 @@ def stretch(
         lengthened = bodies(line, s + margin_m, length_m + 2 * margin_m, width_m)
         return rectangle_segment_distance(lengthened, other) <= half_width_m
 
-    grid = np.arange(lo_m, hi_m + _SAMPLE_STEP_M, _SAMPLE_STEP_M)
-    hits = np.flatnonzero(touches(grid))
-    if not len(hits):
-        return math.nan, math.nan
-
-    def refine(outside, inside):
-        for _ in range(3):
-            points = np.linspace(outside, inside, 41)
-            hit = np.flatnonzero(touches(points))[0]
-            outside, inside = points[max(hit - 1, 0)], points[hit]
-        return float(inside)
-
-    first, last = hits[0], hits[-1]
-    start = float(grid[first]) if first == 0 else refine(grid[first - 1], grid[first])
-    end = float(grid[last]) if last == len(grid) - 1 else refine(grid[last + 1], grid[last])
-    return start, end
+    return first_and_last(touches, lo_m, hi_m, _SAMPLE_STEP_M)
 
 
 def _window(path, reach_m: float) -> tuple[float, float]:

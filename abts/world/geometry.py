@@ -5,6 +5,8 @@ Every function works on NumPy arrays that broadcast, so a whole grid of body pos
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -56,3 +58,24 @@ def bodies(line, s, length_m: float, width_m: float) -> np.ndarray:
         ],
         axis=1,
     )
+
+
+def first_and_last(touches, lo: float, hi: float, step: float) -> tuple[float, float]:
+    """The first and last coordinate in [lo, hi] where ``touches`` (an array of coordinates → bools) holds, or
+    (nan, nan): first on a grid of ``step``, each boundary then refined by three rounds of 40 steps (~1e-5 m)."""
+    grid = np.arange(lo, hi + step, step)
+    hits = np.flatnonzero(touches(grid))
+    if not len(hits):
+        return math.nan, math.nan
+
+    def refine(outside, inside):
+        for _ in range(3):
+            points = np.linspace(outside, inside, 41)
+            hit = np.flatnonzero(touches(points))[0]  # inside is a hit, so there is one
+            outside, inside = points[max(hit - 1, 0)], points[hit]
+        return inside
+
+    first, last = hits[0], hits[-1]
+    start = grid[first] if first == 0 else refine(grid[first - 1], grid[first])
+    end = grid[last] if last == len(grid) - 1 else refine(grid[last + 1], grid[last])
+    return float(start), float(end)

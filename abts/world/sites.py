@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from abts.world.conflict import conflict_stretches
-from abts.world.geometry import bodies, cross, segment_distance
+from abts.world.geometry import bodies, cross, first_and_last, segment_distance
 
 #: Passenger cars only: sidewalks, rails and bus lanes are no approach for the ego.
 VCLASS = "passenger"
@@ -236,23 +236,7 @@ def _overlap_interval(
             else _distance_to_polygon(bodies(line, s, length_m, width_m), poly) <= 0.0
         )
 
-    grid = np.arange(lo, hi + _SAMPLE_STEP_M, _SAMPLE_STEP_M)
-    hits = np.flatnonzero(touches(grid))
-    if not len(hits):
-        return math.nan, math.nan
-
-    def refine(outside, inside):
-        """The boundary between a sample outside and one inside, by three rounds of 40 steps (~1e-5 m)."""
-        for _ in range(3):
-            points = np.linspace(outside, inside, 41)
-            hit = np.flatnonzero(touches(points))[0]  # inside is a hit, so there is one
-            outside, inside = points[max(hit - 1, 0)], points[hit]
-        return inside
-
-    first, last = hits[0], hits[-1]
-    start = grid[first] if first == 0 else refine(grid[first - 1], grid[first])
-    end = grid[last] if last == len(grid) - 1 else refine(grid[last + 1], grid[last])
-    return float(start), float(end)
+    return first_and_last(touches, lo, hi, _SAMPLE_STEP_M)
 
 
 # -- paths over the network ------------------------------------------------------------------
