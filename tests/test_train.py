@@ -577,8 +577,10 @@ def test_td3_preset_is_the_paper_with_td3s_fixes_and_comfort_terms():
         "reward_hard_brake",
         "eval_cases",
         "zone",
+        "observation",
     }
     assert (td3.reward_hard_brake, td3.eval_cases, td3.zone, paper.zone) == (2.0, 200, "conflict", "box")
+    assert (td3.observation, paper.observation) == ("invariant", "paper")
     assert (td3.critics, td3.target_noise, td3.target_noise_clip, td3.policy_delay) == (2, 0.2, 0.5, 2)
 
 

@@ -11,8 +11,8 @@ import abts  # noqa: F401  (registers the ids)
 from abts.envs.env import AbtsEnv
 
 
-def run_vector(env_id: str, copies: int, seed: int, actions: np.ndarray, reward: dict | None = None):
-    venv = gym.make_vec(env_id, num_envs=copies, reward=reward)
+def run_vector(env_id: str, copies: int, seed: int, actions: np.ndarray, reward: dict | None = None, **kwargs):
+    venv = gym.make_vec(env_id, num_envs=copies, reward=reward, **kwargs)
     try:
         obs, _ = venv.reset(seed=seed)
         cases = list(venv.cases)
@@ -80,15 +80,22 @@ ALL_TERMS = {
 }
 
 
-@pytest.mark.parametrize("reward", [None, ALL_TERMS], ids=["paper", "all-terms"])
 @pytest.mark.parametrize(
-    "env_id,name", [("abts/Intersection-v0", "intersection"), ("abts/StaticObstacle-v0", "static_obstacle")]
+    "reward,layout", [(None, "paper"), (ALL_TERMS, "paper"), (None, "invariant")], ids=["paper", "all-terms", "invariant"]
 )
-def test_copies_match_single_environment(env_id, name, reward):
+@pytest.mark.parametrize(
+    "env_id,name",
+    [
+        ("abts/Intersection-v0", "intersection"),
+        ("abts/StaticObstacle-v0", "static_obstacle"),
+        ("abts/Pedestrian-v0", "pedestrian"),
+    ],
+)
+def test_copies_match_single_environment(env_id, name, reward, layout):
     copies, seed = 4, 10
     actions = np.random.default_rng(0).uniform(-1, 1, (130, copies, 1))
-    cases, traces, rewards, outcomes = run_vector(env_id, copies, seed, actions, reward)
-    env = AbtsEnv(net=net_path(name), reward=reward)
+    cases, traces, rewards, outcomes = run_vector(env_id, copies, seed, actions, reward, observation=layout)
+    env = AbtsEnv(net=net_path(name), reward=reward, observation=layout)
     try:
         for i in range(copies):
             obs, info = env.reset(seed=seed + i)

@@ -10,8 +10,10 @@ saved with ``torch.save``:
 ``hidden``            hidden layer sizes
 ``obs_scale``         per-feature divisor the actor applies to the raw observation (list of floats),
                       which the actor is built with
-``scenario``          ``{"name", "kind", "history_steps", "features"}``; a policy trained on a mixture
-                      has kind ``"unified"`` and lists its ``"scenarios"``
+``scenario``          ``{"name", "kind", "history_steps", "features", "observation"}``: ``features`` per step
+                      of the ``observation`` layout (:mod:`abts.envs.observation`; files without the key are
+                      the paper's, 4); a policy trained on a mixture has kind ``"unified"`` and lists its
+                      ``"scenarios"``
 ``config``            the resolved training configuration (a plain dict)
 ====================  ==========================================================
 """
@@ -27,7 +29,7 @@ from abts import atomic
 from abts.agent.actor_critic import Actor
 from abts.control.wrappers import ShieldedPolicy
 from abts.data import SCENARIOS_DIR
-from abts.envs.rules import OBS_FEATURES
+from abts.envs.observation import PAPER, features_per_step, layout_for, project
 from abts.world.scenario import Scenario, load_scenario
 
 FORMAT = "abts-policy-1"
@@ -40,7 +42,8 @@ class PolicyError(ValueError):
 
 
 class Policy:
-    """Maps an observation (shape (40,)) or a batch (N, 40) to actions in [-1, 1]."""
+    """Maps an observation (shape (steps · F,), F features per step of its layout) or a batch (N, steps · F) to
+    actions in [-1, 1]."""
 
     def __init__(self, actor: Actor, scenario: dict, config: dict, path: Path | None = None):
         self.actor = actor
@@ -51,16 +54,31 @@ class Policy:
 
     @property
     def observes_friction(self) -> bool:
-        """The policy's input is the paper's observation with the road's μ appended."""
+        """The policy's input is its layout's observation with the road's μ appended."""
         return bool(self.scenario.get("observes_friction", False))
 
-    def inputs(self, obs, friction):
-        """The policy's input from an environment's observation(s) (40 values each) and the road's μ."""
+    @property
+    def layout(self) -> str:
+        """Its observation layout (:mod:`abts.envs.observation`): ``paper`` or ``invariant``."""
+        return self.scenario.get("observation") or layout_for(int(self.scenario.get("features", 4)))
+
+    def inputs(self, obs, friction, history_steps: int | None = None):
+        """The policy's input from an environment's observation(s) and the road's μ.
+
+        The environment's layout may be richer than the policy's (an ``invariant`` environment feeds a ``paper``
+        policy its first 4 features per step); a μ the environment appends is dropped when the policy does not
+        read it, and appended when it does.
+        """
         obs = np.asarray(obs, dtype=np.float32)
-        if not self.observes_friction or obs.shape[-1] == self.obs_dim:
+        if obs.shape[-1] == self.obs_dim:
             return obs
+        steps = history_steps or int(self.scenario["history_steps"])
+        width = obs.shape[-1] - (obs.shape[-1] % steps)  # the history; a remainder is μ
+        history = project(obs[..., :width], steps, self.layout)
+        if not self.observes_friction:
+            return history
         mu = np.broadcast_to(np.asarray(friction, np.float32), obs.shape[:-1])[..., None]
-        return np.concatenate([obs, mu], axis=-1)
+        return np.concatenate([history, mu], axis=-1)
 
     @torch.no_grad()
     def __call__(self, obs) -> np.ndarray:
@@ -91,9 +109,10 @@ class Policy:
         self.check_layout(scenario, label)
 
     def check_layout(self, scenario: Scenario, label: str) -> None:
-        """Refuse a scenario whose observation is laid out otherwise (history length, features per step)."""
+        """Refuse a scenario whose observation history has another length (an environment of a richer layout
+        than the policy's feeds it through :meth:`inputs`)."""
         expected = describe_scenario(scenario)
-        for key in ("history_steps", "features"):
+        for key in ("history_steps",):
             if self.scenario.get(key) != expected[key]:
                 raise PolicyError(
                     f"{label}: observation layout {key}={self.scenario.get(key)} does not match {scenario.name}'s "
@@ -101,14 +120,17 @@ class Policy:
                 )
 
 
-def describe_scenario(scenario: Scenario, observes_friction: bool = False, mixture: list[str] | None = None) -> dict:
-    """What a policy was trained on: scenario, kind and its input's layout (``observes_friction``: μ after the 40);
-    ``mixture``: the names of the scenarios of a mixture, whose layout ``scenario`` shares."""
+def describe_scenario(
+    scenario: Scenario, observes_friction: bool = False, mixture: list[str] | None = None, layout: str = PAPER
+) -> dict:
+    """What a policy was trained on: scenario, kind and its input's layout (``observes_friction``: μ after the
+    history); ``mixture``: the names of the scenarios of a mixture, whose layout ``scenario`` shares."""
     described = {
         "name": scenario.name,
         "kind": scenario.kind,
         "history_steps": scenario.episode.history_steps,
-        "features": OBS_FEATURES,
+        "features": features_per_step(layout),
+        "observation": layout,
     }
     if mixture:
         described |= {"name": UNIFIED, "kind": UNIFIED, "scenarios": list(mixture)}

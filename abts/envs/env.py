@@ -18,6 +18,7 @@ from gymnasium.utils import seeding
 from abts.data import network_file
 from abts.envs import rules
 from abts.envs.cases import check_fast_share, sample_case, sample_training_case
+from abts.envs.observation import PAPER, bounds, features_per_step, step_features
 from abts.world import pedestrian
 from abts.world.case import Case, CaseError, case_friction, case_from_mapping, check_fits
 from abts.world.generate import REAL_TIME_DELAY_MS
@@ -27,7 +28,6 @@ from abts.world.stepper import SumoStepper
 from abts.world.vehicle import LongitudinalModel, split_action
 from abts.xp import array, scalar
 
-OBS_FEATURES = rules.OBS_FEATURES
 _SAFE = rules.OUTCOMES.index("safe")
 OUTCOME_NAMES = np.array(rules.OUTCOMES, dtype=object)
 """The outcomes' names by index, as an array: K copies' ``info["outcome"]`` is ``OUTCOME_NAMES[outcome]``."""
@@ -65,9 +65,11 @@ class ScenarioCore:
         junctions=None,
         observe_friction: bool = False,
         zone: str | None = None,
+        layout: str = PAPER,
     ):
+        self.features = features_per_step(layout)
         spec, self.network = load_world(net, scenario, copies=copies, junctions=junctions)
-        self.observe_friction = observe_friction
+        self.observe_friction, self.layout = observe_friction, layout
         self.scenario = with_zone(with_reward(spec, reward), zone)
         k, e = self.network.copies, self.scenario.episode
         if not vectorised and k != 1:
@@ -79,13 +81,14 @@ class ScenarioCore:
         self.xp = array if vectorised else scalar
         zero = np.zeros(k) if vectorised else 0.0
         self.model = LongitudinalModel(self.scenario.vehicle, e.step_s, self.xp, k)
-        self.history = np.zeros((k, e.history_steps, OBS_FEATURES), np.float32)
+        self.history = np.zeros((k, e.history_steps, self.features), np.float32)
         self.steps = np.zeros(k, np.int64) if vectorised else 0
         self.cleared_steps = np.zeros(k, np.int64) if vectorised else 0
         self.ego_speed = self.last_accel = self.last_action = zero
         self.peak_decel_mps2 = zero
         """The episode's largest deceleration so far, per copy (for the peak_decel reward term)."""
-        self.box = None
+        self.box = self.phantom = None
+        """The pedestrian kind: (the phantom's situation, whether it stands in for the person) after each step."""
         if self.scenario.kind == "pedestrian":
             self.box = rules.WalkFrame(
                 *(np.full(k, np.nan) if vectorised else np.nan for _ in range(6)), np.zeros(k, bool) if vectorised else False
@@ -159,6 +162,9 @@ class ScenarioCore:
                 self._set_box(copy, site, case)
         r = self.readings = self.stepper.advance(accel if self.vectorised else (accel,), placing)
         sit = rules.situation(self.scenario, r, self.box, xp)
+        if self.scenario.kind == "pedestrian":
+            stands_in = self.box.occluded & xp.logical_not(sit.visible)
+            self.phantom = rules.phantom_situation(self.scenario, r, self.box, xp), stands_in
         previous_action = self.last_action
         decel = xp.maximum(-accel, 0.0)
         decel_rise = xp.maximum(decel - self.peak_decel_mps2, 0.0)
@@ -182,7 +188,8 @@ class ScenarioCore:
         )
 
     def _observation(self) -> np.ndarray:
-        """(K, 40): the history, oldest step first; with ``observe_friction`` μ appended (K, 41)."""
+        """(K, steps · F): the history, oldest step first (F features per step of the layout,
+        :mod:`abts.envs.observation`); with ``observe_friction`` μ appended."""
         obs = self.history.reshape(self.copies, -1).copy()
         if not self.observe_friction:
             return obs
@@ -204,17 +211,24 @@ class ScenarioCore:
         )
 
     def _remember(self, sit: rules.Situation, fresh) -> None:
-        """Push this step's reading into the observation history (a new episode's fills it)."""
-        reading = (sit.rel_x, sit.rel_y, sit.rel_vx, sit.rel_vy)
+        """Push this step's features into the observation history (a new episode's fills it); the relative
+        position and velocity of a pedestrian the sensor cannot see read as :attr:`_nothing`."""
+        if self.features == len(rules.PAPER_READING):
+            reading = (sit.rel_x, sit.rel_y, sit.rel_vx, sit.rel_vy)
+        else:
+            reading = step_features(self.scenario, sit, self.readings, self.phantom, self.xp)
         self.history[:, :-1] = self.history[:, 1:]
+        paper = len(rules.PAPER_READING)
         if self.vectorised:
             self.history[:, -1] = np.stack(reading, axis=1)
             if self.scenario.kind == "pedestrian":
-                self.history[~np.asarray(sit.visible), -1] = self._nothing
+                self.history[~np.asarray(sit.visible), -1, :paper] = self._nothing
             if fresh is not False:
                 self.history[fresh] = self.history[fresh, -1:]
         else:
-            self.history[0, -1] = reading if sit.visible else self._nothing
+            self.history[0, -1] = reading
+            if not sit.visible:
+                self.history[0, -1, :paper] = self._nothing
             if fresh:
                 self.history[0, :] = self.history[0, -1]
 
@@ -232,7 +246,7 @@ def _one_value(action) -> float:
 
 @dataclass(slots=True)
 class StepResult:
-    """What one step gives: ``obs`` (K, 40); the rest floats (one copy) or (K,) arrays."""
+    """What one step gives: ``obs`` (K, steps · F); the rest floats (one copy) or (K,) arrays."""
 
     obs: np.ndarray
     reward: object
@@ -243,11 +257,11 @@ class StepResult:
     situation: rules.Situation
 
 
-def observation_space(scenario: Scenario, observe_friction: bool = False) -> gym.spaces.Box:
-    bound = np.tile(np.array([1000.0, 1000.0, 150.0, 150.0], np.float32), scenario.episode.history_steps)
+def observation_space(scenario: Scenario, observe_friction: bool = False, layout: str = PAPER) -> gym.spaces.Box:
+    low, high = bounds(layout, scenario.episode.history_steps)
     if not observe_friction:
-        return gym.spaces.Box(-bound, bound, dtype=np.float32)
-    low, high = np.append(-bound, np.float32(0.0)), np.append(bound, np.float32(MAX_FRICTION))
+        return gym.spaces.Box(low, high, dtype=np.float32)
+    low, high = np.append(low, np.float32(0.0)), np.append(high, np.float32(MAX_FRICTION))
     return gym.spaces.Box(low, high, dtype=np.float32)
 
 
@@ -311,7 +325,27 @@ def step_info(core: ScenarioCore, result: StepResult) -> dict:
         }
     if scenario.kind == "pedestrian":
         info["visible"] = flag(sit.visible)
+        info |= _phantom_info(core)
     return info
+
+
+def _phantom_info(core: ScenarioCore) -> dict:
+    """The phantom's keys (:func:`abts.envs.rules.phantom_situation`); without a parked car no one can be hidden,
+    and the phantom is infinitely far, at speed 0."""
+    ghost, stands_in = core.phantom
+    xp, occluded = core.xp, core.box.occluded
+
+    def only_parked(value, otherwise=np.inf):
+        return xp.where(occluded, value, otherwise)
+
+    return {
+        "phantom": np.copy(stands_in) if core.vectorised else bool(stands_in),
+        "phantom_gap_m": only_parked(ghost.gap_m),
+        "phantom_ego_to_clear_m": only_parked(ghost.ego_to_clear_m),
+        "phantom_to_box_m": only_parked(ghost.foe_to_box_m),
+        "phantom_to_clear_m": only_parked(ghost.foe_to_clear_m),
+        "phantom_speed": only_parked(ghost.gap_m * 0.0 + core.scenario.cases.pedestrian_speed[1], 0.0),
+    }
 
 
 class AbtsEnv(gym.Env):
@@ -334,21 +368,29 @@ class AbtsEnv(gym.Env):
     road's grip, rolling and air resistance, optional actuator lag).
 
     ## Observation Space
-    ``Box(-b, b, (40,), float32)``: the last 10 steps, oldest first, step i at indices 4i to
-    4i + 3, of the obstacle or foe relative to the ego's front bumper, in the ego's frame (x
-    forward, y to the left):
+    ``observation="paper"`` (the default): ``Box(low, high, (40,), float32)``, the last 10 steps, oldest
+    first, step i at indices 4i to 4i + 3, of the obstacle or foe relative to the ego's front bumper, in
+    the ego's frame (x forward, y to the left).  ``observation="invariant"``: ``(110,)``, 11 per step, the
+    paper's 4 first, then 7 that say where the conflict is (:mod:`abts.envs.observation`):
 
-    | index  | meaning                                              | unit | bound b |
+    | index (F = 4 or 11) | meaning                                              | unit | bounds |
     |--------|------------------------------------------------------|------|---------|
-    | 4i + 0 | obstacle or foe − ego front bumper, x                | m    | 1000    |
-    | 4i + 1 | obstacle or foe − ego front bumper, y                | m    | 1000    |
-    | 4i + 2 | obstacle's or foe's velocity − ego's velocity, x     | m/s  | 150     |
-    | 4i + 3 | obstacle's or foe's velocity − ego's velocity, y     | m/s  | 150     |
-    | 40     | the road's friction μ (only with ``observe_friction``) | –  | 0 to 1.5 |
+    | Fi + 0 | obstacle or foe − ego front bumper, x                | m    | ±1000   |
+    | Fi + 1 | obstacle or foe − ego front bumper, y                | m    | ±1000   |
+    | Fi + 2 | obstacle's or foe's velocity − ego's velocity, x     | m/s  | ±150    |
+    | Fi + 3 | obstacle's or foe's velocity − ego's velocity, y     | m/s  | ±150    |
+    | 11i + 4 | the ego's speed                                     | m/s  | 0 to 150 |
+    | 11i + 5, 6 | the ego's distance along its path to its stretch of the conflict zone, and to its end | m | ±150 |
+    | 11i + 7 | the foe's speed (the obstacle's: 0)                 | m/s  | 0 to 150 |
+    | 11i + 8, 9 | the foe's distance to its own stretch, and to its end | m | ±150 |
+    | 11i + 10 | 1 if the foe is seen, else 0                       | –    | 0 to 1  |
+    | last   | the road's friction μ (only with ``observe_friction``) | –  | 0 to 1.5 |
 
     The point observed is the stopped car's rear bumper, the stop line, the crossing car's
     front bumper, or the pedestrian.  A pedestrian the sensor cannot see (behind the parked
-    car) reads as ``(sensor_range_m, 0, 0, 0)``: nothing near, nothing closing.  At reset the
+    car) reads as ``(sensor_range_m, 0, 0, 0)``: nothing near, nothing closing; in the
+    invariant layout its zone features then describe the *phantom*, a person who may step out
+    at the parked car's front corner at the scenario's highest walking speed.  At reset the
     history is filled with the first reading.
 
     ## Rewards
@@ -417,6 +459,10 @@ class AbtsEnv(gym.Env):
     | ``foe_to_clear_m`` | what the foe still goes until its rear leaves the box (≤ 0: cleared) | 2, 3 |
     | ``foe_speed`` | the foe's speed | 2, 3 |
     | ``visible`` | whether the ego's sensor sees the foe | 3 |
+    | ``phantom`` | a person may be hidden behind the parked car (it is there and the person not yet seen) | 3 |
+    | ``phantom_gap_m``, ``phantom_ego_to_clear_m`` | ego to the box around the phantom, and past it (inf: no car) | 3 |
+    | ``phantom_to_box_m``, ``phantom_to_clear_m`` | phantom to the band the ego sweeps, across it (inf: no car) | 3 |
+    | ``phantom_speed`` | the phantom's walking speed: the scenario's highest (0: no parked car) | 3 |
 
     The safety filter (:mod:`abts.control.shield`) reads its state from these keys, and
     refuses an ``info`` that lacks one.
@@ -433,7 +479,8 @@ class AbtsEnv(gym.Env):
     ``{"brake_effort": 0.2, "jerk": 1.0}`` (the tuned preset's); ``fast_case_share``: the
     share of sampled cases whose ego speed comes from the top quarter of its range (a
     training option, :func:`abts.envs.cases.sample_training_case`; 0: uniform);
-    ``observe_friction``: append the road's μ to the observation; ``zone``: judge the intersection's collision
+    ``observe_friction``: append the road's μ to the observation; ``observation``: its layout,
+    ``paper`` or ``invariant`` (above); ``zone``: judge the intersection's collision
     on ``box`` or ``conflict`` instead of the scenario file's (:mod:`abts.world.conflict`); ``gui``: run in sumo-gui,
     drawn live, ``gui_delay_ms`` of wall time per simulated second (1000: real time; no FCD
     recording then).
@@ -457,6 +504,7 @@ class AbtsEnv(gym.Env):
         junctions=None,
         observe_friction: bool = False,
         zone: str | None = None,
+        observation: str = PAPER,
     ):
         if net is None:
             if default_name is None:
@@ -473,10 +521,11 @@ class AbtsEnv(gym.Env):
             junctions=junctions,
             observe_friction=observe_friction,
             zone=zone,
+            layout=observation,
         )
         self.scenario = self.core.scenario
         self.fast_case_share = check_fast_share(self.scenario, fast_case_share)
-        self.observation_space = observation_space(self.scenario, observe_friction)
+        self.observation_space = observation_space(self.scenario, observe_friction, observation)
         self.action_space = ACTION_SPACE
         self.case: Case | None = None
         self._recording = False

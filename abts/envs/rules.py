@@ -68,13 +68,15 @@ scenario 2's ``progress`` term (not the paper's either) are 0 unless their weigh
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from abts.world import pedestrian
 from abts.world.scenario import Scenario
 
-OBS_FEATURES = 4
-"""Per step: relative x, y (m) and vx, vy (m/s) of the obstacle or foe in the ego's frame."""
+PAPER_READING = ("rel_x", "rel_y", "rel_vx", "rel_vy")
+"""The paper's reading per step: the obstacle's or foe's x, y (m) and vx, vy (m/s) relative to the ego's front
+bumper, in the ego's frame (the first features of every layout, :mod:`abts.envs.observation`)."""
 OUTCOMES = ("collision", "early_stop", "high_speed", "safe")
 #: The paper's four terms (one per outcome), then the optional ones: comfort, progress (0 in the paper's reward).
 REWARD_TERMS = (*OUTCOMES, "brake_effort", "jerk", "hard_brake", "peak_decel", "progress")
@@ -192,6 +194,33 @@ def pedestrian_situation(scenario: Scenario, r, frame: WalkFrame, xp) -> Situati
         foe_far,
         visible,
     )
+
+
+def phantom_place_m(scenario: Scenario) -> tuple[float, float]:
+    """Where a person hidden behind the parked car would appear first (walk frame, m): at the car's road-side front
+    corner, the body just clear of its bumper and its centre on the car's road-side edge."""
+    street = scenario.street
+    return pedestrian.parked_front_m(scenario) + street.pedestrian_width_m / 2, pedestrian.hidden_behind_m(scenario)
+
+
+def phantom_situation(scenario: Scenario, r, frame: WalkFrame, xp) -> Situation:
+    """The pedestrian kind's geometry for a *phantom*: a person who may stand hidden at the occlusion's edge
+    (:func:`phantom_place_m`), walking into the road at the scenario's highest pedestrian speed.
+
+    It stands there every step (a hidden person could be there at any time), so it is the worst case the ego
+    cannot rule out until it sees the real one (Orzechowski et al. 2018; Frenetix-Occlusion's phantom agents).
+    Only near-side pedestrians are ever hidden, so the phantom walks to the ego's left.
+    """
+    along, lateral = phantom_place_m(scenario)
+    left_x, left_y = -frame.along_y, frame.along_x
+    phantom = dataclasses.replace(
+        r,
+        foe_x=frame.origin_x + along * frame.along_x + lateral * left_x,
+        foe_y=frame.origin_y + along * frame.along_y + lateral * left_y,
+        foe_speed=r.foe_speed * 0.0 + scenario.cases.pedestrian_speed[1],
+        foe_heading=xp.arctan2(left_y, left_x),
+    )
+    return pedestrian_situation(scenario, phantom, dataclasses.replace(frame, sign=frame.sign * 0.0 + 1.0), xp)
 
 
 def situation(scenario: Scenario, r, box, xp) -> Situation:

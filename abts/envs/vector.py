@@ -46,6 +46,7 @@ from abts.envs.env import (
     reset_options,
     step_info,
 )
+from abts.envs.observation import PAPER
 from abts.world.case import Case
 from abts.world.generate import generate
 from abts.world.network import recorded_origin, scenario_path_for
@@ -114,6 +115,7 @@ class AbtsVectorEnv(VectorEnv):
         junctions=None,
         observe_friction: bool = False,
         zone: str | None = None,
+        observation: str = PAPER,
     ):
         if num_envs < 1:
             raise ValueError(f"num_envs must be ≥ 1, got {num_envs}")
@@ -131,11 +133,12 @@ class AbtsVectorEnv(VectorEnv):
             junctions=junctions,
             observe_friction=observe_friction,
             zone=zone,
+            layout=observation,
         )
         self.scenario = self.core.scenario
         self.fast_case_share = check_fast_share(self.scenario, fast_case_share)
         self.num_envs = num_envs
-        self.single_observation_space = observation_space(self.scenario, observe_friction)
+        self.single_observation_space = observation_space(self.scenario, observe_friction, observation)
         self.single_action_space = ACTION_SPACE
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from abts.control import baselines, wrappers
+from abts.envs.observation import RICHEST
 from abts.evaluate.geometry import box_view
 from abts.evaluate.metrics import Trace, episode_metrics, episode_row
 from abts.world.case import Case
@@ -145,6 +146,7 @@ class Worker:
             gui_delay_ms=spec.gui_delay_ms,
             junctions=list(spec.junctions) or None,
             zone=spec.zone,
+            observation=RICHEST,  # each learned policy takes its own layout's features of it
         )
         self.scenario = self.env.scenario
         self.policies = {label: make_policy(source, self.scenario) for label, source in spec.policies}

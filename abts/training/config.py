@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from abts.agent.ddpg import DDPGConfig
-from abts.envs.rules import OBS_FEATURES
+from abts.envs.observation import LAYOUTS, PAPER, scale
 from abts.world.scenario import ZONES
 
 
@@ -95,6 +95,11 @@ class TrainConfig(DDPGConfig):
     """The intersection: what "both cars at once" is judged on in training, box (paper: the junction widened by the
     safety distance) or conflict (ours: the two paths' conflict zone, abts.world.conflict, which does not grow with
     the junction). It replaces the scenario file's."""
+    observation: str = PAPER
+    """What the agent observes per history step (abts.envs.observation): paper (the paper's 4: the obstacle's or
+    foe's relative position and velocity) or invariant (ours: those 4, the ego's speed, both movers' distances to
+    the start and end of their stretches of the conflict zone, the foe's speed and whether it is seen, which mean
+    the same at every junction and for every kind). Saved in the policy."""
     observe_friction: bool = False
     """The agent also sees the road's friction μ: one input after the paper's 40, as from a road-condition estimate
     (ours; the paper's state has none). Saved in the policy, which then needs it wherever it drives."""
@@ -166,12 +171,10 @@ class TrainConfig(DDPGConfig):
         return DDPGConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(DDPGConfig)})
 
     def observation_scale(self, history_steps: int) -> np.ndarray:
-        """Per-input divisor of the observation: positions by obs_scale_position_m, velocities by obs_scale_velocity_mps
-        (and μ, with observe_friction, by 1)."""
-        per_step = [self.obs_scale_position_m] * 2 + [self.obs_scale_velocity_mps] * 2
-        assert len(per_step) == OBS_FEATURES
-        scale = np.tile(np.array(per_step, np.float32), history_steps)
-        return np.append(scale, np.float32(1.0)) if self.observe_friction else scale
+        """Per-input divisor of the observation: distances by obs_scale_position_m, velocities and speeds by
+        obs_scale_velocity_mps (and "seen" and μ, with observe_friction, by 1)."""
+        divisor = scale(self.observation, history_steps, self.obs_scale_position_m, self.obs_scale_velocity_mps)
+        return np.append(divisor, np.float32(1.0)) if self.observe_friction else divisor
 
     def __post_init__(self) -> None:
         def need(ok: bool, name: str, what: str) -> None:
@@ -209,6 +212,7 @@ class TrainConfig(DDPGConfig):
         need(self.critics in (1, 2), "critics", "must be 1 (DDPG) or 2 (TD3)")
         need(self.best_by in BEST_BY, "best_by", f"must be one of {', '.join(BEST_BY)}")
         need(self.zone in ZONES, "zone", f"must be one of {', '.join(ZONES)}")
+        need(self.observation in LAYOUTS, "observation", f"must be one of {', '.join(LAYOUTS)}")
         need(0 <= self.gamma <= 1, "gamma", "must lie in [0, 1]")
         need(0 < self.tau <= 1, "tau", "must lie in (0, 1]")
         need(0 < self.noise_decay <= 1, "noise_decay", "must lie in (0, 1]")
@@ -254,6 +258,7 @@ PRESETS: dict[str, dict] = {
     # The paper's hyperparameters with TD3's three fixes (Fujimoto et al. 2018) and milder comfort terms:
     "td3": {
         "zone": "conflict",  # paper: the safety box, which grows with the junction; the two paths' conflict zone does not
+        "observation": "invariant",  # paper: 4 inputs per step; + the ego's speed and where the conflict is
         "critics": 2,  # paper: one critic; the smaller of two target critics' values curbs overestimation
         "target_noise": 0.2,  # paper: none; TD3's target policy smoothing (σ 0.2, clipped at ±0.5): no bang-bang
         "policy_delay": 2,  # paper: 1; the actor and targets follow every second critic step (TD3's value)
@@ -313,7 +318,7 @@ GROUPS = {
         "obs_scale_velocity_mps",
         "observe_friction",
     ),
-    "environment": ("zone",),
+    "environment": ("zone", "observation"),
     "exploration": (
         "random_steps",
         "ou_theta",

@@ -61,7 +61,7 @@ EVAL_COLUMNS = (
 )
 """eval.csv; the comfort figures are abts-eval's (mean per-episode RMS jerk, 95th percentile of the peak
 deceleration), so a run's curves compare with its evaluations."""
-INIT_MATCH = ("hidden", "critics", "obs_scale_position_m", "obs_scale_velocity_mps", "observe_friction")
+INIT_MATCH = ("hidden", "critics", "obs_scale_position_m", "obs_scale_velocity_mps", "observe_friction", "observation")
 """What a fine-tune must share with its source: the networks' shape and the scaling of their inputs.
 The scenario may differ (e.g. static obstacle → stop sign) where the observation has the same size."""
 

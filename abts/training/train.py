@@ -203,6 +203,7 @@ def make_env(config: TrainConfig, run: dict):
             "junctions": run.get("junctions"),
             "observe_friction": config.observe_friction,
             "zone": config.zone,
+            "observation": config.observation,
         },
     )
     nets = run_nets(run)
@@ -291,7 +292,11 @@ class Trainer:
         info = {**self.config.to_dict(), "net": self.run_info["net"], "scenario": self.run_info["scenario"]}
         single = self.single_env
         mixture = single.scenario_names if getattr(single, "mixture", False) else None
-        return Policy(self.agent.actor, describe_scenario(self.scenario, self.config.observe_friction, mixture), info)
+        return Policy(
+            self.agent.actor,
+            describe_scenario(self.scenario, self.config.observe_friction, mixture, self.config.observation),
+            info,
+        )
 
     def checkpoint(self) -> dict:
         r = self.rollout
