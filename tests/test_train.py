@@ -708,3 +708,46 @@ def test_a_mixture_of_scenarios_trains_one_policy_for_all(tmp_path):
     for name in ("static_obstacle", "intersection", "pedestrian"):  # it drives in every scenario it learned
         load(run / "best.pt", load_scenario(ROOT / "scenarios" / f"{name}.toml"))
     assert len(rows(run, "eval.csv")) == 1
+
+
+def test_validation_plays_on_networks_it_never_trains_on_and_roads_of_a_stated_range(tmp_path):
+    """--val-net: the greedy evaluations (and best.pt) are judged on other networks' sites; --friction-min/max
+    draw every training and evaluation case's μ from the range."""
+    from abts.training.train import Trainer, prepare
+
+    family = ROOT / "sumo_nets" / "family" / "x090_l1_pri.net.xml"
+    args = build_parser().parse_args(
+        ["--net", str(NET), "--val-net", str(family), "--friction-min", "0.3", "--friction-max", "0.6"]
+        + ["--eval-cases", "8", "--episodes", "2", "--out", str(tmp_path / "val")]
+    )
+    config, run, out, _, _ = prepare(args)
+    assert run["val_net"] == [str(family.resolve())]
+    out.mkdir()
+    trainer = Trainer(config, run, out, progress=False)
+    try:
+        assert {case.net for case in trainer.eval_cases} == {str(family.resolve())}
+        assert all(0.3 <= case.friction <= 0.6 for case in trainer.eval_cases)
+        result = trainer.evaluate()
+        assert result["episode"] == 0 and 0.0 <= result["collision_rate"] <= 1.0
+    finally:
+        trainer.close()
+
+
+def test_a_friction_range_needs_both_ends():
+    with pytest.raises(ConfigError, match="friction-max"):
+        TrainConfig(friction_min=0.3)
+    with pytest.raises(ConfigError, match="friction-max"):
+        TrainConfig(friction_min=0.6, friction_max=0.3)
+
+
+def test_a_mixture_draws_each_scenario_as_often_however_many_networks_it_has():
+    from abts.envs.env import NetworkChoice
+
+    family = sorted((ROOT / "sumo_nets" / "family").glob("*.net.xml"))[:3]
+    env = NetworkChoice([*family, ROOT / "sumo_nets" / "pedestrian.net.xml"])
+    try:
+        env.reset(seed=0)
+        draws = [env._draw() for _ in range(400)]
+    finally:
+        env.close()
+    assert 0.4 < draws.count(3) / len(draws) < 0.6  # the one pedestrian street: half the episodes

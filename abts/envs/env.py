@@ -37,6 +37,13 @@ def default_net(name: str) -> Path:
     return network_file(name)
 
 
+def with_friction(scenario: Scenario, friction: tuple[float, float] | None) -> Scenario:
+    """``scenario`` whose sampled cases draw the road's μ uniformly from ``friction`` (None: as it is)."""
+    if friction is None:
+        return scenario
+    return dataclasses.replace(scenario, cases=dataclasses.replace(scenario.cases, friction=tuple(friction)))
+
+
 def load_world(net: str | Path, scenario: str | Path | None = None, copies: int = 1, junctions=None):
     """(scenario, network) for a network file; the scenario is found from the network unless given
     (``scenarios/intersection.toml`` for a network abts did not make)."""
@@ -66,11 +73,12 @@ class ScenarioCore:
         observe_friction: bool = False,
         zone: str | None = None,
         layout: str = PAPER,
+        friction: tuple[float, float] | None = None,
     ):
         self.features = features_per_step(layout)
         spec, self.network = load_world(net, scenario, copies=copies, junctions=junctions)
         self.observe_friction, self.layout = observe_friction, layout
-        self.scenario = with_zone(with_reward(spec, reward), zone)
+        self.scenario = with_friction(with_zone(with_reward(spec, reward), zone), friction)
         k, e = self.network.copies, self.scenario.episode
         if not vectorised and k != 1:
             raise ValueError(f"{net}: holds {k} scenario copies; use gymnasium.make_vec for several")
@@ -480,7 +488,8 @@ class AbtsEnv(gym.Env):
     share of sampled cases whose ego speed comes from the top quarter of its range (a
     training option, :func:`abts.envs.cases.sample_training_case`; 0: uniform);
     ``observe_friction``: append the road's μ to the observation; ``observation``: its layout,
-    ``paper`` or ``invariant`` (above); ``zone``: judge the intersection's collision
+    ``paper`` or ``invariant`` (above); ``friction``: (low, high), sampled cases draw μ from it instead of the
+    scenario file's range; ``zone``: judge the intersection's collision
     on ``box`` or ``conflict`` instead of the scenario file's (:mod:`abts.world.conflict`); ``gui``: run in sumo-gui,
     drawn live, ``gui_delay_ms`` of wall time per simulated second (1000: real time; no FCD
     recording then).
@@ -505,6 +514,7 @@ class AbtsEnv(gym.Env):
         observe_friction: bool = False,
         zone: str | None = None,
         observation: str = PAPER,
+        friction: tuple[float, float] | None = None,
     ):
         if net is None:
             if default_name is None:
@@ -522,6 +532,7 @@ class AbtsEnv(gym.Env):
             observe_friction=observe_friction,
             zone=zone,
             layout=observation,
+            friction=friction,
         )
         self.scenario = self.core.scenario
         self.fast_case_share = check_fast_share(self.scenario, fast_case_share)
@@ -596,7 +607,9 @@ class NetworkChoice(gym.Env):
     ``scenario``: one scenario file for every network, or None for each network's own.  Networks
     of different scenarios (``scenario=None``) make a *mixture*, one policy for every situation:
     their observations must have one layout (history length, features, step).  :attr:`scenario`
-    is then the first network's, for that layout; :attr:`current` plays the episode.
+    is then the first network's, for that layout; :attr:`current` plays the episode.  A mixture's
+    episode draws its scenario first, each as often, then one of that scenario's networks, so that
+    twenty junctions do not crowd out the one pedestrian street.
     """
 
     metadata = {"render_modes": []}
@@ -647,10 +660,19 @@ class NetworkChoice(gym.Env):
                 raise CaseError("reset case: with several networks a case names its network ('net')")
             index = self._index(net)
         else:
-            index = int(self.np_random.integers(len(self.envs)))
+            index = self._draw()
         self.current, self._net = self.envs[index], str(self.paths[index])
         obs, info = self.current.reset(options=options)
         return obs, info | {"net": self._net}
+
+    def _draw(self) -> int:
+        """The next episode's network: uniform over the networks; a mixture's over its scenarios first."""
+        if not self.mixture:
+            return int(self.np_random.integers(len(self.envs)))
+        names = self.scenario_names
+        name = names[int(self.np_random.integers(len(names)))]
+        members = [i for i, env in enumerate(self.envs) if env.scenario.name == name]
+        return members[int(self.np_random.integers(len(members)))]
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.current.step(action)

@@ -116,6 +116,7 @@ class AbtsVectorEnv(VectorEnv):
         observe_friction: bool = False,
         zone: str | None = None,
         observation: str = PAPER,
+        friction: tuple[float, float] | None = None,
     ):
         if num_envs < 1:
             raise ValueError(f"num_envs must be ≥ 1, got {num_envs}")
@@ -134,6 +135,7 @@ class AbtsVectorEnv(VectorEnv):
             observe_friction=observe_friction,
             zone=zone,
             layout=observation,
+            friction=friction,
         )
         self.scenario = self.core.scenario
         self.fast_case_share = check_fast_share(self.scenario, fast_case_share)

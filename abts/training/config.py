@@ -23,7 +23,7 @@ import numpy as np
 
 from abts.agent.ddpg import DDPGConfig
 from abts.envs.observation import LAYOUTS, PAPER, scale
-from abts.world.scenario import ZONES
+from abts.world.scenario import MAX_FRICTION, ZONES
 
 
 class ConfigError(ValueError):
@@ -100,6 +100,12 @@ class TrainConfig(DDPGConfig):
     foe's relative position and velocity) or invariant (ours: those 4, the ego's speed, both movers' distances to
     the start and end of their stretches of the conflict zone, the foe's speed and whether it is seen, which mean
     the same at every junction and for every kind). Saved in the policy."""
+    friction_min: float | None = None
+    """Lowest road friction μ of training and evaluation cases: with friction_max, every network's cases draw μ
+    uniformly from [friction_min, friction_max] instead of its scenario file's (e.g. 0.3 snow to 0.9 dry asphalt;
+    ours). Unset: the scenario files'."""
+    friction_max: float | None = None
+    """Highest road friction μ of training and evaluation cases (see friction_min)."""
     observe_friction: bool = False
     """The agent also sees the road's friction μ: one input after the paper's 40, as from a road-condition estimate
     (ours; the paper's state has none). Saved in the policy, which then needs it wherever it drives."""
@@ -170,6 +176,10 @@ class TrainConfig(DDPGConfig):
         """The agent's settings (:class:`abts.agent.ddpg.DDPGConfig`) in this configuration."""
         return DDPGConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(DDPGConfig)})
 
+    def friction_range(self) -> tuple[float, float] | None:
+        """(friction_min, friction_max), or None when the scenario files decide."""
+        return None if self.friction_min is None else (self.friction_min, self.friction_max)
+
     def observation_scale(self, history_steps: int) -> np.ndarray:
         """Per-input divisor of the observation: distances by obs_scale_position_m, velocities and speeds by
         obs_scale_velocity_mps (and "seen" and μ, with observe_friction, by 1)."""
@@ -213,6 +223,14 @@ class TrainConfig(DDPGConfig):
         need(self.best_by in BEST_BY, "best_by", f"must be one of {', '.join(BEST_BY)}")
         need(self.zone in ZONES, "zone", f"must be one of {', '.join(ZONES)}")
         need(self.observation in LAYOUTS, "observation", f"must be one of {', '.join(LAYOUTS)}")
+        need(
+            (self.friction_min is None) == (self.friction_max is None),
+            "friction_max",
+            "needs --friction-min (both or neither)",
+        )
+        if self.friction_min is not None:
+            need(0 < self.friction_min <= MAX_FRICTION, "friction_min", f"must lie in (0, {MAX_FRICTION}]")
+            need(self.friction_min <= self.friction_max <= MAX_FRICTION, "friction_max", "must lie in [--friction-min, 1.5]")
         need(0 <= self.gamma <= 1, "gamma", "must lie in [0, 1]")
         need(0 < self.tau <= 1, "tau", "must lie in (0, 1]")
         need(0 < self.noise_decay <= 1, "noise_decay", "must lie in (0, 1]")
@@ -318,7 +336,7 @@ GROUPS = {
         "obs_scale_velocity_mps",
         "observe_friction",
     ),
-    "environment": ("zone", "observation"),
+    "environment": ("zone", "observation", "friction_min", "friction_max"),
     "exploration": (
         "random_steps",
         "ou_theta",

@@ -111,6 +111,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="ID",
         help="on a network abts did not make: train only at this junction (repeatable)",
     )
+    run.add_argument(
+        "--val-net",
+        action="append",
+        metavar="NET",
+        help="validate (the greedy evaluations that pick best.pt) on this network's sites instead of the training's: "
+        "networks it never trains on, e.g. SUMO's cross; repeatable, or a folder",
+    )
     run.add_argument("--scenario", help="scenario file (default: the one the network records)")
     run.add_argument(
         "--preset",
@@ -192,20 +199,22 @@ def run_nets(run: dict) -> list[str]:
     return [run["net"]] if isinstance(run["net"], str) else list(run["net"])
 
 
+def _env_options(config: TrainConfig) -> dict:
+    """What every environment of a run is built with: its judge, what the agent observes, the roads."""
+    return {
+        "sumo_seed": config.seed,
+        "observe_friction": config.observe_friction,
+        "zone": config.zone,
+        "observation": config.observation,
+        "friction": config.friction_range(),
+    }
+
+
 def make_env(config: TrainConfig, run: dict):
     """The training environment: one :class:`abts.envs.env.AbtsEnv` (as one copy), K copies in one simulation,
     or several networks drawn per episode (:class:`abts.envs.env.NetworkChoice`)."""
-    reward, common = (
-        config.reward_overrides(),
-        {
-            "scenario": run["scenario"],
-            "sumo_seed": config.seed,
-            "junctions": run.get("junctions"),
-            "observe_friction": config.observe_friction,
-            "zone": config.zone,
-            "observation": config.observation,
-        },
-    )
+    reward = config.reward_overrides()
+    common = {"scenario": run["scenario"], "junctions": run.get("junctions"), **_env_options(config)}
     nets = run_nets(run)
     if config.envs > 1:
         from abts.envs.vector import AbtsVectorEnv
@@ -222,6 +231,16 @@ def make_env(config: TrainConfig, run: dict):
     return OneCopy(
         AbtsEnv(net=nets[0], reward=reward, fast_case_share=config.fast_case_share, **common), full_info=config.shield
     )
+
+
+def make_validation_env(config: TrainConfig, run: dict):
+    """The networks of ``--val-net``, each playing the scenario it records (None without them: the evaluations
+    play where training does)."""
+    if not run.get("val_net"):
+        return None
+    from abts.envs.env import NetworkChoice
+
+    return NetworkChoice(run["val_net"], reward=config.reward_overrides(), **_env_options(config))
 
 
 def evaluation_cases(single, count: int, seed: int):
@@ -259,10 +278,11 @@ class Trainer:
             config.envs, config.ou_theta, config.ou_sigma, config.ou_dt, np.random.default_rng(noise_seed)
         )
         self.rollout = Rollout(self.env, self.agent, replay, noise, config)
-        self.eval_cases = evaluation_cases(self.single_env, config.eval_cases, config.eval_seed)
-        single = self.single_env
+        self.val_env = make_validation_env(config, run)
+        judge = self.judge_env
+        self.eval_cases = evaluation_cases(judge, config.eval_cases, config.eval_seed)
         self.eval_scenarios = [
-            single.scenario_of(case) if getattr(single, "mixture", False) else self.scenario for case in self.eval_cases
+            judge.scenario_of(case) if hasattr(judge, "scenario_of") else self.scenario for case in self.eval_cases
         ]
         """The scenario each evaluation case plays (a mixture's cases play several)."""
         self.best = {"success_rate": -1.0, "collision_rate": 1.0, "mean_return": -math.inf, "episode": 0}
@@ -285,6 +305,11 @@ class Trainer:
         its :class:`abts.training.rollout.OneCopy` view; K copies' vector environment as it is.  The evaluations
         play in it, and it knows the cases and scenarios of a mixture."""
         return self.env.env if isinstance(self.env, OneCopy) else self.env
+
+    @property
+    def judge_env(self):
+        """Where the greedy evaluations play: the ``--val-net`` networks, or the training environment."""
+        return self.val_env if self.val_env is not None else self.single_env
 
     # -- checkpoints --
 
@@ -330,7 +355,7 @@ class Trainer:
 
     def evaluate(self) -> dict:
         """Greedy (noise-free) episodes on the fixed case set; the training generators are not touched."""
-        played = play_cases(self.single_env, self.eval_cases, self.policy())
+        played = play_cases(self.judge_env, self.eval_cases, self.policy())
         self.rollout.restart()  # the copies were used for the evaluation: training episodes start afresh
         return evaluation_result(self.eval_scenarios, self.episodes_done, played)
 
@@ -412,6 +437,8 @@ class Trainer:
     def close(self) -> None:
         self.folder.close()
         self.env.close()
+        if self.val_env is not None:
+            self.val_env.close()
 
 
 # -- prepare: every check before a file is written ----------------------------------------------------
@@ -500,6 +527,7 @@ def prepare(args: argparse.Namespace) -> tuple[TrainConfig, dict, Path, dict | N
         "preset": args.preset,
         "scenario_name": name,
         "junctions": args.junction,
+        "val_net": [str(net.resolve()) for net in network_files(args.val_net)] if args.val_net else None,
     }
     init_agent = None
     if args.init_from:
