@@ -4,9 +4,12 @@
     python tools/sumo_networks.py --policy pretrained --policy ttc-aeb --policy idm --episodes 200 --out out/sumo_networks
     python tools/sumo_networks.py --net cross --policy runs/family/best.pt --episodes 50 --out out/cross
     python tools/sumo_networks.py --survey                # every network the wheel ships: its sites, or why none
+    python tools/sumo_networks.py --net all --policy pretrained+shield --policy ttc-aeb --policy idm --episodes 100
 
 Each network gets ``abts-eval`` with the given options into ``OUT/<name>/``; then one table
-of every network's figures is printed (and written to ``OUT/summary.md``).  The paths
+of every network's figures is printed (and written to ``OUT/summary.md``).  ``--net all``: every
+network the wheel ships that has a usable site for the scenario, named by its path in the
+wheel's SUMO folder (``game/grid6/grid6``), the three short names where they apply.  The paths
 depend on where the wheel is installed, which is why this names the networks, not files.
 
 ``--survey`` reads every ``.net.xml`` / ``.net.xml.gz`` under the wheel's SUMO folder as
@@ -44,6 +47,7 @@ NETWORKS = {
     "DRT": "tools/game/DRT/osm.net.xml",  # a 5 MB OSM import of a town
 }
 DEFAULT = ("cross", "A10KW")
+ALL = "all"
 COLUMNS = (
     ("avoidable_collision_rate", "collisions (avoidable)"),
     ("early_stop_rate", "early stop"),
@@ -59,7 +63,36 @@ def sumo_home() -> Path:
 
 
 def network_path(name: str) -> Path:
-    return sumo_home() / NETWORKS[name]
+    """A short name's file, or a name of ``--net all`` (its path in the wheel's SUMO folder, suffix dropped)."""
+    if name in NETWORKS:
+        return sumo_home() / NETWORKS[name]
+    for path in every_network():
+        if network_name(path) == name:
+            return path
+    raise KeyError(name)
+
+
+def network_name(path: Path) -> str:
+    """The short name of a wheel network: ``cross`` …, else its path without ``tools/`` and the suffix."""
+    relative = path.relative_to(sumo_home()).as_posix()
+    for name, known in NETWORKS.items():
+        if known == relative:
+            return name
+    return relative.removeprefix("tools/").removesuffix(".gz").removesuffix(".net.xml")
+
+
+def networks_with_sites(scenario: str | None = None) -> list[str]:
+    """The names of every wheel network with at least one usable site for the scenario (abts-sites' reading)."""
+    needs = needs_of(load_scenario(Path(scenario) if scenario else DEFAULT_FOREIGN_SCENARIO))
+    names = []
+    for path in every_network():
+        try:
+            sites = foreign_sites(path, needs)
+        except NetworkError:
+            continue
+        if any(not usable(site, needs) for site in sites):
+            names.append(network_name(path))
+    return names
 
 
 def get_options(argv=None) -> argparse.Namespace:
@@ -71,7 +104,10 @@ def get_options(argv=None) -> argparse.Namespace:
         help="read every network the wheel ships as abts-sites does and print one table of their sites, and stop",
     )
     p.add_argument(
-        "--net", action="append", choices=sorted(NETWORKS), help=f"a network (repeatable; default: {', '.join(DEFAULT)})"
+        "--net",
+        action="append",
+        choices=[*sorted(NETWORKS), ALL],
+        help=f"a network (repeatable; default: {', '.join(DEFAULT)}); {ALL}: every one with usable sites",
     )
     p.add_argument("--policy", action="append", metavar="P", help="as abts-eval's --policy (repeatable; default pretrained)")
     p.add_argument("--scenario", help="scenario file (default: scenarios/intersection.toml)")
@@ -171,6 +207,8 @@ def survey(paths, scenario: str | None = None) -> str:
 def main(argv=None) -> int:
     options = get_options(argv)
     names = options.net or list(DEFAULT)
+    if ALL in names:
+        names = networks_with_sites(options.scenario)
     if options.survey:
         print(survey(every_network(), options.scenario), end="")
         return 0
