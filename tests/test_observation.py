@@ -122,6 +122,7 @@ def test_a_paper_policy_plays_the_same_from_an_invariant_environment_and_an_inva
     np.testing.assert_array_equal(
         paper_policy(paper_policy.inputs(paper_obs, friction)), paper_policy(paper_policy.inputs(invariant_obs, friction))
     )
+    np.testing.assert_array_equal(paper_policy(paper_obs), paper_policy(invariant_obs))  # the call projects too
     assert invariant_policy(invariant_policy.inputs(invariant_obs, friction)).shape == (len(invariant_obs), 1)
     with pytest.raises(LayoutError, match="cannot give the invariant layout"):
         invariant_policy.inputs(paper_obs, friction)

@@ -62,27 +62,33 @@ class Policy:
         """Its observation layout (:mod:`abts.envs.observation`): ``paper`` or ``invariant``."""
         return self.scenario.get("observation") or layout_for(int(self.scenario.get("features", 4)))
 
-    def inputs(self, obs, friction, history_steps: int | None = None):
+    def inputs(self, obs, friction=None):
         """The policy's input from an environment's observation(s) and the road's μ.
 
         The environment's layout may be richer than the policy's (an ``invariant`` environment feeds a ``paper``
         policy its first 4 features per step); a μ the environment appends is dropped when the policy does not
-        read it, and appended when it does.
+        read it, and taken (or ``friction``, if given) when it does.
         """
         obs = np.asarray(obs, dtype=np.float32)
         if obs.shape[-1] == self.obs_dim:
             return obs
-        steps = history_steps or int(self.scenario["history_steps"])
+        steps = int(self.scenario["history_steps"])
         width = obs.shape[-1] - (obs.shape[-1] % steps)  # the history; a remainder is μ
         history = project(obs[..., :width], steps, self.layout)
         if not self.observes_friction:
             return history
-        mu = np.broadcast_to(np.asarray(friction, np.float32), obs.shape[:-1])[..., None]
+        if friction is None:
+            if width == obs.shape[-1]:
+                raise PolicyError(f"{self.path or 'policy'}: reads the road's μ, and the observation carries none")
+            mu = obs[..., width : width + 1]
+        else:
+            mu = np.broadcast_to(np.asarray(friction, np.float32), obs.shape[:-1])[..., None]
         return np.concatenate([history, mu], axis=-1)
 
     @torch.no_grad()
     def __call__(self, obs) -> np.ndarray:
-        obs = np.asarray(obs, dtype=np.float32)
+        """The action(s) for observation(s) of the policy's layout, or of a richer one (:meth:`inputs`)."""
+        obs = self.inputs(obs)
         single = obs.ndim == 1
         action = self.actor(torch.from_numpy(np.atleast_2d(obs))).numpy()
         return action[0] if single else action
