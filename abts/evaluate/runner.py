@@ -417,7 +417,10 @@ def play_cases(env, cases: list[Case], policy) -> list[tuple[str, Trace]]:
     if isinstance(env, VectorEnv):
         return _play_copies(env, cases, policy)
     learned = wrappers.Learned(policy)
-    return [play(env, case, learned) for case in cases]
+    # Over several networks (abts.envs.env.NetworkChoice), a network at a time: switching reloads SUMO.
+    order = sorted(range(len(cases)), key=lambda i: str(cases[i].net or ""))
+    played = {i: play(env, cases[i], learned) for i in order}
+    return [played[i] for i in range(len(cases))]
 
 
 def _copy_info(info: dict, i: int) -> dict:
