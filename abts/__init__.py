@@ -1,7 +1,8 @@
 """abts: autonomous braking and throttle control learned with DDPG on Eclipse SUMO.
 
 Importing the package registers the Gymnasium environments
-``abts/StaticObstacle-v0``, ``abts/StopSign-v0``, ``abts/Intersection-v0`` and ``abts/Pedestrian-v0``.
+``abts/StaticObstacle-v0``, ``abts/StopSign-v0``, ``abts/Intersection-v0``, ``abts/Pedestrian-v0`` and
+``abts/LeadVehicle-v0``.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ ENV_IDS = {
     "abts/StopSign-v0": "stop_sign",
     "abts/Intersection-v0": "intersection",
     "abts/Pedestrian-v0": "pedestrian",
+    "abts/LeadVehicle-v0": "lead_vehicle",
 }
 
 

@@ -420,9 +420,10 @@ def check_eval(world: World, command: Command, index: int, argv) -> None:
     for name in ("net", "scenario", "cases"):
         if getattr(options, name, None):
             world.need(getattr(options, name), index)
+    net = options.net or next(iter(cli.protocol_networks(options.protocol)))  # protocols name their networks
     with world.inside():
         try:
-            scenario, network = load_world(options.net, options.scenario, junctions=options.junction)
+            scenario, network = load_world(net, options.scenario, junctions=options.junction)
         except ValueError as err:
             raise Failure(f"abts-eval refuses it: {err}") from None
     policies = []

@@ -49,9 +49,9 @@ def test_geometry_fits_the_scenario(name):
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
     network = read_network(net_path(name), scenario)
     site = network.sites[0]
-    farthest = (scenario.cases.obstacle_distance or scenario.cases.ego_distance)[1]
+    farthest = (scenario.cases.obstacle_distance or scenario.cases.lead_gap or scenario.cases.ego_distance)[1]
     assert site.ego.run_up_m >= farthest + scenario.vehicle.length_m  # the farthest start fits on the road
-    if not scenario.is_static:
+    if not scenario.on_gap:
         shape = sumolib.net.readNet(str(net_path(name))).getNode("center").getShape()
         ymin = min(y for _, y in shape)
         assert min(x for x, _ in shape) < 0 < max(x for x, _ in shape) and ymin < 0 < max(y for _, y in shape)
@@ -160,6 +160,11 @@ def test_sumocfg_opens_with_the_representative_case(name):
         assert first["ego.0"] == pytest.approx(
             [site.target_xy[0] - case["obstacle_distance"], 0.0, case["ego_speed"]], abs=0.01
         )
+    elif name == "lead_vehicle":  # the car ahead's rear bumper at the site's target, the ego its gap behind
+        assert set(first) == {"ego.0", "lead.0"}
+        length = scenario.vehicle.length_m
+        assert first["lead.0"] == pytest.approx([site.target_xy[0] + length, 0.0, case["lead_speed"]], abs=0.01)
+        assert first["ego.0"] == pytest.approx([site.target_xy[0] - case["lead_gap"], 0.0, case["ego_speed"]], abs=0.01)
     elif name == "stop_sign":
         assert set(first) == {"ego.0"}
         assert first["ego.0"] == pytest.approx(
@@ -181,6 +186,9 @@ def test_sumocfg_cars_behave_as_in_the_scenario():
     gap_m = static["last"]["obstacle.0"][0] - scenario.vehicle.length_m - static["last"]["ego.0"][0]
     assert not static["collisions"] and static["min_speed"]["ego.0"] < scenario.episode.stopped_speed_mps
     assert gap_m == pytest.approx(scenario.episode.safety_distance_m, abs=0.5)
+    follow = open_sumocfg("lead_vehicle")  # the car ahead brakes to a stop; SUMO's driver stops behind it
+    assert not follow["collisions"] and follow["min_speed"]["lead.0"] < 0.1 and follow["min_speed"]["ego.0"] < 0.5
+    assert follow["last"]["lead.0"][0] - scenario.vehicle.length_m - follow["last"]["ego.0"][0] >= 4.5
     stop = open_sumocfg("stop_sign")  # it stops at the stop sign, then goes on
     assert stop["min_speed"]["ego.0"] < 0.1 and stop["last"]["ego.0"][1] > 0
     cross = open_sumocfg("intersection")  # the crossing car ignores the ego's right of way and runs into it

@@ -41,6 +41,12 @@ def cases(name):
             for v in (8.0, 11.0, 14.0)
             for side, offset in (("near", 0.5), ("far", 0.25))
         ]
+    if name == "lead_vehicle":  # a car ahead that keeps its speed, slows, or stops hard
+        return [
+            {"ego_speed": v, "lead_speed": lead, "lead_gap": 40.0, "lead_decel": decel, "lead_brake_at_s": 1.0}
+            for v in SPEEDS[::2]
+            for lead, decel in ((8.0, 0.0), (14.0, 4.0), (20.0, 6.0))
+        ]
     return [{"ego_speed": v, "obstacle_distance": 60.0} for v in SPEEDS]
 
 

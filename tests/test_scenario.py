@@ -21,6 +21,8 @@ def test_paper_numbers(name):
     assert (w.alpha, w.beta, w.eta, w.lambda_, w.mu, w.delta) == (0.01, 0.1, 0.01, 50.0, 30.0, 0.5)
     if s.is_static:
         assert s.cases.obstacle_distance == (60.0, 60.0) and w.gamma == 15.0
+    elif s.follows_lead:  # scenario 1's task and weights with a car ahead that moves (not the paper's)
+        assert w.gamma == 15.0 and s.episode.time_limit_s == 12.0
     else:
         assert s.cases.ego_distance == s.cases.foe_distance == (45.0, 45.0)
         assert s.cases.foe_speed == (8.33, 27.77)

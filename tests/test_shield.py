@@ -53,8 +53,9 @@ def test_forward_model_predicts_the_simulation_step_by_step(make_env, name, case
 
 
 def test_forward_model_agrees_with_the_oracle_on_sampled_intersection_cases(make_env):
+    """The constant-speed model with sudden escapes is the oracle's world exactly (its foes keep their speed)."""
     env = make_env("intersection")
-    shield = Shield(env.scenario)
+    shield = Shield.constant_speed(env.scenario)
     from abts.envs.cases import sample_cases
 
     checked = 0
@@ -116,13 +117,14 @@ def test_a_road_icier_than_the_filter_believes_defeats_it(make_env):
     assert play(env, case, Shielded(Constant(1.0), env.scenario, fooled))[0] == "collision"
 
 
-def test_a_crossing_car_that_speeds_up_defeats_it(make_env):
-    """Assumption 1: the other mover keeps its speed.  Behind the filter, holding speed crosses ahead of a
-    slower crossing car; when that car speeds up once the ego is committed, it is hit."""
+def test_a_crossing_car_that_speeds_up_defeats_the_constant_speed_filter(make_env):
+    """The constant-speed filter's assumption 1: the other mover keeps its speed.  Behind it, holding speed crosses
+    ahead of a slower crossing car; when that car speeds up once the ego is committed, it is hit."""
     env = make_env("intersection")
     case = Case(ego_speed=14.0, foe_speed=10.0, ego_distance=45.0, foe_distance=45.0, case="probe")
     hold = make_builtin("hold-speed", env.scenario)
-    assert play(env, case, Shielded(hold, env.scenario))[0] != "collision"
+    constant = Shield.constant_speed(env.scenario)
+    assert play(env, case, Shielded(hold, env.scenario, constant))[0] != "collision"
 
     class CrossingCarSpeedsUp(Shielded):
         def act(self, obs, info, view):
@@ -130,11 +132,30 @@ def test_a_crossing_car_that_speeds_up_defeats_it(make_env):
                 libsumo.vehicle.setSpeed(env.core.stepper._other[0], 25.0)
             return super().act(obs, info, view)
 
-    assert play(env, case, CrossingCarSpeedsUp(hold, env.scenario))[0] == "collision"
+    assert play(env, case, CrossingCarSpeedsUp(hold, env.scenario, constant))[0] == "collision"
 
 
-def test_an_unseen_pedestrian_is_no_threat_to_it(make_env):
-    """Assumption 3: the filter acts on what the sensor sees."""
+def test_a_person_hidden_behind_the_parked_car_is_the_phantom_the_filter_brakes_for(make_env):
+    """Assumption 3: while a person may be hidden, the filter keeps the phantom at the parked car's corner, so full
+    throttle behind it is safe from the start; the constant-speed filter sees the person too late."""
+    env = make_env("pedestrian")
+    case = Case(
+        ego_speed=12.0,
+        ego_distance=55.2,
+        pedestrian_speed=1.39,
+        pedestrian_side="near",
+        impact_offset=0.5,
+        occluded=True,
+        case="hidden",
+    )
+    assert env.reset(options={"case": case})[1]["phantom"] is True
+    assert play(env, case, Shielded(Constant(1.0), env.scenario, Shield.constant_speed(env.scenario)))[0] == "collision"
+    behind = Shielded(Constant(1.0), env.scenario)
+    assert play(env, case, behind)[0] != "collision" and behind.overrides > 0
+
+
+def test_an_unseen_pedestrian_is_no_threat_to_the_constant_speed_filter(make_env):
+    """The constant-speed filter acts on what the sensor sees: it has no phantom."""
     env = make_env("pedestrian")
     case = Case(
         ego_speed=8.0,
@@ -148,6 +169,8 @@ def test_an_unseen_pedestrian_is_no_threat_to_it(make_env):
     info = env.reset(options={"case": case})[1]
     assert info["visible"] is False
     assert threat_from_info(env.scenario, info) is None
+    assert Shield.constant_speed(env.scenario).threat(info) is None
+    assert Shield(env.scenario).threat(info) is not None  # the phantom
 
 
 def test_a_high_speed_end_that_runs_into_the_crossing_car_is_no_escape(make_env):
@@ -272,16 +295,17 @@ def test_the_closed_form_shortcut_is_sound(friction):
     from abts.world.scenario import load_scenario
 
     scenario = load_scenario(ROOT / "scenarios" / "static_obstacle.toml")
-    shield = Shield(scenario)
-    shortcuts = 0
-    for v in np.linspace(0.0, 30.0, 31):
-        for gap in np.linspace(6.0, 150.0, 49):
-            info = {"ego_speed": v, "actuator_mps2": 0.0, "friction": friction, "gap_m": gap}
-            threat = threat_from_info(scenario, info)
-            if shield.surely_stops_short(threat):
-                shortcuts += 1
-                assert not shield.rollout(threat, 1.0, "full-brake")[0], (v, gap)
-    assert shortcuts > 500
+    for shield in (Shield(scenario), Shield.constant_speed(scenario)):  # with the brake's ramp, and without
+        shortcuts = 0
+        for v in np.linspace(0.0, 30.0, 31):
+            for gap in np.linspace(6.0, 150.0, 49):
+                for applied in (-8.0, 0.0, 3.5):
+                    info = {"ego_speed": v, "actuator_mps2": applied, "friction": friction, "gap_m": gap}
+                    threat = threat_from_info(scenario, info)
+                    if shield.surely_stops_short(threat):
+                        shortcuts += 1
+                        assert not shield.rollout(threat, 1.0, "full-brake")[0], (v, gap, applied)
+        assert shortcuts > 1000
 
 
 def _scenario(name):
@@ -339,3 +363,42 @@ def test_the_environment_reports_every_key_the_filter_reads(make_env, name):
     _obs, _, _, _, info = env.step(np.array([0.0]))
     state = filter_state(env.scenario, info)
     assert state.ego_speed == info["ego_speed"] and state.friction == info["friction"]
+
+
+def test_the_escapes_ramp_and_the_override_is_the_nearest_certified_action(make_env):
+    """With the jerk limit every step of an escape changes the commanded acceleration by at most jerk × step; the
+    override lies between the proposal and an escape's first step, and is certified by one step of it, then
+    that escape."""
+    env = make_env("intersection")
+    case = Case(ego_speed=14.0, foe_speed=14.0, ego_distance=45.0, foe_distance=45.0, case="probe")
+    shield = Shield(env.scenario)
+    shielded = Shielded(Constant(1.0), env.scenario, shield)
+    outcome, trace = play(env, case, shielded)
+    assert outcome != "collision" and shielded.shield_rate > 0.0
+    # Behind the filter full throttle ends in gentler braking than the sudden escapes give.
+    sudden = Shielded(Constant(1.0), env.scenario, Shield.constant_speed(env.scenario))
+    _, before = play(env, case, sudden)
+    jerk = np.abs(np.diff(trace.acceleration_mps2)) / shield.step_s
+    assert jerk.max() < np.abs(np.diff(before.acceleration_mps2)).max() / shield.step_s
+    # One state, taken apart: the override and its certificate.
+    info = env.reset(options={"case": case})[1]
+    for _ in range(60):
+        threat = shield.threat(info)
+        if threat is not None and not shield.keeps_escape(threat, 1.0):
+            break
+        info = env.step(np.array([1.0]))[4]
+    applied, overridden = shield.filter(1.0, info)
+    assert overridden and -1.0 <= applied < 1.0
+    threat = shield.threat(info)
+    assert any(not shield.rollout(threat, applied, e)[0] for e in ESCAPES)
+    firsts = [shield.first_action(threat, e) for e in ESCAPES if not shield.rollout(threat, None, e)[0]]
+    assert firsts and min(firsts) <= applied
+
+
+def test_the_constant_speed_filter_is_a_filter_spec(make_env):
+    from abts.control.wrappers import FILTERS, behind_filter, split_filter
+
+    env = make_env("intersection")
+    assert "shield-const" in FILTERS and split_filter("idm+shield-const") == ("idm", "shield-const")
+    wrapped = behind_filter(make_builtin("idm", env.scenario), "shield-const", env.scenario)
+    assert wrapped.shield.foe == "constant" and wrapped.shield.jerk_mps3 is None and not wrapped.shield.search

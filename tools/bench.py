@@ -173,20 +173,24 @@ def _in_subprocess(name: str, *args) -> float:
     return float(_in_subprocess_text(name, *args))
 
 
-def _shield_cost(net: str, steps: int) -> str:
-    """Per-step microseconds of the environment step, the shipped policy's action and the safety filter's check
-    of it, timed side by side over the same episodes (sampled cases; JSON)."""
+def _shield_cost(net: str, steps: int, name: str = "shield", proposer: str = "pretrained") -> str:
+    """Per-step microseconds of the environment step, the proposer's action (the shipped policy, or a built-in such
+    as ``full-throttle``, which the filter overrides often) and the safety filter's check of it (``name``: ``shield``
+    or ``shield-const``, :data:`abts.control.wrappers.FILTERS`), timed side by side over the same episodes
+    (sampled cases); also the share of steps overridden and the filter's mean and worst cost on those (JSON)."""
     import numpy as np
 
-    from abts.control.shield import Shield
+    from abts.control.wrappers import behind_filter
     from abts.envs.env import AbtsEnv
     from abts.evaluate.cli import shipped_policy
     from abts.evaluate.runner import make_policy
 
     env = AbtsEnv(net=net)
-    policy = make_policy(str(shipped_policy(env.scenario)), env.scenario)
-    shield = Shield(env.scenario)
+    source = str(shipped_policy(env.scenario)) if proposer == "pretrained" else proposer
+    policy = make_policy(source, env.scenario)
+    shield = behind_filter(policy, name, env.scenario).shield
     spent = {"env": 0.0, "policy": 0.0, "shield": 0.0}
+    overridden_s = []
     obs, info = env.reset(seed=0)
     action, overrides = np.zeros(1), 0
     for _ in range(steps):
@@ -201,11 +205,19 @@ def _shield_cost(net: str, steps: int) -> str:
         spent["shield"] += t2 - t1
         spent["env"] += t3 - t2
         overrides += overridden
+        if overridden:
+            overridden_s.append(t2 - t1)
         if terminated or truncated:
             obs, info = env.reset()
     env.close()
+    worst = {
+        "shield_us_per_overridden_step": float(np.mean(overridden_s)) * 1e6 if overridden_s else 0.0,
+        "shield_us_max_step": float(np.max(overridden_s)) * 1e6 if overridden_s else 0.0,
+    }
     return json.dumps(
-        {f"{key}_us_per_step": value / steps * 1e6 for key, value in spent.items()} | {"shield_rate": overrides / steps}
+        {f"{key}_us_per_step": value / steps * 1e6 for key, value in spent.items()}
+        | {"shield_rate": overrides / steps}
+        | worst
     )
 
 
@@ -247,9 +259,19 @@ def env_jobs(options) -> dict:
     return jobs
 
 
+#: The safety filters measured (``P+<name>``) and the proposers they guard: the shipped policy, and full throttle (overridden
+#: often: the filter's cost where it works hardest).
+SHIELD_RUNS = tuple((name, proposer) for proposer in ("pretrained", "full-throttle") for name in ("shield", "shield-const"))
+
+
 def shield_jobs(options) -> dict:
-    """The safety filter's cost beside the step it guards (the lowest of the samples per figure)."""
-    return {"shield": (_json_job("_shield_cost", options.net, options.steps), _lowest_each())}
+    """The safety filter's cost beside the step it guards (the lowest of the samples per figure): the bounded filter
+    (``shield``) and the constant-speed one (``shield-const``), each behind the shipped policy and full throttle."""
+    jobs = {}
+    for name, proposer in SHIELD_RUNS:
+        tag = "" if (name, proposer) == ("shield", "pretrained") else f"{name}_{proposer}_".replace("-", "_")
+        jobs[f"{name} {proposer}"] = (_json_job("_shield_cost", options.net, options.steps, name, proposer), _lowest_each(tag))
+    return jobs
 
 
 def update_flops(config, obs_dim: int, batch_size: int) -> float:

@@ -74,6 +74,23 @@ class HoldSpeed:
         return float(hold_speed_action(self.vehicle, info["ego_speed"]))
 
 
+def lead_needed_decel_mps2(speed_mps: float, lead_mps: float, lead_decel_mps2: float, room_m: float) -> float:
+    """The constant deceleration that keeps the ego ``room_m`` or more behind a car ahead at ``lead_mps`` that brakes at
+    ``lead_decel_mps2`` (≥ 0; 0: it keeps its speed) down to a stop: the speeds meet while both move
+    (b + (v − v_lead)²/(2·room)), or the ego stops after it (v²/(2·(room + v_lead²/(2·b)))), whichever comes first."""
+    closing = speed_mps - lead_mps
+    if room_m <= 0.0:
+        return math.inf if closing > 0.0 or (lead_decel_mps2 > 0.0 and speed_mps > 0.0) else 0.0
+    if lead_decel_mps2 <= 0.0:
+        return closing * closing / (2.0 * room_m) if closing > 0.0 else 0.0
+    behind_stop = speed_mps * speed_mps / (2.0 * (room_m + lead_mps * lead_mps / (2.0 * lead_decel_mps2)))
+    if closing > 0.0:
+        meeting = lead_decel_mps2 + closing * closing / (2.0 * room_m)
+        if closing / (meeting - lead_decel_mps2) <= lead_mps / lead_decel_mps2:  # they meet before it stops
+            return meeting
+    return behind_stop
+
+
 class TtcAeb:
     """Staged autonomous emergency braking triggered by time to collision, resuming once the danger has passed.
 
@@ -108,6 +125,11 @@ class TtcAeb:
     until driving on at the resume speed would not even warn; in scenario 2, until
     the foe has left the safety box (or the ego has).  Then it returns to the case's
     initial speed at up to ``RESUME_ACCEL_MPS2``.
+
+    Behind a car ahead that moves (the lead vehicle) scenario 1's TTC uses the closing speed, v − v_lead, and the
+    deceleration needed is the one that keeps the stop margin behind it while it brakes as hard as it is seen braking
+    now (:func:`lead_needed_decel_mps2`, from its speed's change over the last step); the danger has passed when
+    driving on at the resume speed would not even warn.
     """
 
     WARNING_TTC_S = 2.6
@@ -128,15 +150,23 @@ class TtcAeb:
         self.resume_mps = 0.0
         self.braking = False
         self.stage = 0
+        self.lead_mps: float | None = None
+        self.lead_decel_mps2 = 0.0
 
     def reset(self, case: Case, info: dict) -> None:
         self.resume_mps = case.ego_speed
         self.braking = False
         self.stage = 0
+        self.lead_mps, self.lead_decel_mps2 = None, 0.0
 
     def _threat(self, info: dict, view):
         """(ttc_s, room_m to the stop target, danger_passed) for the current step."""
         v, gap = info["ego_speed"], info["gap_m"]
+        if self.scenario.follows_lead:
+            lead, to_line = info["foe_speed"], gap - self.safety_m
+            ttc = to_line / (v - lead) if v > lead else math.inf
+            at_resume = to_line / (self.resume_mps - lead) if self.resume_mps > lead else math.inf
+            return ttc, to_line - self.STOP_MARGIN_M, at_resume > self.WARNING_TTC_S
         if self.scenario.is_static:
             to_line = gap - self.safety_m
             ttc = to_line / v if v > 0 else math.inf
@@ -150,7 +180,14 @@ class TtcAeb:
     def act(self, obs, info: dict, view) -> float:
         v = info["ego_speed"]
         ttc, room, passed = self._threat(info, view)
-        needed = v * v / (2 * room) if room > 0 else (math.inf if v > 0 else 0.0)
+        if self.scenario.follows_lead:
+            lead = info["foe_speed"]
+            if self.lead_mps is not None:
+                self.lead_decel_mps2 = max(0.0, (self.lead_mps - lead) / self.scenario.episode.step_s)
+            self.lead_mps = lead
+            needed = lead_needed_decel_mps2(v, lead, self.lead_decel_mps2, room)
+        else:
+            needed = v * v / (2 * room) if room > 0 else (math.inf if v > 0 else 0.0)
         btn = needed / brake_limit_mps2(self.vehicle, info.get("friction"))  # told the real road, as a fair baseline is
         stage = 0
         if math.isfinite(ttc):
@@ -186,8 +223,9 @@ class Idm:
     A = 0.73 m/s², B = 1.67 m/s², δ = 4.  The desired speed v0 is the case's
     initial speed instead of the paper's 120 km/h motorway figure.
 
-    The leader is stopped.  In scenario 1 it is the obstacle, and the gap s is
-    measured to the safety distance (breaching it is the collision), so IDM's jam
+    Behind the lead vehicle's car ahead, it follows that car: the gap is measured to the safety distance behind its
+    rear bumper and Δv is the closing speed.  Otherwise the leader is stopped.  In scenario 1 it is the obstacle, and the
+    gap s is measured to the safety distance (breaching it is the collision), so IDM's jam
     distance s0 stays on top of it.  In scenario 2 it is the safety box's near side.
     This holds while the foe is seen and has not left the box, and the ego, at its
     current speed, would not clear the box before the foe reaches it.
@@ -210,7 +248,7 @@ class Idm:
 
     def _leader_gap_m(self, info: dict, view) -> float:
         v = info["ego_speed"]
-        if self.scenario.is_static:
+        if self.scenario.on_gap:
             return info["gap_m"] - self.scenario.episode.safety_distance_m
         if not view.sensed or view.foe_cleared or view.ego_near_m <= 0.0 or view.ego_clears_first(v):
             return math.inf
@@ -224,7 +262,7 @@ class Idm:
             return self.MAX_ACCEL_MPS2 * free
         if s <= 0.0:
             return -math.inf
-        closing = v  # the leader is stopped: Δv = v
+        closing = v - info["foe_speed"] if self.scenario.follows_lead else v  # else the leader is stopped: Δv = v
         s_star = self.JAM_DISTANCE_M + max(
             0.0, v * self.TIME_HEADWAY_S + v * closing / (2 * math.sqrt(self.MAX_ACCEL_MPS2 * self.COMFORT_DECEL_MPS2))
         )

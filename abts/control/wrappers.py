@@ -12,8 +12,10 @@ from abts.control.shield import Shield
 from abts.world.case import Case
 from abts.world.scenario import Scenario
 
-#: Safety filters a policy spec may end in: ``P+shield`` (:mod:`abts.control.shield`), ``P+rss`` (:mod:`abts.control.rss`).
-FILTERS = ("shield", "rss")
+#: Safety filters a policy spec may end in: ``P+shield`` (:mod:`abts.control.shield`: the foe's future as a bounded set,
+#: ramped escapes, the nearest certified action), ``P+shield-const`` (the filter of before, for comparison: the foe keeps
+#: its speed, sudden constant escapes), ``P+rss`` (:mod:`abts.control.rss`).
+FILTERS = ("shield", "shield-const", "rss")
 
 
 def split_filter(spec: str) -> tuple[str, str | None]:
@@ -86,4 +88,6 @@ def behind_filter(policy, name: str, scenario: Scenario):
     """``policy`` behind the safety filter ``name`` (one of :data:`FILTERS`)."""
     if name == "rss":
         return Shielded(policy, scenario, RssShield(scenario))
+    if name == "shield-const":
+        return Shielded(policy, scenario, Shield.constant_speed(scenario))
     return Shielded(policy, scenario)

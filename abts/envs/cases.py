@@ -12,7 +12,16 @@ from pathlib import Path
 import numpy as np
 
 from abts.world import pedestrian
-from abts.world.case import OPTIONAL_COLUMNS, Case, CaseError, case_from_mapping, case_ttc_s, columns_for, stop_distances
+from abts.world.case import (
+    OPTIONAL_COLUMNS,
+    Case,
+    CaseError,
+    case_from_mapping,
+    case_ttc_s,
+    columns_for,
+    optional_columns,
+    stop_distances,
+)
 from abts.world.scenario import Scenario
 from abts.world.sites import site_columns
 
@@ -36,11 +45,15 @@ def sample_case(
     ``ego_speed`` narrows the ego's speed range (a part of the scenario's).
     ``sites`` (a network abts did not make): draw one of these sites first, uniformly, and keep
     only cases whose cars can start on its approaches; the case names its site.
+    At the intersection a share ``foe_accel_share`` of the cases (none by default) gives the crossing car a
+    ``foe_accel`` drawn from the ``foe_accel`` range; the TTC window is judged at the initial speeds as before.
     """
     ranges = scenario.cases
     spec = {"ego_speed": ego_speed or ranges.ego_speed}
     if scenario.is_static:
         spec["obstacle_distance"] = ranges.obstacle_distance
+    elif scenario.follows_lead:
+        spec |= {key: getattr(ranges, key) for key in ("lead_speed", "lead_gap", "lead_decel", "lead_brake_at_s")}
     elif scenario.kind == "pedestrian":
         spec |= {
             "ego_distance": ranges.ego_distance,
@@ -53,11 +66,13 @@ def sample_case(
     site = sites[int(rng.integers(len(sites)))] if sites else None
     named = {} if site is None else dict(zip(site_columns(scenario.kind), site.key))
     lo, hi = ranges.ttc_s
+    kerb = _kerb_start(scenario, rng)  # once per case, so rejection below keeps the stated share
     for _ in range(max_tries):
         case = Case(
             **{k: float(rng.uniform(a, b)) if b > a else float(a) for k, (a, b) in spec.items()},
             **named,
-            **_pedestrian_draw(scenario, rng),
+            **_pedestrian_draw(scenario, rng, kerb),
+            **_foe_accel_draw(scenario, rng),
         )
         if (
             all(lo <= t <= hi for t in case_ttc_s(scenario, case))
@@ -69,13 +84,40 @@ def sample_case(
     raise CaseError(f"{where}: no case inside the TTC window {ranges.ttc_s} after {max_tries} draws")
 
 
-def _pedestrian_draw(scenario: Scenario, rng: np.random.Generator) -> dict:
-    """The pedestrian's side and occlusion, drawn with the scenario's shares (nothing for the other kinds)."""
+def _pedestrian_draw(scenario: Scenario, rng: np.random.Generator, kerb: bool = False) -> dict:
+    """The pedestrian's side and occlusion, drawn with the scenario's shares (nothing for the other kinds); ``kerb``:
+    also its ``step_out_ttc_s`` (:func:`_kerb_start`)."""
     if scenario.kind != "pedestrian":
         return {}
     near = bool(rng.uniform() < scenario.cases.near_side_share)
     occluded = bool(rng.uniform() < scenario.cases.occluded_share) and near
-    return {"pedestrian_side": "near" if near else "far", "occluded": occluded}
+    drawn = {"pedestrian_side": "near" if near else "far", "occluded": occluded}
+    if kerb:
+        low, high = scenario.cases.step_out_ttc_s
+        drawn["step_out_ttc_s"] = float(rng.uniform(low, high)) if high > low else float(low)
+    return drawn
+
+
+def _kerb_start(scenario: Scenario, rng: np.random.Generator) -> bool:
+    """Whether a sampled pedestrian case is a kerb start (it stands, then steps out at ``step_out_ttc_s``), with the
+    scenario's ``step_out_share``; no draw at all when the share is 0 (a file without the key samples as before).
+
+    Decided once per case, before rejection, so the share of kerb starts among the sampled cases is the stated one;
+    rejection then keeps the draws whose pedestrian can stand where the case puts it
+    (:func:`abts.world.pedestrian.step_out_problem`): short step-out times need a fast pedestrian hit near its side.
+    """
+    share = scenario.cases.step_out_share
+    return bool(scenario.kind == "pedestrian" and share and rng.uniform() < share)
+
+
+def _foe_accel_draw(scenario: Scenario, rng: np.random.Generator) -> dict:
+    """The crossing car's ``foe_accel`` for a share of the cases; nothing, and no draw at all, when the share is 0
+    (so a scenario file without the key samples exactly the cases it always did)."""
+    share = scenario.cases.foe_accel_share
+    if not share or rng.uniform() >= share:
+        return {}
+    low, high = scenario.cases.foe_accel
+    return {"foe_accel": float(rng.uniform(low, high)) if high > low else float(low)}
 
 
 #: The top share of the ego-speed range that TrainConfig.fast_case_share draws from.
@@ -138,7 +180,7 @@ def read_cases_csv(scenario: Scenario, path: str | Path) -> list[Case]:
         if reader.fieldnames is None:
             raise CaseError(f"{path}: empty cases file (expected a header with {list(columns_for(scenario))})")
         header = [name.strip() for name in reader.fieldnames]
-        known = [*site_columns(scenario.kind), *columns_for(scenario), "net", "friction"]
+        known = [*site_columns(scenario.kind), *columns_for(scenario), *optional_columns(scenario), "net", "friction"]
         for column in header:
             if column not in known and column != "case":
                 raise CaseError(f"{path}: unknown column '{column}' for {scenario.kind} (expected {known})")

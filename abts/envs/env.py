@@ -324,7 +324,9 @@ def step_info(core: ScenarioCore, result: StepResult) -> dict:
         "sumo_collision": flag(readings.sumo_collision),
         "friction": kept(core.model.friction),
     }
-    if not scenario.is_static:
+    if scenario.follows_lead:  # scenario 1's keys, and the car ahead's speed
+        info["foe_speed"] = kept(readings.foe_speed)
+    elif not scenario.is_static:
         info |= {
             "ego_to_clear_m": sit.ego_to_clear_m,
             "foe_to_box_m": sit.foe_to_box_m,
@@ -365,7 +367,9 @@ class AbtsEnv(gym.Env):
     a car that crosses an intersection ignoring the ego's right of way (scenario 2:
     ``abts/Intersection-v0``), or a pedestrian who crosses the street, stepping out from a
     footpath on the near or the far side, maybe from behind a parked car (scenario 3:
-    ``abts/Pedestrian-v0``, :mod:`abts.world.pedestrian`).  Every 0.1 s the agent applies
+    ``abts/Pedestrian-v0``, :mod:`abts.world.pedestrian`), or follows a car ahead in its lane that drives at its own
+    speed and may brake down to a stop (``abts/LeadVehicle-v0``, :mod:`abts.world.lead`; scenario 1's rules and
+    reward, :mod:`abts.envs.rules`).  Every 0.1 s the agent applies
     throttle or brake.  SUMO (libsumo) moves everyone: the ego with exactly the acceleration
     of abts's vehicle model (speed mode 32), the crossing car at its initial speed, the
     pedestrian at its own; the stopped car stays stopped.
@@ -465,7 +469,7 @@ class AbtsEnv(gym.Env):
     | ``ego_to_clear_m`` | what the ego still drives until its rear leaves the safety box (≤ 0: cleared) | 2, 3 |
     | ``foe_to_box_m`` | the foe's front to the box (the pedestrian: to the band) | 2, 3 |
     | ``foe_to_clear_m`` | what the foe still goes until its rear leaves the box (≤ 0: cleared) | 2, 3 |
-    | ``foe_speed`` | the foe's speed | 2, 3 |
+    | ``foe_speed`` | the foe's speed (the car ahead's) | 2, 3, lead |
     | ``visible`` | whether the ego's sensor sees the foe | 3 |
     | ``phantom`` | a person may be hidden behind the parked car (it is there and the person not yet seen) | 3 |
     | ``phantom_gap_m``, ``phantom_ego_to_clear_m`` | ego to the box around the phantom, and past it (inf: no car) | 3 |

@@ -18,6 +18,9 @@ What the stretches are, by kind (distances capped at ±:data:`RANGE_M`):
   :mod:`abts.world.conflict`); the foe is always seen;
 * stopped car and stop line: the ego's stretch starts a safety distance before the obstacle and has no end
   (the cap); the obstacle stands in its own, at speed 0;
+* the car ahead (lead vehicle): as the stopped car's, the ego's stretch starts a safety distance behind its rear
+  bumper and has no end; the car ahead's speed is its real speed, and it is always in its own stretch (to it 0, to
+  its end the cap) and seen;
 * pedestrian: the ego's stretch is the box around the person, widened by the safety distance; the person's,
   the band across the road the ego sweeps.  While a person could be hidden behind the parked car, the zone
   features describe a *phantom* at the occlusion's edge (:func:`abts.envs.rules.phantom_situation`) and
@@ -114,9 +117,10 @@ def step_features(scenario: Scenario, sit, readings, phantom, xp) -> tuple:
         return xp.minimum(RANGE_M, xp.maximum(-RANGE_M, value))
 
     zero = readings.ego_speed * 0.0
-    if scenario.is_static:
+    if scenario.on_gap:
         ego_to_zone = clip(sit.gap_m - scenario.episode.safety_distance_m)
-        zone = (ego_to_zone, zero + RANGE_M, zero, zero, zero + RANGE_M, zero + 1.0)
+        foe_speed = readings.foe_speed if scenario.follows_lead else zero  # the stopped car, the stop line: 0
+        zone = (ego_to_zone, zero + RANGE_M, foe_speed, zero, zero + RANGE_M, zero + 1.0)
         return (sit.rel_x, sit.rel_y, sit.rel_vx, sit.rel_vy, readings.ego_speed, *zone)
     real = (sit.gap_m, sit.ego_to_clear_m, readings.foe_speed, sit.foe_to_box_m, sit.foe_to_clear_m)
     if phantom is None:

@@ -1,7 +1,10 @@
-"""Euro NCAP's car-to-pedestrian crossing tests as abts-eval case grids (``--protocol euro-ncap-cpna`` ...).
+"""Euro NCAP's AEB test grids as abts-eval cases (``--protocol euro-ncap-cpna`` ..., repeatable).
 
-Euro NCAP's AEB VRU test protocol (v4.5.1, 2023) drives the car at 10–60 km/h in steps of 5 km/h
-towards a pedestrian target that crosses its path:
+Each protocol is its test's grid of test points on a dry road, on the scenario kind and network abts plays it on
+(:data:`ALL_PROTOCOLS`); :func:`protocol_problem` says in one line why a network does not fit.
+
+**Pedestrian crossing tests**, Euro NCAP's AEB VRU test protocol (v4.5.1, 2023): the car at 10–60 km/h in steps of
+5 km/h towards a pedestrian target that crosses its path, on the pedestrian kind (``sumo_nets/pedestrian.net.xml``):
 
 * **CPNA** (Car-to-Pedestrian Nearside Adult): an adult walking at 5 km/h from the near side,
   hit at 25 % (CPNA-25) or 75 % (CPNA-75) of the car's width;
@@ -15,43 +18,102 @@ accelerate over 1–1.5 m; on abts's street (:mod:`abts.world.pedestrian`) a ped
 footpath, so here it starts :data:`START_OUT_M` out along the footpath at full speed and walks a
 little farther.  The impact point, both speeds and the obstruction are the protocol's; the ego's
 start distance follows from them (it reaches the walking line when the pedestrian reaches the
-impact point).  Sources: the protocol's public OpenSCENARIO models (vectorgrp/OSC-NCAP-scenarios)
-and Euro NCAP's test protocol, euroncap.com.
+impact point).
+
+**Car-to-car tests**, Euro NCAP's AEB Car-to-Car test protocol v4.3.1 (2024).  Every test point starts at the
+protocol's T0, a time to collision of :data:`T0_S` (4 s) at the test speeds, and is driven at **100 % overlap only**:
+abts's control is longitudinal (one brake/throttle value), so the protocol's lateral offsets (−50 … +75 % overlap)
+and its steering paths are not abts's to test.
+
+* ``euro-ncap-ccrs`` (Car-to-Car Rear stationary): a stopped car ahead, the ego at 10–80 km/h in 5 km/h steps, on
+  the static-obstacle kind (``sumo_nets/static_obstacle.net.xml``): the gap to the stopped car's rear bumper is
+  the ego's speed × 4 s.
+* ``euro-ncap-cccscp`` (Car-to-Car Crossing Straight Crossing Path): the ego and the target drive straight across a
+  90° junction, each at 20–60 km/h in 10 km/h steps, timed so that at constant speeds the ego's front centre would
+  strike the target's side at 25 % of its length from its front; on abts's own intersection
+  (``sumo_nets/intersection.net.xml``, one right-angle crossing, the target running the ego's right of way).
+* ``euro-ncap-ccftap`` (Car-to-Car Front Turn-Across-Path): the ego turns left across the path of an oncoming
+  target that drives straight on, the ego at 10/15/20 km/h, the target at 30/45/60 km/h, timed so that both front
+  bumpers would reach the crossing point of their lanes' centre lines together; at the site
+  :data:`CCFTAP_SITE` of the generated family's junctions (``sumo_nets/family/x090_l1_pri.net.xml``: a 90°
+  two-way crossroads), where the ego's link is a left turn and the foe comes straight from the opposite approach.
+  The ego's path through the turn is SUMO's internal lane, driven at whatever speed the policy gives.
+
+* ``euro-ncap-ccrm`` (Car-to-Car Rear moving): a car ahead at a constant 20 km/h, the ego at 30–80 km/h in 5 km/h
+  steps, on the lead-vehicle kind (``sumo_nets/lead_vehicle.net.xml``): the gap is the closing speed × 4 s.
+* ``euro-ncap-ccrb`` (Car-to-Car Rear braking): both at 50 km/h, 12 or 40 m apart, the car ahead braking at 2 or
+  6 m/s² down to a stop (4 test points), on the lead-vehicle kind.  It brakes :data:`CCRB_BRAKE_AT_S` after the start,
+  at its full deceleration at once (the protocol lets the target reach it within 1 s, so abts's is the harder
+  onset); before that both cars run at the test speed, as in the protocol's steady-state phase (at equal speeds the
+  time to collision is unbounded, so this grid has no T0 of 4 s).
+
+Test speeds are rounded to whole km/h in the case names (``ccrs-100_50kmh``, ``cccscp-25_40-30kmh``: ego 40,
+target 30 km/h).  Sources: the protocols' public OpenSCENARIO models (vectorgrp/OSC-NCAP-scenarios), Euro NCAP's
+test protocols (euroncap.com) and the notes the lead merges into docs; the scores are :mod:`abts.evaluate.ncap`'s.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from abts.world.case import Case
 from abts.world.pedestrian import impact_lateral_m, layout
 from abts.world.scenario import DRY_FRICTION
+from abts.world.sites import SiteError
 
 KMH = 1.0 / 3.6
 #: Euro NCAP's car speeds for the crossing tests, km/h.
 CAR_SPEEDS_KMH = tuple(range(10, 61, 5))
 #: Where on its footpath the pedestrian starts, from the sidewalk (m): out of sight of nothing, on no road.
 START_OUT_M = 0.5
+#: The car-to-car tests' T0: the time to collision at the test speeds when a test point starts (s).
+T0_S = 4.0
+CCRS_SPEEDS_KMH = tuple(range(10, 81, 5))
+CCCSCP_SPEEDS_KMH = tuple(range(20, 61, 10))
+CCFTAP_EGO_KMH, CCFTAP_TARGET_KMH = (10, 15, 20), (30, 45, 60)
+#: CCRm: the ego's test speeds and the target's constant speed, km/h.
+CCRM_SPEEDS_KMH, CCRM_TARGET_KMH = tuple(range(30, 81, 5)), 20
+#: CCRb: both cars' speed (km/h), the target's decelerations (m/s²) and the headways (m, bumper to bumper).
+CCRB_SPEED_KMH, CCRB_DECELS_MPS2, CCRB_GAPS_M = 50, (2.0, 6.0), (12.0, 40.0)
+#: CCRb: when the target starts braking (s after the start): a second of steady following first.
+CCRB_BRAKE_AT_S = 1.0
+#: CCCscp: where on the target's side the ego's front centre strikes it, as a share of its length from its front.
+CCCSCP_IMPACT_SHARE = 0.25
+#: CCFtap's site on the family's crossroads: (junction, ego_from, ego_to, foe_from, foe_to), the ego turning left.
+CCFTAP_SITE = ("center", "ego_in", "foe_opp_out", "ego_opp_in", "ego_opp_out")
 
 
 @dataclass(frozen=True)
 class Test:
+    """A pedestrian crossing test: the side it comes from, its speed, where it is hit, whether a parked car hides it."""
+
     side: str
     speed_kmh: float
     impacts: tuple[float, ...]
     occluded: bool = False
 
 
-PROTOCOLS = {
-    "euro-ncap-cpna": Test("near", 5.0, (0.25, 0.75)),
-    "euro-ncap-cpfa": Test("far", 8.0, (0.5,)),
-    "euro-ncap-cpnc": Test("near", 5.0, (0.5,), occluded=True),
-}
+@dataclass(frozen=True)
+class Protocol:
+    """One ``--protocol``: the Euro NCAP test, the scenario kind and network it plays on, and its grid of cases."""
+
+    test: str
+    """Euro NCAP's name of the test (CCRs, CPNA, ...): the score's row."""
+    kind: str
+    """The scenario kind it plays on."""
+    network: str
+    """The network it is built for (a shipped name), for the refusal line."""
+    grid: Callable
+    """(scenario, network, name) → the cases."""
+    pedestrian: Test | None = None
+    site: tuple[str, ...] | None = None
+    """A site the cases name (on a network abts did not generate); None: the network's own site."""
 
 
-def protocol_cases(scenario, name: str) -> list[Case]:
-    """The protocol's grid: every car speed × impact point, named ``<test>-<impact %>_<km/h>``."""
-    test = PROTOCOLS[name]
+def _pedestrian_grid(scenario, network, name: str) -> list[Case]:
+    """Every car speed × impact point, named ``<test>-<impact %>_<km/h>``."""
+    test = ALL_PROTOCOLS[name].pedestrian
     street = layout(scenario)
     start = street.near_footpath_m - START_OUT_M if test.side == "near" else street.far_footpath_m + START_OUT_M
     walk_mps = test.speed_kmh * KMH
@@ -73,3 +135,141 @@ def protocol_cases(scenario, name: str) -> list[Case]:
                 )
             )
     return cases
+
+
+def _ccrs_grid(scenario, network, name: str) -> list[Case]:
+    """The stopped car T0 × the ego's speed ahead (its rear bumper), at every test speed."""
+    return [
+        Case(
+            ego_speed=round(kmh * KMH, 4),
+            obstacle_distance=round(kmh * KMH * T0_S, 4),
+            friction=DRY_FRICTION,
+            case=f"ccrs-100_{kmh:02d}kmh",
+        )
+        for kmh in CCRS_SPEEDS_KMH
+    ]
+
+
+def _ccrm_grid(scenario, network, name: str) -> list[Case]:
+    """The car ahead at a constant 20 km/h, T0 × the closing speed ahead, at every test speed."""
+    target = CCRM_TARGET_KMH * KMH
+    return [
+        Case(
+            ego_speed=round(kmh * KMH, 4),
+            lead_speed=round(target, 4),
+            lead_gap=round((kmh * KMH - target) * T0_S, 4),
+            lead_decel=0.0,
+            lead_brake_at_s=0.0,
+            friction=DRY_FRICTION,
+            case=f"ccrm-100_{kmh:02d}kmh",
+        )
+        for kmh in CCRM_SPEEDS_KMH
+    ]
+
+
+def _ccrb_grid(scenario, network, name: str) -> list[Case]:
+    """Both at 50 km/h; every deceleration × headway."""
+    speed = round(CCRB_SPEED_KMH * KMH, 4)
+    return [
+        Case(
+            ego_speed=speed,
+            lead_speed=speed,
+            lead_gap=gap,
+            lead_decel=decel,
+            lead_brake_at_s=CCRB_BRAKE_AT_S,
+            friction=DRY_FRICTION,
+            case=f"ccrb-100_{decel:g}mps2_{gap:g}m",
+        )
+        for decel in CCRB_DECELS_MPS2
+        for gap in CCRB_GAPS_M
+    ]
+
+
+def _site_of(network, key: tuple[str, ...] | None):
+    """The site a protocol plays at: the one it names, else the network's own (abts's generated networks have one)."""
+    if key is None:
+        return network.sites[0]
+    return network.sites[network.site_index(Case(ego_speed=0.0, **_site_keys(key)), 0)]
+
+
+def _site_keys(key: tuple[str, ...] | None) -> dict:
+    return {} if key is None else dict(zip(("junction", "ego_from", "ego_to", "foe_from", "foe_to"), key))
+
+
+def _crossing_grid(scenario, network, name: str) -> list[Case]:
+    """CCCscp and CCFtap: each car's stop-line distance such that, at constant speeds, the impact of the protocol
+    happens :data:`T0_S` after the start (both cars' lane centre lines meet at their paths' ``conflict_m``)."""
+    protocol = ALL_PROTOCOLS[name]
+    site = _site_of(network, protocol.site)
+    ego_to_conflict = site.ego.conflict_m - site.ego.stop_m
+    foe_to_conflict = site.foe.conflict_m - site.foe.stop_m
+    if protocol.test == "CCCscp":
+        grid = [(e, f) for e in CCCSCP_SPEEDS_KMH for f in CCCSCP_SPEEDS_KMH]
+        ego_extra = scenario.vehicle.width_m / 2  # the ego's front meets the target's near side, half a width early
+        foe_extra = -CCCSCP_IMPACT_SHARE * scenario.vehicle.length_m  # the target's front is a quarter length past
+        label = f"cccscp-{round(CCCSCP_IMPACT_SHARE * 100)}"
+    else:
+        grid = [(e, f) for e in CCFTAP_EGO_KMH for f in CCFTAP_TARGET_KMH]
+        ego_extra = foe_extra = 0.0
+        label = "ccftap"
+    cases = []
+    for ego_kmh, foe_kmh in grid:
+        ego_mps, foe_mps = ego_kmh * KMH, foe_kmh * KMH
+        cases.append(
+            Case(
+                ego_speed=round(ego_mps, 4),
+                foe_speed=round(foe_mps, 4),
+                ego_distance=round(ego_mps * T0_S - ego_to_conflict + ego_extra, 4),
+                foe_distance=round(foe_mps * T0_S - foe_to_conflict + foe_extra, 4),
+                friction=DRY_FRICTION,
+                case=f"{label}_{ego_kmh:02d}-{foe_kmh:02d}kmh",
+                **_site_keys(protocol.site),
+            )
+        )
+    return cases
+
+
+ALL_PROTOCOLS = {
+    "euro-ncap-cpna": Protocol("CPNA", "pedestrian", "pedestrian", _pedestrian_grid, Test("near", 5.0, (0.25, 0.75))),
+    "euro-ncap-cpfa": Protocol("CPFA", "pedestrian", "pedestrian", _pedestrian_grid, Test("far", 8.0, (0.5,))),
+    "euro-ncap-cpnc": Protocol("CPNC", "pedestrian", "pedestrian", _pedestrian_grid, Test("near", 5.0, (0.5,), occluded=True)),
+    "euro-ncap-ccrs": Protocol("CCRs", "static_obstacle", "static_obstacle", _ccrs_grid),
+    "euro-ncap-ccrm": Protocol("CCRm", "lead_vehicle", "lead_vehicle", _ccrm_grid),
+    "euro-ncap-ccrb": Protocol("CCRb", "lead_vehicle", "lead_vehicle", _ccrb_grid),
+    "euro-ncap-cccscp": Protocol("CCCscp", "intersection", "intersection", _crossing_grid),
+    "euro-ncap-ccftap": Protocol("CCFtap", "intersection", "family/x090_l1_pri", _crossing_grid, site=CCFTAP_SITE),
+}
+"""Every ``--protocol`` by name."""
+PROTOCOLS = {name: p for name, p in ALL_PROTOCOLS.items() if p.kind == "pedestrian"}
+"""The pedestrian grids (the pedestrian scenario's Euro NCAP evaluation plays them all)."""
+
+
+def protocol_problem(name: str, scenario, network) -> str | None:
+    """Why protocol ``name`` cannot play on this scenario and network, in one line (None: it can)."""
+    protocol = ALL_PROTOCOLS[name]
+    where = f"{network.path.name} ({scenario.kind})"
+    wanted = f"sumo_nets/{protocol.network}.net.xml"
+    if scenario.kind != protocol.kind:
+        return f"--protocol {name} plays on the {protocol.kind} kind ({wanted}), not on {where}"
+    if protocol.site is None and not network.generated:
+        return f"--protocol {name} plays on abts's own {protocol.kind} network ({wanted}), not on {where}"
+    if protocol.site is not None:
+        try:
+            _site_of(network, protocol.site)
+        except SiteError:
+            junction, ego_from, ego_to, foe_from, foe_to = protocol.site
+            return (
+                f"--protocol {name} needs a left turn across an oncoming straight path, the site {junction}: "
+                f"{ego_from}→{ego_to} against {foe_from}→{foe_to} of {wanted}; {network.path.name} has none"
+            )
+    return None
+
+
+def protocol_cases(scenario, name: str, network=None) -> list[Case]:
+    """The protocol's grid of cases (``network``: the one it plays on; the crossing tests read their site from it)."""
+    return ALL_PROTOCOLS[name].grid(scenario, network, name)
+
+
+def test_of(name: str) -> Test:
+    """A pedestrian protocol's test (side, speed, impact points, occlusion)."""
+    return ALL_PROTOCOLS[name].pedestrian

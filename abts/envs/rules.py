@@ -40,6 +40,16 @@ Episode rules (thresholds from the scenario file; docs/design.md explains why):
     (waiting when there is nothing to wait for);
   - otherwise the episode runs to the time limit (truncation, 7.5 s).
 
+* the lead vehicle (``lead_vehicle``) — scenario 1's rules with a car ahead that moves: the gap runs along the
+  ego's path to the car ahead's rear bumper (:func:`lead_situation`):
+
+  - ``collision``: gap < safety distance, or SUMO reports a collision;
+  - ``early_stop``: a gap above ``early_stop_gap_m`` + ``fall_back_headway_s`` × the car ahead's speed while the ego
+    is stopped, falls back (slower than the car ahead), or reaches the time limit.  With the car ahead stopped this
+    is scenario 1's rule; behind a moving car the allowance grows by a time headway well beyond a follower's (drivers
+    keep 1–2 s), so following is never an early stop and dropping far back is;
+  - otherwise the episode runs to the time limit (a stop behind a stopped car too, as in scenario 1).
+
 * the pedestrian (``pedestrian``) — scenario 2's logic applied to a person: the safety box is
   the pedestrian's own body widened by the safety distance along the road, and the band across
   the road the ego's body sweeps, widened by it to each side (:func:`pedestrian_situation`,
@@ -57,9 +67,9 @@ Episode rules (thresholds from the scenario file; docs/design.md explains why):
 
 Reward (paper, Sec. 4.2/4.3; terms named as in ``info["reward_terms"]``):
 ``collision`` −(α·d² + β)·|a| − (η·v² + λ) with v the ego speed (scenario 2:
-v_ego − v_foe), ``early_stop`` −(α·d² + γ), ``high_speed`` −(α·v_ego² + μ), else
-``safe`` +δ; d is the Euclidean distance from the ego's front bumper to the obstacle or foe,
-except for scenario 2's early stop, where it is the gap to the safety box.
+v_ego − v_foe; the lead vehicle: v_ego − v_lead, a rear-end impact's), ``early_stop`` −(α·d² + γ),
+``high_speed`` −(α·v_ego² + μ), else ``safe`` +δ; d is the Euclidean distance from the ego's front bumper to the
+obstacle or foe, except for scenario 2's early stop, where it is the gap to the safety box.
 Four comfort terms that are not the paper's, ``brake_effort``, ``jerk``, ``hard_brake``
 (the first and the third optionally weighted by the ego's speed) and ``peak_decel``, and
 scenario 2's ``progress`` term (not the paper's either) are 0 unless their weights are set
@@ -109,6 +119,8 @@ class Situation:
     """Scenario 2: distance the foe still goes until its rear leaves the safety box (≤ 0: cleared)."""
     visible: object = True
     """Whether the ego's sensor sees the foe (the pedestrian behind a parked car: not until it steps out)."""
+    foe_speed: object = None
+    """The lead vehicle: the car ahead's speed (m/s); None for the other kinds."""
 
 
 def _time_to(xp, distance, speed, already):
@@ -223,11 +235,25 @@ def phantom_situation(scenario: Scenario, r, frame: WalkFrame, xp) -> Situation:
     return pedestrian_situation(scenario, phantom, dataclasses.replace(frame, sign=frame.sign * 0.0 + 1.0), xp)
 
 
+def lead_situation(scenario: Scenario, r, xp) -> Situation:
+    """The lead vehicle's geometry: scenario 1's gap along the ego's path, to the car ahead's rear bumper, and the time
+    until it falls below the safety distance at the present speeds (inf while the ego is not closing in)."""
+    rel_x, rel_y, rel_vx, rel_vy, distance = _relative(r, xp)
+    gap = r.foe_route_m - r.ego_route_m
+    ttc = _time_to(xp, gap - scenario.episode.safety_distance_m, r.ego_speed - r.foe_speed, 0.0)
+    no, never = r.sumo_collision & False, rel_x * 0.0 + xp.inf
+    return Situation(
+        rel_x, rel_y, rel_vx, rel_vy, distance, gap, ttc, no, no, no, never, rel_x * 0.0, never, True, r.foe_speed
+    )
+
+
 def situation(scenario: Scenario, r, box, xp) -> Situation:
     """Observed and derived geometry from the stepper's readings ``r``; ``box``: scenario 2's safety box
     (:class:`BoxCoordinates`), or the pedestrian's :class:`WalkFrame`."""
     if scenario.kind == "pedestrian":
         return pedestrian_situation(scenario, r, box, xp)
+    if scenario.follows_lead:
+        return lead_situation(scenario, r, xp)
     rel_x, rel_y, rel_vx, rel_vy, distance = _relative(r, xp)
     no = r.sumo_collision & False
     if scenario.is_static:  # time until the safety distance is breached, the collision of scenario 1
@@ -267,7 +293,12 @@ def outcomes(scenario: Scenario, sit: Situation, ego_speed, sumo_collision, at_t
     """
     e = scenario.episode
     stopped = ego_speed < e.stopped_speed_mps
-    if scenario.is_static:
+    if scenario.follows_lead:
+        collision = (sit.gap_m < e.safety_distance_m) | sumo_collision
+        far = sit.gap_m > e.early_stop_gap_m + e.fall_back_headway_s * sit.foe_speed
+        early = far & (stopped | at_time_limit | (ego_speed < sit.foe_speed))
+        high = collision & False
+    elif scenario.is_static:
         collision = (sit.gap_m < e.safety_distance_m) | sumo_collision
         early = (sit.gap_m > e.early_stop_gap_m) & (stopped | at_time_limit)
         high = collision & False
@@ -294,19 +325,19 @@ def reward_terms(
     # Scenario 2's early stop is measured to where the ego should have gone on to, the safety
     # box, not to the foe, which may be 100 m away by then: −(α·130² + γ) ≈ −190 would
     # make yielding far costlier than a crash (−50 … −58).  Ours; the paper names one "distance".
-    early_d2 = d2 if scenario.is_static else xp.maximum(sit.gap_m, 0.0) * xp.maximum(sit.gap_m, 0.0)
+    early_d2 = d2 if scenario.on_gap else xp.maximum(sit.gap_m, 0.0) * xp.maximum(sit.gap_m, 0.0)
     # A person's speed runs across the car's: the impact is the ego's own speed (scenario 2: the difference).
-    impact = ego_speed - foe_speed if scenario.kind == "intersection" else ego_speed
+    impact = ego_speed - foe_speed if scenario.kind in ("intersection", "lead_vehicle") else ego_speed
     brake = xp.maximum(-action, 0.0)
     threshold = w.comfort_decel_mps2
     if w.hard_brake_need_share:  # only then: this runs every step
-        room = sit.gap_m - scenario.episode.safety_distance_m if scenario.is_static else sit.gap_m
+        room = sit.gap_m - scenario.episode.safety_distance_m if scenario.on_gap else sit.gap_m
         need = ego_speed * ego_speed / (2.0 * xp.maximum(room, 0.1))  # m/s², to stop in the room left
         threshold = xp.maximum(threshold, w.hard_brake_need_share * need)
     excess = xp.maximum(brake - threshold / scenario.vehicle.max_brake_mps2, 0.0)
     change = action - previous_action
     charge = (ego_speed / w.comfort_ref_speed_mps) ** w.comfort_speed_power if w.comfort_speed_power else 1.0
-    if scenario.is_static or not w.progress:  # scenario 1's task is to stop: no progress term
+    if scenario.on_gap or not w.progress:  # scenario 1's task is to stop (the lead's: to follow): no progress term
         progress = 0.0 * ego_speed
     else:  # paid once the foe has left the box, so it never urges the ego to cross first
         limit = scenario.episode.intersection_speed_limit_mps or scenario.road.speed_limit_mps  # the street's, for a person

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from abts import atomic, data
 from abts.control import baselines, wrappers
-from abts.envs.protocols import PROTOCOLS, protocol_cases
+from abts.envs.protocols import ALL_PROTOCOLS, protocol_cases, protocol_problem
 from abts.world.scenario import MAX_FRICTION, ZONES
 
 PRETRAINED = "pretrained"
@@ -55,9 +55,9 @@ def get_options(argv=None) -> argparse.Namespace:
     )
     p.add_argument(
         "--net",
-        required=True,
         help="a SUMO network (.net.xml or .net.xml.gz): abts's own, e.g. "
-        "sumo_nets/intersection.net.xml, or any other (an OSM import, a city model; abts-sites lists its sites)",
+        "sumo_nets/intersection.net.xml, or any other (an OSM import, a city model; abts-sites lists its sites); "
+        "required unless --protocol names the network (every protocol given plays on the same one)",
     )
     p.add_argument(
         "--scenario",
@@ -75,10 +75,12 @@ def get_options(argv=None) -> argparse.Namespace:
     p.add_argument(
         "--protocol",
         action="append",
-        choices=sorted(PROTOCOLS),
+        choices=sorted(ALL_PROTOCOLS),
         metavar="NAME",
-        help=f"the pedestrian scenario: a Euro NCAP crossing test's grid of cases ({', '.join(sorted(PROTOCOLS))}; "
-        "repeatable)",
+        help=f"a Euro NCAP AEB test's grid of cases, scored in Euro NCAP points ({', '.join(sorted(ALL_PROTOCOLS))}; "
+        "repeatable; the pedestrian tests on sumo_nets/pedestrian.net.xml, CCRs on static_obstacle.net.xml, CCRm and "
+        "CCRb on lead_vehicle.net.xml, CCCscp on intersection.net.xml, CCFtap on family/x090_l1_pri.net.xml; tests on "
+        "several networks without --net: one run per network in OUT/<network>/, the points together in OUT)",
     )
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: CPU count)")
     p.add_argument("--fcd", action="store_true", help="write SUMO FCD output per episode to OUT/fcd/<case>__<policy>.fcd.xml")
@@ -119,6 +121,7 @@ def get_options(argv=None) -> argparse.Namespace:
     p.add_argument("--out", required=True, help="output folder")
     options = p.parse_args(argv)
     options.policy = options.policy or [PRETRAINED]
+    options.net = options.net or protocol_net(options.protocol)
     if options.cases and (options.episodes is not None or options.seed is not None):
         raise InputError("give either --cases or --episodes/--seed, not both")
     if options.protocol and (options.cases or options.episodes is not None or options.seed is not None):
@@ -137,6 +140,23 @@ def get_options(argv=None) -> argparse.Namespace:
         options.fcd = True
     check_gui_options(options)
     return options
+
+
+def protocol_networks(protocols: list[str]) -> dict[str, list[str]]:
+    """The networks the --protocol tests play on, each with its tests, in the order given."""
+    groups: dict[str, list[str]] = {}
+    for name in dict.fromkeys(protocols):
+        groups.setdefault(f"sumo_nets/{ALL_PROTOCOLS[name].network}.net.xml", []).append(name)
+    return groups
+
+
+def protocol_net(protocols: list[str] | None) -> str | None:
+    """The network the --protocol tests play on when --net is not given; None when they play on several
+    (:func:`run_networks` then runs each network's tests apart)."""
+    if not protocols:
+        raise InputError("the following arguments are required: --net")
+    nets = list(protocol_networks(protocols))
+    return nets[0] if len(nets) == 1 else None
 
 
 def check_gui_options(options) -> None:
@@ -278,12 +298,19 @@ def load_cases(options, scenario, network):
 
     try:
         if options.protocol:
-            if scenario.kind != "pedestrian":
-                raise InputError(f"--protocol: Euro NCAP's crossing tests need the pedestrian scenario, not {scenario.kind}")
-            cases = [case for name in dict.fromkeys(options.protocol) for case in protocol_cases(scenario, name)]
-            source = "protocol " + ", ".join(dict.fromkeys(options.protocol))
+            names = list(dict.fromkeys(options.protocol))
+            for name in names:
+                problem = protocol_problem(name, scenario, network)
+                if problem:
+                    raise InputError(problem)
+            options.protocol_grids = {
+                name: (ALL_PROTOCOLS[name].test, protocol_cases(scenario, name, network)) for name in names
+            }
+            cases = [case for _, grid in options.protocol_grids.values() for case in grid]
+            source = "protocol " + ", ".join(names)
             for case in cases:
-                check_fits(scenario, network.sites[0], case, f"--protocol: case {case.case}")
+                site = network.sites[network.site_index(case, 0)]
+                check_fits(scenario, site, case, f"--protocol: case {case.case}")
         elif options.cases:
             cases, source = read_cases_csv(scenario, options.cases), str(Path(options.cases).resolve())
             for row, case in enumerate(cases, start=2):  # every row's site, before any episode runs
@@ -400,6 +427,8 @@ def run(argv) -> int:
     """abts-eval's steps in order: every input is checked before the first simulation, the outputs written after
     the last."""
     options = get_options(argv)
+    if options.net is None:  # --protocol tests on several networks
+        return run_networks(argv, options)
     scenario, network = load_world(options)
     cases, source = load_cases(options, scenario, network)
     policies = resolve_policies(options.policy, scenario)
@@ -426,6 +455,64 @@ def run(argv) -> int:
         f"\n{len(cases)} cases × {len(labels)} policies in {elapsed:.1f} s ({len(cases) / elapsed:.0f} cases/s); "
         f"results in {out}"
     )
+    return 0
+
+
+def _without(argv, names: tuple[str, ...]) -> list[str]:
+    """``argv`` without the options ``names`` (``--name VALUE`` or ``--name=VALUE``)."""
+    kept, skip = [], False
+    for token in argv:
+        if skip:
+            skip = False
+        elif token in names:
+            skip = True
+        elif not any(token.startswith(f"{name}=") for name in names):
+            kept.append(token)
+    return kept
+
+
+def run_networks(argv, options) -> int:
+    """--protocol tests on several networks: one abts-eval run per network into ``OUT/<network>/`` (its own
+    episodes.csv, summary.json, compare.md, plots), then the Euro NCAP points of all of them in ``OUT/summary.json``
+    and ``OUT/compare.md``."""
+    if options.gui:
+        raise InputError("--gui plays one network; the --protocol tests given play on several: run them apart")
+    out = prepare_out(options.out, False)
+    common = _without(argv, ("--protocol", "--out"))
+    parts = {}
+    for net, names in protocol_networks(options.protocol).items():
+        stem = _label(Path(net).name.removesuffix(".net.xml"))
+        print(f"## {', '.join(names)} on {net} → {out / stem}")
+        code = run([*common, *(t for name in names for t in ("--protocol", name)), "--net", net, "--out", str(out / stem)])
+        if code:
+            return code
+        parts[stem] = (net, names, json.loads((out / stem / "summary.json").read_text(encoding="utf-8")))
+    from abts.evaluate import ncap
+
+    labels = list(next(iter(parts.values()))[2]["ncap"]["policies"])
+    merged = {}
+    for label in labels:
+        protocols = {k: v for _, _, part in parts.values() for k, v in part["ncap"]["policies"][label]["protocols"].items()}
+        total = sum(p["points"] for p in protocols.values())
+        merged[label] = {
+            "protocols": protocols,
+            "total": round(total, 4),
+            "max_points": sum(p["max_points"] for p in protocols.values()),
+        }
+    tests = [test for _, names, _ in parts.values() for test in (ALL_PROTOCOLS[n].test for n in names)]
+    report = {
+        "runs": {
+            stem: {"net": net, "protocols": names, "summary": f"{stem}/summary.json"}
+            for stem, (net, names, _) in parts.items()
+        },
+        "ncap": {"policies": merged, "scoring": ncap.scoring_sources(tests)},
+        "command": ["abts-eval", *argv],
+    }
+    atomic.write_text(out / "summary.json", json.dumps(report, indent=2) + "\n")
+    runs = "".join(f"- {', '.join(names)}: `{stem}/` ({net})\n" for stem, (net, names, _) in parts.items())
+    compare = f"# Euro NCAP points over {len(parts)} networks\n\n{runs}\n" + ncap.score_table(merged, labels)
+    atomic.write_text(out / "compare.md", compare)
+    print("\n" + compare, end="")
     return 0
 
 
@@ -504,7 +591,7 @@ def write_tables(out: Path, argv, options, scenario, network, spec, source: str,
 
     labels = [label for label, _ in policies]
     atomic.write_text(out / "episodes.csv", csv_text(metrics.episode_columns(scenario, sites=not network.generated), rows))
-    summary = metrics.summarise(rows, labels, scenario.is_static)
+    summary = metrics.summarise(rows, labels, scenario.on_gap)
     # whether a case is avoidable or drivable is the case's, not the policy's: read off the first policy's rows
     avoidable, drivable = (sum(r[key] for r in rows if r["policy"] == labels[0]) for key in ("avoidable", "drivable"))
     report = {
@@ -530,13 +617,34 @@ def write_tables(out: Path, argv, options, scenario, network, spec, source: str,
         "versions": versions(),
         "command": ["abts-eval", *argv],
     }
+    points = ncap_points(options, rows, labels)
+    if points:
+        report["ncap"] = points
     atomic.write_text(out / "summary.json", json.dumps(report, indent=2) + "\n")
     compare = (
         f"# {scenario.name}: {len(cases)} cases ({source}), {avoidable} avoidable by a constant policy, "
         f"{drivable} drivable safely\n\n" + metrics.compare_table(summary, labels)
     )
+    if points:
+        from abts.evaluate import ncap
+
+        compare += "\n## Euro NCAP points\n\n" + ncap.score_table(points["policies"], labels)
     atomic.write_text(out / "compare.md", compare)
     return compare
+
+
+def ncap_points(options, rows, labels) -> dict | None:
+    """With --protocol: every policy's Euro NCAP points per protocol and in total, and what they rest on
+    (:mod:`abts.evaluate.ncap`); None otherwise."""
+    grids = getattr(options, "protocol_grids", None)
+    if not grids:
+        return None
+    from abts.evaluate import ncap
+
+    return {
+        "policies": ncap.score(rows, grids, labels),
+        "scoring": ncap.scoring_sources(test for test, _ in grids.values()),
+    }
 
 
 def write_plots(out: Path, scenario, shown, results, rows, labels) -> None:

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from abts.world.case import Case, columns_for
+from abts.world.case import Case, columns_for, optional_columns
 from abts.world.scenario import Scenario
 from abts.world.sites import site_columns
 
@@ -27,6 +27,8 @@ class Trace:
     reward: list = field(default_factory=list)
     ego_rear_to_clear_m: list = field(default_factory=list)
     """Scenario 2: distance until the ego's rear leaves the safety box (≤ 0: cleared)."""
+    foe_speed: list = field(default_factory=list)
+    """The foe's speed where ``info`` has it (the lead vehicle's car ahead: the relative impact speed), else NaN."""
 
     def record(self, info: dict, reward: float, view) -> None:
         self.time_s.append(info["time_s"])
@@ -38,6 +40,7 @@ class Trace:
         self.ttc_s.append(info["ttc_s"])
         self.reward.append(reward)
         self.ego_rear_to_clear_m.append(math.nan if view is None else view.ego_far_m)
+        self.foe_speed.append(info.get("foe_speed", math.nan))
 
     def columns(self) -> dict:
         return {name: list(values) for name, values in vars(self).items()}
@@ -59,7 +62,10 @@ METRIC_COLUMNS = (
 )
 """``impact_speed_mps``: the ego's speed on the step its collision is judged (the safety distance or box breached,
 or SUMO's contact); empty without a collision.  ``shield_rate``: the share of the episode's steps a safety filter
-overrode (``P+shield``); empty for a policy without one."""
+overrode (``P+shield``); empty for a policy without one.  The lead vehicle adds :data:`LEAD_METRIC_COLUMNS`."""
+LEAD_METRIC_COLUMNS = ("impact_relative_speed_mps",)
+"""The lead vehicle's: the ego's speed less the car ahead's on the step its collision is judged (a rear-end impact's
+severity, which Euro NCAP's CCRm and CCRb score); empty without a collision."""
 
 
 def jerk_mps3(acceleration_mps2, step_s: float) -> np.ndarray:
@@ -90,16 +96,22 @@ def episode_metrics(scenario: Scenario, trace: Trace, outcome: str) -> dict:
         "outcome": outcome,
         "return": float(sum(trace.reward)),  # step by step, as the trainer's metrics.csv adds it up
         "min_gap_m": float(gaps.min()),
-        "final_gap_m": float(gaps[-1]) if scenario.is_static else None,
+        "final_gap_m": float(gaps[-1]) if scenario.on_gap else None,
         "peak_decel_mps2": peak_decel_mps2(accel),
         "jerk_rms_mps3": jerk_rms_mps3(accel, step),
         "peak_jerk_mps3": float(np.abs(jerk).max()) if jerk.size else 0.0,
         "min_ttc_s": float(np.min(trace.ttc_s)),
-        "time_to_clear_s": (cleared[0] if cleared else None) if not scenario.is_static else None,
+        "time_to_clear_s": (cleared[0] if cleared else None) if not scenario.on_gap else None,
         "steps": len(trace.time_s) - 1,
         "final_speed_mps": float(trace.ego_speed[-1]),
         "impact_speed_mps": float(trace.ego_speed[-1]) if outcome == "collision" else None,
-    }
+    } | (_lead_metrics(trace, outcome) if scenario.follows_lead else {})
+
+
+def _lead_metrics(trace: Trace, outcome: str) -> dict:
+    """:data:`LEAD_METRIC_COLUMNS` of a lead-vehicle episode."""
+    relative = float(trace.ego_speed[-1] - trace.foe_speed[-1]) if outcome == "collision" else None
+    return {"impact_relative_speed_mps": relative}
 
 
 def episode_columns(scenario: Scenario, sites: bool = False) -> list[str]:
@@ -108,7 +120,9 @@ def episode_columns(scenario: Scenario, sites: bool = False) -> list[str]:
     With the site columns every row holds its whole case, so a cases CSV of those columns replays it.
     """
     named = list(site_columns(scenario.kind)) if sites else []
-    return [*named, *columns_for(scenario), "friction", "case", "policy", "outcome", "avoidable", "drivable", *METRIC_COLUMNS]
+    physical = [*columns_for(scenario), "friction", *optional_columns(scenario)]  # the intersection's foe_accel: empty if none
+    lead = LEAD_METRIC_COLUMNS if scenario.follows_lead else ()
+    return [*named, *physical, "case", "policy", "outcome", "avoidable", "drivable", *METRIC_COLUMNS, *lead]
 
 
 def episode_row(case: Case, policy: str, avoidable: bool, drivable: bool, metrics: dict) -> dict:

@@ -23,6 +23,8 @@ def main_parameters(scenario) -> tuple[str, str]:
     """The two case columns an outcome map is drawn against."""
     if scenario.kind == "pedestrian":
         return ("ego_speed", "ego_distance")
+    if scenario.follows_lead:
+        return ("ego_speed", "lead_speed")
     return ("ego_speed", "obstacle_distance") if scenario.is_static else ("ego_speed", "foe_speed")
 
 
@@ -51,9 +53,9 @@ def trajectory(path: Path, case, traces: dict, rows: dict, scenario) -> None:
     axes[1].set_ylabel("throttle (+) / brake (−)")
     axes[1].set_ylim(-1.05, 1.05)
     safety = scenario.episode.safety_distance_m
-    if scenario.is_static:
+    if scenario.on_gap:
         axes[2].axhline(safety, color="grey", linestyle="--", linewidth=0.8, label="safety distance")
-        axes[2].set_ylabel("gap to obstacle (m)")
+        axes[2].set_ylabel("gap to the car ahead (m)" if scenario.follows_lead else "gap to obstacle (m)")
     else:
         axes[2].axhline(0.0, color="grey", linestyle="--", linewidth=0.8, label="safety box")
         axes[2].set_ylabel("gap to the pedestrian's box (m)" if scenario.kind == "pedestrian" else "gap to safety box (m)")

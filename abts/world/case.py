@@ -4,10 +4,16 @@ Column names are the case keys users rely on and carry SI units: ``ego_speed`` (
 ``obstacle_distance`` (m, scenario 1), ``foe_speed`` (m/s), ``ego_distance`` and
 ``foe_distance`` (m, front bumper to the stop line; scenario 2), an optional ``case``
 that names the row, and an optional ``friction`` (the road's μ; default the scenario's).
+The intersection's optional ``foe_accel`` (m/s², from the start; below 0 it brakes) makes the crossing car
+speed up or brake: it stops at 0 and drives at most :func:`foe_top_speed_mps`; without it (or at 0) it keeps
+its speed, as before.
 The pedestrian kind's keys are ``ego_speed``, ``ego_distance`` (m, front bumper to the
 pedestrian's walking line), ``pedestrian_speed`` (m/s), ``pedestrian_side`` (``near``: from
 the kerb on the ego's right, or ``far``), ``impact_offset`` (0–1, :mod:`abts.world.pedestrian`) and
 ``occluded`` (true/false, optional: a parked car hides a near-side pedestrian).
+The lead vehicle's keys are ``ego_speed``, ``lead_speed`` (m/s, the car ahead's), ``lead_gap`` (m, the ego's front
+bumper to its rear bumper), ``lead_decel`` (m/s², ≥ 0: it brakes at this down to a stop; 0: it keeps its speed) and
+``lead_brake_at_s`` (s after the start it starts braking; :mod:`abts.world.lead`).
 On a network abts did not generate a case also names its site (:mod:`abts.world.sites`):
 ``junction, ego_from, ego_to`` and, for the intersection, ``foe_from, foe_to``; distances
 then run along the approach, across upstream edges.
@@ -18,7 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from abts.world import pedestrian
+from abts.world import lead, pedestrian
 from abts.world.scenario import MAX_FRICTION, Scenario
 from abts.world.sites import SITE_COLUMNS, SiteError, site_columns
 
@@ -26,6 +32,9 @@ STATIC_COLUMNS = ("ego_speed", "obstacle_distance")
 #: Keys a case may carry besides its site and physical columns.
 OPTIONAL_KEYS = ("case", "net", "friction")
 INTERSECTION_COLUMNS = ("ego_speed", "foe_speed", "ego_distance", "foe_distance")
+LEAD_COLUMNS = ("ego_speed", "lead_speed", "lead_gap", "lead_decel", "lead_brake_at_s")
+#: 1 g: a car ahead braking harder is a typo, not a car.
+MAX_LEAD_DECEL_MPS2 = 9.81
 PEDESTRIAN_COLUMNS = ("ego_speed", "ego_distance", "pedestrian_speed", "pedestrian_side", "impact_offset", "occluded")
 #: Pedestrian keys that are not numbers, and the optional one (a case without it is not occluded).
 _WORDS, OPTIONAL_COLUMNS = ("pedestrian_side", "occluded"), ("occluded",)
@@ -33,6 +42,14 @@ _TRUE, _FALSE = ("true", "1", "yes"), ("false", "0", "no", "")
 #: 216 km/h: faster than any case of this task; above it is a typo, not a scenario
 #: (the generated vTypes let SUMO insert cars up to twice the road's 33.33 m/s).
 MAX_SPEED_MPS = 60.0
+#: The intersection's optional key: the crossing car's constant acceleration (m/s²; absent or empty: none).
+FOE_ACCEL_KEY = "foe_accel"
+#: 1 g either way: a harder push or stop is a typo, not a car.
+MAX_FOE_ACCEL_MPS2 = 9.81
+#: The pedestrian's optional key: it stands (at the kerb, or behind the parked car) until the ego's time to the
+#: walking line falls to this many seconds, then steps out (:func:`abts.world.pedestrian.stepped_m`); absent: it walks
+#: from the start.
+STEP_OUT_KEY = "step_out_ttc_s"
 #: A sprinter's top speed: a faster pedestrian is a typo (Euro NCAP's run across the road is 8 km/h, 2.2 m/s).
 MAX_PEDESTRIAN_SPEED_MPS = 10.0
 
@@ -62,6 +79,19 @@ class Case:
     pedestrian_side: str | None = None
     impact_offset: float | None = None
     occluded: bool | None = None
+    foe_accel: float | None = None
+    """The intersection: the crossing car's constant acceleration from the start (m/s²); None or 0: it keeps its speed."""
+    step_out_ttc_s: float | None = None
+    """The pedestrian: it stands still until the ego's time to the walking line (distance over its current speed) falls
+    to this value (s), then steps out; None: it walks from the start (:data:`STEP_OUT_KEY`)."""
+    lead_speed: float | None = None
+    """The lead vehicle: the car ahead's speed at the start (m/s)."""
+    lead_gap: float | None = None
+    """The lead vehicle: the ego's front bumper to the car ahead's rear bumper at the start (m)."""
+    lead_decel: float | None = None
+    """The lead vehicle: the car ahead's deceleration once it brakes, down to a stop (m/s², ≥ 0)."""
+    lead_brake_at_s: float | None = None
+    """The lead vehicle: when the car ahead starts braking (s after the start)."""
 
     def values(self) -> dict:
         """The columns that are set (site, then physical), by their case keys."""
@@ -73,9 +103,30 @@ class Case:
         return {k: getattr(self, k) for k in SITE_COLUMNS if getattr(self, k) is not None}
 
 
+def optional_columns(scenario: Scenario) -> tuple[str, ...]:
+    """Case keys of this kind that a case or a cases CSV may carry besides :func:`columns_for` and the site."""
+    if scenario.kind == "pedestrian":
+        return (STEP_OUT_KEY,)
+    return (FOE_ACCEL_KEY,) if scenario.kind == "intersection" else ()
+
+
+def foe_top_speed_mps(scenario: Scenario, foe_speed: float) -> float:
+    """The fastest a crossing car with ``foe_accel`` drives: the road's speed limit, or its initial speed if faster."""
+    return max(scenario.road.speed_limit_mps, foe_speed)
+
+
+def foe_speed_after(scenario: Scenario, case: Case, speed_mps: float) -> float:
+    """The crossing car's speed one step after ``speed_mps`` under the case's ``foe_accel``: it stops at 0 and is capped
+    at :func:`foe_top_speed_mps` (SUMO then moves it by that speed × step, as it moves the ego)."""
+    step = scenario.episode.step_s
+    return min(foe_top_speed_mps(scenario, case.foe_speed), max(0.0, speed_mps + case.foe_accel * step))
+
+
 def columns_for(scenario: Scenario) -> tuple[str, ...]:
     if scenario.kind == "pedestrian":
         return PEDESTRIAN_COLUMNS
+    if scenario.follows_lead:
+        return LEAD_COLUMNS
     return STATIC_COLUMNS if scenario.is_static else INTERSECTION_COLUMNS
 
 
@@ -102,7 +153,7 @@ def case_from_mapping(scenario: Scenario, mapping: dict, where: str = "case") ->
     columns = columns_for(scenario)
     sites = site_columns(scenario.kind)
     for key in mapping:
-        if key not in columns and key not in sites and key not in OPTIONAL_KEYS:
+        if key not in columns and key not in sites and key not in OPTIONAL_KEYS and key not in optional_columns(scenario):
             raise CaseError(f"{where}: unknown key '{key}' for {scenario.kind} (expected {[*sites, *columns]})")
     values = {}
     for key in columns:
@@ -123,6 +174,9 @@ def case_from_mapping(scenario: Scenario, mapping: dict, where: str = "case") ->
     if named and len(named) != len(sites):
         missing = [key for key in sites if key not in named]
         raise CaseError(f"{where}: names a site but lacks {missing} (a site is {list(sites)})")
+    step_out = case_step_out(scenario, mapping.get(STEP_OUT_KEY), where)
+    if step_out is not None:
+        values[STEP_OUT_KEY] = step_out
     _check_physical(scenario, values, where, road=not named)
     name = mapping.get("case")
     net = mapping.get("net")
@@ -132,7 +186,34 @@ def case_from_mapping(scenario: Scenario, mapping: dict, where: str = "case") ->
         **named,
         net=None if net in (None, "") else str(net),
         friction=case_friction(scenario, mapping.get("friction"), where),
+        foe_accel=case_foe_accel(mapping.get(FOE_ACCEL_KEY), where),
     )
+
+
+def case_step_out(scenario: Scenario, given, where: str = "case") -> float | None:
+    """A pedestrian case's ``step_out_ttc_s`` (s): None when absent or empty (it walks from the start)."""
+    if given in (None, "") or scenario.kind != "pedestrian":
+        return None
+    try:
+        value = float(given)
+    except (TypeError, ValueError):
+        raise CaseError(f"{where}: {STEP_OUT_KEY}={given!r} is not a number") from None
+    if not 0.0 < value <= scenario.episode.time_limit_s:
+        raise CaseError(f"{where}: {STEP_OUT_KEY}={given!r} s is outside (0, {scenario.episode.time_limit_s:g}]")
+    return value
+
+
+def case_foe_accel(given, where: str = "case") -> float | None:
+    """An intersection case's ``foe_accel`` (m/s²): None when absent or empty (the crossing car keeps its speed)."""
+    if given in (None, ""):
+        return None
+    try:
+        value = float(given)
+    except (TypeError, ValueError):
+        raise CaseError(f"{where}: {FOE_ACCEL_KEY}={given!r} is not a number") from None
+    if not abs(value) <= MAX_FOE_ACCEL_MPS2:
+        raise CaseError(f"{where}: {FOE_ACCEL_KEY}={given!r} m/s² is outside [-{MAX_FOE_ACCEL_MPS2}, {MAX_FOE_ACCEL_MPS2}]")
+    return value
 
 
 def case_friction(scenario: Scenario, given, where: str = "case") -> float:
@@ -153,7 +234,7 @@ def case_friction(scenario: Scenario, given, where: str = "case") -> float:
 
 def _check_physical(scenario: Scenario, values: dict, where: str, road: bool = True) -> None:
     """Speeds and distances a car can start with; ``road``: on abts's own road (a site checks its own run-up)."""
-    for key in ("ego_speed", "foe_speed"):
+    for key in ("ego_speed", "foe_speed", "lead_speed"):
         if key in values and not 0.0 <= values[key] <= MAX_SPEED_MPS:
             raise CaseError(f"{where}: {key}={values[key]} m/s is outside [0, {MAX_SPEED_MPS}]")
     room = scenario.road.approach_length_m - scenario.vehicle.length_m if road else math.inf
@@ -162,11 +243,27 @@ def _check_physical(scenario: Scenario, values: dict, where: str, road: bool = T
             raise CaseError(f"{where}: {key}={values[key]} m is outside the road [0, {room}] m")
     if scenario.kind == "pedestrian":
         _check_pedestrian(scenario, values, where)
+    if scenario.follows_lead:
+        _check_lead(scenario, values, where, room)
     if "obstacle_distance" in values and values["obstacle_distance"] <= scenario.episode.safety_distance_m:
         raise CaseError(
             f"{where}: obstacle_distance={values['obstacle_distance']} m starts inside the safety distance "
             f"({scenario.episode.safety_distance_m} m)"
         )
+
+
+def _check_lead(scenario: Scenario, values: dict, where: str, room: float) -> None:
+    """The car ahead: outside the safety distance and on the road, a deceleration a car has, a time from the start."""
+    gap = values["lead_gap"]
+    if not scenario.episode.safety_distance_m < gap <= room:
+        raise CaseError(
+            f"{where}: lead_gap={gap} m is outside ({scenario.episode.safety_distance_m}, {room}] m "
+            "(the safety distance, the road behind the car ahead)"
+        )
+    if not 0.0 <= values["lead_decel"] <= MAX_LEAD_DECEL_MPS2:
+        raise CaseError(f"{where}: lead_decel={values['lead_decel']} m/s² is outside [0, {MAX_LEAD_DECEL_MPS2}]")
+    if not values["lead_brake_at_s"] >= 0.0:
+        raise CaseError(f"{where}: lead_brake_at_s={values['lead_brake_at_s']} s is before the start (< 0)")
 
 
 def _check_pedestrian(scenario: Scenario, values: dict, where: str) -> None:
@@ -192,7 +289,15 @@ def case_ttc_s(scenario: Scenario, case: Case) -> tuple[float, ...]:
         return (reach(case.obstacle_distance, case.ego_speed),)
     if scenario.kind == "pedestrian":
         return (pedestrian.time_to_line_s(case),)
+    if scenario.follows_lead:  # at the ego's constant speed, the car ahead driving its case
+        safety = scenario.episode.safety_distance_m
+        return (lead.time_to_breach_s(case.ego_speed, case.lead_gap, *lead_profile(case), safety),)
     return (reach(case.ego_distance, case.ego_speed), reach(case.foe_distance, case.foe_speed))
+
+
+def lead_profile(case: Case) -> tuple[float, float, float]:
+    """The car ahead's (speed, deceleration, braking time) of a lead-vehicle case (:mod:`abts.world.lead`)."""
+    return case.lead_speed, case.lead_decel, case.lead_brake_at_s
 
 
 def stop_distances(scenario: Scenario, case: Case, site=None) -> tuple[float, float | None]:
@@ -206,6 +311,8 @@ def stop_distances(scenario: Scenario, case: Case, site=None) -> tuple[float, fl
         return case.ego_distance, case.foe_distance
     if scenario.kind == "pedestrian":  # the walking line lies past the stop line (the crossing is on the junction)
         return case.ego_distance - (site.target_m - site.ego.stop_m), None
+    if scenario.follows_lead:  # the car ahead starts with its front bumper on the path's stop line
+        return case.lead_gap + scenario.vehicle.length_m, None
     extra = scenario.vehicle.length_m if scenario.kind == "static_obstacle" else 0.0
     return case.obstacle_distance + extra, None
 
@@ -223,7 +330,7 @@ def check_fits(scenario: Scenario, site, case: Case, where: str = "case") -> Non
         try:
             path.depart(distance)
         except SiteError as err:
-            key = "obstacle_distance" if scenario.is_static else f"{name}_distance"
+            key = "obstacle_distance" if scenario.is_static else "lead_gap" if scenario.follows_lead else f"{name}_distance"
             if scenario.kind == "pedestrian":
                 raise CaseError(
                     f"{where}: ego_distance={case.ego_distance}: beyond the road's "

@@ -4,6 +4,8 @@ Layouts (x east, y north, metres; SUMO's own coordinates, not normalised):
 
 * ``static_obstacle``: one straight edge ``road`` from x = −approach to x = exit;
   the stopped car's rear bumper is at x = 0.
+* ``lead_vehicle``: the same straight edge ``road``; the car ahead starts with its rear bumper at x = 0 and
+  drives on towards x = exit.
 * ``stop_sign``: the ego drives north on ``ego_in`` → ``ego_out`` through junction
   ``center`` at the origin, a ``priority_stop`` node where a cross road
   (``cross_in`` → ``cross_out``, eastward) has the priority; the ego's stop line
@@ -44,6 +46,7 @@ from pathlib import Path
 
 from lxml import etree
 
+from abts.world import lead
 from abts.world.case import Case
 from abts.world.pedestrian import CROSSING_WIDTH_M, impact_lateral_m, layout, start_on_footpath_m
 from abts.world.scenario import Scenario
@@ -71,7 +74,7 @@ def _layout(scenario: Scenario, copy: int):
     a, e = scenario.road.approach_length_m, scenario.road.exit_length_m
     dx = copy * COPY_SPACING_M
     c = lambda name: copy_id(name, copy)  # noqa: E731
-    if scenario.kind == "static_obstacle":
+    if scenario.kind in ("static_obstacle", "lead_vehicle"):
         nodes = [(c("start"), dx - a, 0.0, "priority"), (c("end"), dx + e, 0.0, "priority")]
         return nodes, [(c("road"), c("start"), c("end"), 1)]
     if scenario.kind == "pedestrian":
@@ -133,7 +136,7 @@ def _street_layout(scenario: Scenario, copy: int):
 def routes(scenario: Scenario, copy: int) -> dict[str, list[str]]:
     """Route id → edge ids for one copy (the stepper and the route file share this)."""
     c = lambda name: copy_id(name, copy)  # noqa: E731
-    if scenario.kind == "static_obstacle":
+    if scenario.kind in ("static_obstacle", "lead_vehicle"):
         return {c("ego_route"): [c("road")]}
     if scenario.kind == "pedestrian":
         return {c("ego_route"): [c("road_in"), c("road_out")]}
@@ -315,6 +318,8 @@ def representative_case(scenario: Scenario) -> dict[str, float]:
     r = scenario.cases
     if scenario.kind == "pedestrian":
         return _representative_walk(scenario)
+    if scenario.follows_lead:
+        return _representative_lead(scenario)
     if scenario.is_static:
         distance = _middle(r.obstacle_distance)
         return {"ego_speed": _speed_for(r.ego_speed, distance, r.ttc_s), "obstacle_distance": distance}
@@ -341,6 +346,23 @@ def _representative_walk(scenario: Scenario) -> dict:
         "pedestrian_side": "near",
         "impact_offset": offset,
         "occluded": False,
+    }
+
+
+def _representative_lead(scenario: Scenario) -> dict:
+    """Euro NCAP's CCRb (within the scenario's ranges): both cars at 50 km/h, 40 m apart, the car ahead braking at
+    6 m/s² one second after the start."""
+    r = scenario.cases
+
+    def within(value, bounds):
+        return min(max(value, bounds[0]), bounds[1])
+
+    return {
+        "ego_speed": within(13.89, r.ego_speed),
+        "lead_speed": within(13.89, r.lead_speed),
+        "lead_gap": within(40.0, r.lead_gap),
+        "lead_decel": within(6.0, r.lead_decel),
+        "lead_brake_at_s": within(1.0, r.lead_brake_at_s),
     }
 
 
@@ -382,6 +404,8 @@ def _scene_vehicles(scenario: Scenario, case: dict, copy: int, lanes) -> list[di
                 speed_mps=case["ego_speed"],
             )
         ]
+    if scenario.follows_lead:
+        return _scene_lead(scenario, case, copy, lanes)
     if scenario.kind == "static_obstacle":
         rear_m = copy * COPY_SPACING_M - lanes[c("road") + "_0"][1][0][0]  # the road's x = 0 of this copy
         return [
@@ -420,6 +444,22 @@ def _scene_vehicles(scenario: Scenario, case: dict, copy: int, lanes) -> list[di
         speed_mps=case["foe_speed"],
     )
     return [foe, ego]
+
+
+def _scene_lead(scenario: Scenario, case: dict, copy: int, lanes) -> list[dict]:
+    """The lead vehicle's scene: the car ahead at its speed, told to stop where braking at the case's deceleration from
+    the case's time would stop it (SUMO's driver brakes for the stop at that deceleration, so roughly when the case
+    says); the ego behind at its gap, SUMO's driver keeping its distance."""
+    edges = routes(scenario, copy)[copy_id("ego_route", copy)]
+    rear_m = copy * COPY_SPACING_M - lanes[copy_id("road", copy) + "_0"][1][0][0]  # the road's x = 0 of this copy
+    front_m = rear_m + scenario.vehicle.length_m
+    profile = (case["lead_speed"], case["lead_decel"], case["lead_brake_at_s"])
+    lead_car = dict(id=f"lead.{copy}", type="lead_scene", edges=edges, pos_m=front_m, speed_mps=case["lead_speed"])
+    if case["lead_decel"] > 0.0:
+        stop_s = case["lead_brake_at_s"] + case["lead_speed"] / case["lead_decel"]
+        lead_car["stop_m"] = front_m + lead.travel_m(*profile, stop_s)
+    ego = dict(id=f"ego.{copy}", type="ego_scene", edges=edges, pos_m=rear_m - case["lead_gap"], speed_mps=case["ego_speed"])
+    return [lead_car, ego]
 
 
 #: The pedestrian street's lane of the ego on road_in and road_out (0 sidewalk, 1 parking lane).
@@ -467,6 +507,9 @@ def scene_types(scenario: Scenario, case: dict, red_light: bool = False, speed_f
     types = [dict(id="ego_scene", color="0,0.6,1", maxSpeed=f"{case['ego_speed']:.2f}", **common)]
     if scenario.kind == "static_obstacle":
         types.append(dict(id="obstacle_scene", color="1,0.3,0", **common))
+    if scenario.follows_lead:
+        braking = {**common, "decel": f"{max(case['lead_decel'], 0.1):.2f}"}
+        types.append(dict(id="lead_scene", color="1,0.3,0", maxSpeed=f"{max(case['lead_speed'], 0.1):.2f}", **braking))
     if scenario.kind == "pedestrian":
         types.append(dict(id="pedestrian_scene", **pedestrian_type(scenario)))
     if scenario.kind == "intersection":
@@ -517,6 +560,8 @@ def write_scene(scenario: Scenario, net: Path, path: Path, source: str, copies: 
                 insertionChecks="none",
             )
             etree.SubElement(vehicle, "route", edges=" ".join(car["edges"]))
+            if car.get("stop_m") is not None:  # the car ahead's braking: a stop where it would come to rest
+                etree.SubElement(vehicle, "stop", lane=f"{car['edges'][0]}_0", endPos=f"{car['stop_m']:.2f}", duration="3600")
             if car.get("stopped"):
                 etree.SubElement(
                     vehicle, "stop", lane=f"{car['edges'][0]}_0", endPos=f"{car['pos_m']:.2f}", duration="3600"

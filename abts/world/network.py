@@ -188,8 +188,7 @@ def _generated_sites(path: Path, root, scenario: Scenario, copies: int) -> tuple
     """Copy i's site of a network netgen laid out (its edge ids name the roles)."""
     if scenario.kind == "pedestrian":
         return tuple(_street_site(path, root, copy) for copy in range(copies))
-    needs = needs_of(scenario)
-    if scenario.kind == "static_obstacle":
+    if scenario.kind in ("static_obstacle", "lead_vehicle"):  # one straight road; the car ahead's rear bumper at x = 0
         sites = []
         for copy in range(copies):
             road = copy_id("road", copy)
@@ -217,6 +216,7 @@ def _generated_sites(path: Path, root, scenario: Scenario, copies: int) -> tuple
                 )
             )
         return tuple(sites)
+    needs = needs_of(scenario)
     fixed = []
     for copy in range(copies):
         c = functools.partial(copy_id, copy=copy)
@@ -335,6 +335,11 @@ def _read_foreign(path: Path, scenario: Scenario, copies: int, junctions) -> Net
         raise NetworkError(
             f"{path}: the pedestrian scenario plays on abts's own street (sumo_nets/pedestrian.net.xml, "
             "made by tools/make_nets.py); on other networks it has no footpath sites yet"
+        )
+    if scenario.follows_lead:
+        raise NetworkError(
+            f"{path}: the lead vehicle plays on abts's own straight road (sumo_nets/lead_vehicle.net.xml, "
+            "made by tools/make_nets.py); on other networks it has no lane-following sites yet"
         )
     needs = needs_of(scenario)
     try:

@@ -89,6 +89,64 @@ def start_lateral_m(scenario: Scenario, case) -> float:
     return impact_lateral_m(scenario, case.pedestrian_side, case.impact_offset) - walk_sign(case.pedestrian_side) * walked
 
 
+#: How far a standing pedestrian takes to reach its walking speed (m), at constant acceleration, by side: Euro NCAP's
+#: pedestrian target accelerates over 1 m from the near side (5 km/h) and 1.5 m from the far side (8 km/h).
+STEP_OUT_ACCEL_M = {"near": 1.0, "far": 1.5}
+
+
+def step_out_accel_mps2(case) -> float:
+    """The standing pedestrian's acceleration when it steps out: its speed reached over :data:`STEP_OUT_ACCEL_M`."""
+    return case.pedestrian_speed**2 / (2.0 * STEP_OUT_ACCEL_M[case.pedestrian_side])
+
+
+def stepped_m(case, t_s: float) -> tuple[float, float]:
+    """(distance walked, speed) ``t_s`` after a standing pedestrian stepped out: accelerating, then at its speed."""
+    if t_s <= 0.0:
+        return 0.0, 0.0
+    speed, accel = case.pedestrian_speed, step_out_accel_mps2(case)
+    ramp_s = speed / accel
+    if t_s <= ramp_s:
+        return 0.5 * accel * t_s * t_s, accel * t_s
+    return STEP_OUT_ACCEL_M[case.pedestrian_side] + speed * (t_s - ramp_s), speed
+
+
+def step_out_start_lateral_m(scenario: Scenario, case) -> float:
+    """Where a kerb-start pedestrian stands (walk frame): what it walks in ``step_out_ttc_s`` from standing before the
+    impact point, so that it is there when a constant-speed ego reaches the walking line."""
+    walked, _ = stepped_m(case, case.step_out_ttc_s)
+    return impact_lateral_m(scenario, case.pedestrian_side, case.impact_offset) - walk_sign(case.pedestrian_side) * walked
+
+
+def standing_range_m(scenario: Scenario, side: str) -> tuple[float, float]:
+    """Where a kerb-start pedestrian may stand (walk frame lateral, low to high): from the far end of its footpath
+    to the road's edge.  Near side: the footpath, the sidewalk and the parking lane (at the kerb, or out of sight
+    behind the parked car), its body clear of the ego's lane; far side: the far footpath and sidewalk (the oncoming
+    lane is no place to stand)."""
+    street, lane = layout(scenario), scenario.road.lane_width_m
+    half, length = scenario.street.pedestrian_width_m / 2, scenario.street.footpath_length_m
+    if side == "near":
+        return street.near_footpath_m - length, -lane / 2 - half
+    return 1.5 * lane + half, street.far_footpath_m + length
+
+
+def step_out_problem(scenario: Scenario, case) -> str | None:
+    """Why a kerb-start case (``step_out_ttc_s`` set) cannot be played (None: it can)."""
+    tau, line_s = case.step_out_ttc_s, time_to_line_s(case)
+    if not 0.0 < tau <= line_s:
+        return f"step_out_ttc_s={tau:g} s must lie in (0, {line_s:.2f}] s, the ego's time to the walking line at the start"
+    start = step_out_start_lateral_m(scenario, case)
+    low, high = standing_range_m(scenario, case.pedestrian_side)
+    road_edge, inside = (high, start > high) if case.pedestrian_side == "near" else (low, start < low)
+    if inside:
+        return (
+            f"the pedestrian would stand at {start:.2f} m across the street, on the road (it may stand up to "
+            f"{road_edge:.2f} m): step out earlier (a larger step_out_ttc_s), walk faster, or be hit nearer its side"
+        )
+    if not low <= start <= high:
+        return f"the pedestrian would stand at {start:.2f} m across the street, beyond its footpath: step out later"
+    return None
+
+
 def start_on_footpath_m(scenario: Scenario, case) -> float:
     """How far along its footpath, outwards from the sidewalk, the pedestrian starts (negative: not on it)."""
     end = layout(scenario)
@@ -104,6 +162,8 @@ def start_problem(scenario: Scenario, case) -> str | None:
     """
     if case.ego_speed <= 0:
         return "ego_speed=0: the pedestrian's start follows from the ego's time to its path, which is then infinite"
+    if getattr(case, "step_out_ttc_s", None) is not None:
+        return step_out_problem(scenario, case)
     on_path = start_on_footpath_m(scenario, case)
     length = scenario.street.footpath_length_m
     if on_path < 0:

@@ -18,11 +18,14 @@ from pathlib import Path
 
 from abts.data import scenario_file
 
-KINDS = ("static_obstacle", "stop_sign", "intersection", "pedestrian")
+KINDS = ("static_obstacle", "stop_sign", "intersection", "pedestrian", "lead_vehicle")
 #: Scenario 1 of the paper covers both the stopped car and the stop sign.
 STATIC_KINDS = ("static_obstacle", "stop_sign")
 #: Kinds judged by the paper's scenario-2 logic: a safety box that both movers must not occupy at once.
 BOX_KINDS = ("intersection", "pedestrian")
+#: Kinds judged on the gap along the ego's path to what is ahead in its lane: scenario 1's obstacle, or a car ahead
+#: that drives at its own speed and may brake (``lead_vehicle``: collision below the safety distance, as scenario 1).
+GAP_KINDS = (*STATIC_KINDS, "lead_vehicle")
 #: What the intersection's collision is judged on (``[episode] zone``): the paper's box, or the paths' conflict zone.
 ZONES = ("box", "conflict")
 
@@ -78,6 +81,26 @@ class CaseRanges:
     """Pedestrian: the share of near-side sampled cases with a parked car hiding the pedestrian."""
     friction: Range = (DRY_FRICTION, DRY_FRICTION)
     """Road friction coefficient μ (dry asphalt about 0.9, wet 0.5–0.7, snow 0.2–0.4, ice about 0.1)."""
+    foe_accel: Range | None = None
+    """Intersection: the crossing car's constant acceleration from the start (m/s², below 0 it brakes; it stops at 0
+    and drives at most the road's ``speed_limit_mps``), drawn from this range for ``foe_accel_share`` of the sampled
+    cases.  None: every foe keeps its speed (and the samples are those of a file without the key)."""
+    foe_accel_share: float = 0.0
+    """Intersection: the share of sampled cases whose crossing car accelerates or brakes (``foe_accel``)."""
+    step_out_share: float = 0.0
+    """Pedestrian: the share of sampled cases whose pedestrian stands (at the kerb, or behind the parked car) and steps
+    out when the ego's time to the walking line reaches ``step_out_ttc_s``.  0: every pedestrian walks from the start
+    (and the samples are those of a file without the key)."""
+    step_out_ttc_s: Range | None = None
+    """Pedestrian: the range the kerb-start cases' ``step_out_ttc_s`` is drawn from (s)."""
+    lead_speed: Range | None = None
+    """Lead vehicle: the car ahead's speed at the start (m/s; 0: stopped)."""
+    lead_gap: Range | None = None
+    """Lead vehicle: the ego's front bumper to the car ahead's rear bumper at the start (m)."""
+    lead_decel: Range | None = None
+    """Lead vehicle: the deceleration the car ahead brakes at, down to a stop (m/s², ≥ 0; 0: it keeps its speed)."""
+    lead_brake_at_s: Range | None = None
+    """Lead vehicle: when the car ahead starts braking, from the episode's start (s)."""
 
 
 @dataclass(frozen=True)
@@ -116,6 +139,9 @@ class Episode:
     """The intersection: where "both cars in it at once" is a collision.  ``box``, the paper's: the junction's
     area widened by the safety distance on every side; ``conflict``: each path's stretch of the two paths'
     conflict zone (:mod:`abts.world.conflict`), which does not grow with the junction."""
+    fall_back_headway_s: float | None = None
+    """Lead vehicle: falling back (slower than the car ahead while it moves) with a gap above ``early_stop_gap_m`` +
+    this time headway × the car ahead's speed is an early stop; with the car ahead stopped, scenario 1's rule."""
 
 
 @dataclass(frozen=True)
@@ -218,6 +244,16 @@ class Scenario:
     @property
     def is_static(self) -> bool:
         return self.kind in STATIC_KINDS
+
+    @property
+    def follows_lead(self) -> bool:
+        """A car ahead in the ego's lane that moves (the ``lead_vehicle`` kind)."""
+        return self.kind == "lead_vehicle"
+
+    @property
+    def on_gap(self) -> bool:
+        """Judged on the gap along the ego's path to what is ahead (scenario 1, the lead vehicle): :data:`GAP_KINDS`."""
+        return self.kind in GAP_KINDS
 
     @property
     def has_box(self) -> bool:
@@ -373,7 +409,9 @@ def _validate(s: Scenario, where: str) -> None:
         "foe_distance",
         "foe_speed",
         "pedestrian_speed",
+        "lead_gap",
     )
+    positive("cases", s.cases, "lead_speed", "lead_decel", "lead_brake_at_s", allow_zero=True)
     positive("vehicle", s.vehicle, "length_m", "width_m", "mass_kg", "max_brake_mps2", "max_drive_mps2", "drive_power_w")
     positive(
         "vehicle", s.vehicle, "rolling_resistance", "drag_area_m2", "air_density_kgpm3", "actuator_lag_s", allow_zero=True
@@ -381,7 +419,7 @@ def _validate(s: Scenario, where: str) -> None:
     positive(
         "episode", s.episode, "step_s", "time_limit_s", "stopped_speed_mps", "early_stop_gap_m", "intersection_speed_limit_mps"
     )
-    positive("episode", s.episode, "safety_distance_m", "restart_grace_s", allow_zero=True)
+    positive("episode", s.episode, "safety_distance_m", "restart_grace_s", "fall_back_headway_s", allow_zero=True)
     positive("reward", s.reward, *[f.name for f in dataclasses.fields(RewardWeights)], allow_zero=True)
     positive("reward", s.reward, "comfort_ref_speed_mps")  # comfort_speed_power divides by it
     if not 0.0 < s.cases.friction[0] <= s.cases.friction[1] <= MAX_FRICTION:
@@ -397,6 +435,7 @@ def _validate(s: Scenario, where: str) -> None:
     if s.street is not None:
         positive("street", s.street, *[f.name for f in dataclasses.fields(Street)])
     _check_shares(s, fail)
+    _check_step_out(s, fail)
     _check_kind_keys(s, fail)
     _check_room(s, fail)
     _check_ttc_window(s, fail)
@@ -410,6 +449,34 @@ def _check_shares(s: Scenario, fail) -> None:
             fail("cases", key, f"must lie in [0, 1], got {value}")
     if s.cases.impact_offset is not None and not 0.0 <= s.cases.impact_offset[0] <= s.cases.impact_offset[1] <= 1.0:
         fail("cases", "impact_offset", f"must lie in [0, 1], got {list(s.cases.impact_offset)}")
+    if not 0.0 <= s.cases.foe_accel_share <= 1.0:
+        fail("cases", "foe_accel_share", f"must lie in [0, 1], got {s.cases.foe_accel_share}")
+    if s.kind != "intersection" and (s.cases.foe_accel is not None or s.cases.foe_accel_share):
+        fail("cases", "foe_accel", f"applies to kind 'intersection' only (a crossing car), not '{s.kind}'")
+    if s.cases.foe_accel_share and s.cases.foe_accel is None:
+        fail("cases", "foe_accel_share", "needs a foe_accel range to draw from")
+    if s.cases.foe_accel is not None and not -s.vehicle.max_brake_mps2 <= s.cases.foe_accel[0] <= s.cases.foe_accel[1] <= (
+        s.vehicle.max_drive_mps2
+    ):
+        fail(
+            "cases",
+            "foe_accel",
+            f"must lie in [-{s.vehicle.max_brake_mps2}, {s.vehicle.max_drive_mps2}] (a car's brake and drive), "
+            f"got {list(s.cases.foe_accel)}",
+        )
+
+
+def _check_step_out(s: Scenario, fail) -> None:
+    """The kerb-start keys: the pedestrian kind's only, a share, and a range of positive times inside the episode."""
+    share, window = s.cases.step_out_share, s.cases.step_out_ttc_s
+    if not 0.0 <= share <= 1.0:
+        fail("cases", "step_out_share", f"must lie in [0, 1], got {share}")
+    if s.kind != "pedestrian" and (share or window is not None):
+        fail("cases", "step_out_ttc_s", f"applies to kind 'pedestrian' only (a person at the kerb), not '{s.kind}'")
+    if share and window is None:
+        fail("cases", "step_out_share", "needs a step_out_ttc_s range to draw from")
+    if window is not None and not 0.0 < window[0] <= window[1] <= s.episode.time_limit_s:
+        fail("cases", "step_out_ttc_s", f"must lie in (0, {s.episode.time_limit_s:g}] s, got {list(window)}")
 
 
 def _check_kind_keys(s: Scenario, fail) -> None:
@@ -422,6 +489,10 @@ def _check_kind_keys(s: Scenario, fail) -> None:
         fail("episode", "intersection_speed_limit_mps", f"does not apply to kind '{s.kind}'")
     if s.episode.zone not in ZONES:
         fail("episode", "zone", f"must be one of {list(ZONES)}, got {s.episode.zone!r}")
+    if s.follows_lead and s.episode.fall_back_headway_s is None:
+        fail("episode", "fall_back_headway_s", f"required for kind '{s.kind}'")
+    if not s.follows_lead and s.episode.fall_back_headway_s is not None:
+        fail("episode", "fall_back_headway_s", f"applies to kind 'lead_vehicle' only (a car ahead that moves), not '{s.kind}'")
     if s.kind != "intersection" and s.episode.zone != "box":
         fail("episode", "zone", f"applies to kind 'intersection' only (the pedestrian's box is its own body), not '{s.kind}'")
 
@@ -438,6 +509,8 @@ def _check_room(s: Scenario, fail) -> None:
             fail("cases", key, f"low end {rng[0]} m is inside the safety distance {s.episode.safety_distance_m} m")
         if rng[1] + 2 * s.vehicle.length_m > s.road.approach_length_m:
             fail("road", "approach_length_m", f"{s.road.approach_length_m} m is too short for {key} up to {rng[1]} m")
+    if s.follows_lead:
+        _check_lead_room(s, fail)
     if s.episode.early_stop_gap_m <= s.episode.safety_distance_m:
         fail("episode", "early_stop_gap_m", f"must exceed safety_distance_m ({s.episode.safety_distance_m} m)")
     if s.has_box:
@@ -453,12 +526,25 @@ def _check_room(s: Scenario, fail) -> None:
             )
 
 
+def _check_lead_room(s: Scenario, fail) -> None:
+    """The lead vehicle's road: room behind the car ahead for the farthest start, and ahead of it for its drive."""
+    gap, length = s.cases.lead_gap, s.vehicle.length_m
+    if gap[0] <= s.episode.safety_distance_m:
+        fail("cases", "lead_gap", f"low end {gap[0]} m is inside the safety distance {s.episode.safety_distance_m} m")
+    if gap[1] + 2 * length > s.road.approach_length_m:
+        fail("road", "approach_length_m", f"{s.road.approach_length_m} m is too short for lead_gap up to {gap[1]} m")
+    needed = s.cases.lead_speed[1] * s.episode.time_limit_s + 2 * length
+    if s.road.exit_length_m < needed:
+        fail("road", "exit_length_m", f"{s.road.exit_length_m} m is too short: the car ahead may cover {needed:.0f} m")
+
+
 #: The [cases] ranges each kind samples; every other range must be absent.
 CASE_RANGES = {
     "static_obstacle": ("obstacle_distance",),
     "stop_sign": ("obstacle_distance",),
     "intersection": ("ego_distance", "foe_distance", "foe_speed"),
     "pedestrian": ("ego_distance", "pedestrian_speed", "impact_offset", "near_side_share", "occluded_share"),
+    "lead_vehicle": ("lead_speed", "lead_gap", "lead_decel", "lead_brake_at_s"),
 }
 
 
@@ -473,7 +559,10 @@ def _check_case_keys(s: Scenario, fail) -> None:
 
 
 def _check_ttc_window(s: Scenario, fail) -> None:
-    """The TTC window must admit some case: distance/speed ranges must overlap it."""
+    """The TTC window must admit some case: distance/speed ranges must overlap it (the lead vehicle's depends on the
+    car ahead's braking too: its sampler says when it finds none)."""
+    if s.follows_lead:
+        return
     pairs = (
         [("obstacle_distance", s.cases.obstacle_distance, s.cases.ego_speed)]
         if s.is_static

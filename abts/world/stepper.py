@@ -47,8 +47,8 @@ from dataclasses import dataclass
 import libsumo
 import numpy as np
 
-from abts.world import pedestrian
-from abts.world.case import Case, stop_distances
+from abts.world import lead, pedestrian
+from abts.world.case import Case, foe_speed_after, stop_distances
 from abts.world.generate import GUI_WINDOW_SIZE, PEDESTRIAN_TYPE, REAL_TIME_DELAY_MS, sibling, sumo_binary
 from abts.world.network import Network
 from abts.world.scenario import Scenario
@@ -86,7 +86,8 @@ class Readings:
     """State of every copy after a step: arrays of shape (K,) (plain floats from a scalar stepper),
     in SUMO coordinates (x east, y north).
 
-    ``foe`` is the crossing car (its front bumper) or the pedestrian, and in scenario 1 the obstacle that
+    ``foe`` is the crossing car (its front bumper), the pedestrian or the car ahead (its rear bumper, and its route
+    coordinate too), and in scenario 1 the obstacle that
     takes its place (the stopped car's rear bumper, or the stop line); positions in m, speeds in m/s, headings in radians
     counter-clockwise from east.  ``ego_route_m`` and ``foe_route_m`` are the front
     bumpers' route coordinates along their site's paths (:class:`abts.world.sites.CarPath`; the
@@ -161,15 +162,21 @@ class SumoStepper:
         k = self.copies
         self.readings = Readings.zeros(k)
         self._ego = [f"ego.{i}" for i in range(k)]
-        self._other = [f"{'obstacle' if scenario.kind == 'static_obstacle' else 'foe'}.{i}" for i in range(k)]
-        self._has_other_vehicle = scenario.kind in ("static_obstacle", "intersection")
+        other = {"static_obstacle": "obstacle", "lead_vehicle": "lead"}.get(scenario.kind, "foe")
+        self._other = [f"{other}.{i}" for i in range(k)]
+        self._has_other_vehicle = scenario.kind in ("static_obstacle", "intersection", "lead_vehicle")
         self._walker = scenario.kind == "pedestrian"
         self._persons = [f"pedestrian.{i}" for i in range(k)]
         self._parked = [f"parked.{i}" for i in range(k)]
         self._parked_present = [False] * k
+        self._kerb: dict[int, KerbStart] = {}
+        """Copies whose pedestrian stands until the ego's time to its walking line reaches the case's step_out_ttc_s."""
         self._placed = [False] * self.copies  # whether the copy's cars are in the simulation
         # Moving objects are read from SUMO; a stop line or a stopped car is a fixed point.
-        self._foes = self._other if scenario.kind == "intersection" else []
+        self._foes = self._other if scenario.kind in ("intersection", "lead_vehicle") else []
+        self._leads: dict[int, list] = {}
+        """The lead vehicle's copies: [case, steps driven, the speed commanded last] of each car ahead
+        (:meth:`_drive_leads`); its readings are its rear bumper's (:meth:`_lead_rears`)."""
         self.sites = [network.sites[min(copy, len(network.sites) - 1)] for copy in range(k)]
         """The site each copy plays at (its current episode's)."""
         self._obstacle_xy = [site.target_xy for site in self.sites]
@@ -178,6 +185,8 @@ class SumoStepper:
         self._ego_end_m = np.full(k, np.inf)
         self._foe_end_m = np.full(k, np.inf)
         self._foe_held = [False] * k
+        self._foe_accel: dict[int, tuple[Case, float]] = {}
+        """Copies whose crossing car has a ``foe_accel``: (case, the speed commanded last); the others hold theirs."""
         self._routes: dict[tuple[str, ...], str] = {}
         self._surface: dict[str, float] = {}  # lane → the μ abts set on it
         self.readings.foe_x[:], self.readings.foe_y[:] = zip(*self._obstacle_xy)
@@ -280,7 +289,10 @@ class SumoStepper:
         """A fresh simulation holds no vehicles, and no routes added at run time."""
         self._placed = [False] * self.copies
         self._parked_present = [False] * self.copies
+        self._kerb = {}
         self._routes = {}
+        self._foe_accel = {}
+        self._leads = {}
         self._surface = {}
 
     def close(self) -> None:
@@ -307,8 +319,14 @@ class SumoStepper:
             self._foe_start_m[copy] = site.foe.stop_m - foe_m
             libsumo.vehicle.setSpeed(other, case.foe_speed)  # held every step: it drives through regardless
             self._foe_held[copy] = False
+            if case.foe_accel:  # it speeds up or brakes: a new speed every step (advance)
+                self._foe_accel[copy] = (case, case.foe_speed)
+            else:
+                self._foe_accel.pop(copy, None)
             if site.tls:
                 self._give_green(site)
+        elif self.scenario.follows_lead:
+            self._place_lead(copy, case, site)
         else:
             self._obstacle_xy[copy] = site.target_xy
             self.readings.foe_x[copy], self.readings.foe_y[copy] = site.target_xy
@@ -321,6 +339,36 @@ class SumoStepper:
         self._set_surface(site.ego, case.friction)
         self._placed[copy] = True
 
+    def _place_lead(self, copy: int, case: Case, site: Site) -> None:
+        """The car ahead, its front bumper on the path's stop line (its rear bumper at the site's target), at its speed;
+        read by its rear bumper, so its route coordinate starts at the target."""
+        length = self.scenario.vehicle.length_m
+        self._foe_end_m[copy] = self._add(self._other[copy], site.ego, 0.0, case.lead_speed) - length
+        self._foe_start_m[copy] = site.target_m
+        libsumo.vehicle.setSpeed(self._other[copy], case.lead_speed)
+        self._foe_held[copy] = False
+        self._leads[copy] = [case, 0, case.lead_speed]
+
+    def _drive_leads(self, place: dict) -> None:
+        """Each car ahead's speed for this step: its case's profile at the step's end (:func:`abts.world.lead.speed_after_mps`;
+        SUMO, speed mode 32, drives exactly it and moves the car by it × step).  A car just placed is inserted this step
+        without moving, so its profile's clock starts on the next."""
+        step = self.scenario.episode.step_s
+        for copy, entry in self._leads.items():
+            if copy in place or self._foe_held[copy]:
+                continue
+            case = entry[0]
+            entry[1] += 1
+            speed = lead.speed_after_mps(case.lead_speed, case.lead_decel, case.lead_brake_at_s, entry[1], step)
+            if speed != entry[2]:
+                libsumo.vehicle.setSpeed(self._foes[copy], speed)
+                entry[2] = speed
+
+    def _lead_rears(self, x, y, heading):
+        """A car ahead's rear bumper from its front bumper (SUMO's position) and heading (floats or arrays)."""
+        length = self.scenario.vehicle.length_m
+        return x - length * np.cos(heading), y - length * np.sin(heading)
+
     def _place_pedestrian(self, copy: int, case: Case, site: Site) -> None:
         """The case's pedestrian on its footpath, walking across at its speed; with ``occluded`` the parked car too."""
         person, walk = self._persons[copy], site.walk
@@ -332,9 +380,14 @@ class SumoStepper:
             route, pos_m, arrival_m = [near, far], length - out_m, length
         else:
             route, pos_m, arrival_m = [far, near], out_m, 0.0
-        libsumo.person.add(person, route[0], pos_m, depart=-3, typeID=PEDESTRIAN_TYPE)  # -3: now
-        # The stage's speed, not person.setSpeed: that gives the person a vType of its own, which FCD replay cannot load.
-        libsumo.person.appendWalkingStage(person, route, arrival_m, speed=case.pedestrian_speed)
+        if case.step_out_ttc_s is not None:
+            self._place_kerb_start(copy, case, site)
+        else:
+            self._kerb.pop(copy, None)
+            libsumo.person.add(person, route[0], pos_m, depart=-3, typeID=PEDESTRIAN_TYPE)  # -3: now
+            # The stage's speed, not person.setSpeed: that gives the person a vType of its own, which FCD replay
+            # cannot load.
+            libsumo.person.appendWalkingStage(person, route, arrival_m, speed=case.pedestrian_speed)
         if self._parked_present[copy]:
             libsumo.vehicle.remove(self._parked[copy])
             self._parked_present[copy] = False
@@ -351,6 +404,43 @@ class SumoStepper:
             libsumo.vehicle.setSpeedMode(self._parked[copy], SPEED_MODE_NO_CHECKS)
             libsumo.vehicle.setSpeed(self._parked[copy], 0.0)
             self._parked_present[copy] = True
+
+    def _place_kerb_start(self, copy: int, case: Case, site: Site) -> None:
+        """A kerb-start pedestrian: added on its footpath with a waiting stage (it never walks by SUMO's model) and
+        moved to where it stands (``person.moveToXY``, free placement); :meth:`_walk_kerb_starts` moves it from then on.
+        """
+        person, walk = self._persons[copy], site.walk
+        pos_m = walk.footpath_length_m if case.pedestrian_side == "near" else 0.0  # the footpath's end at the street
+        footpath = walk.near_footpath if case.pedestrian_side == "near" else walk.far_footpath
+        libsumo.person.add(person, footpath, pos_m, depart=-3, typeID=PEDESTRIAN_TYPE)
+        libsumo.person.appendWaitingStage(person, 1e6)
+        kerb = self._kerb[copy] = KerbStart.of(self.scenario, case, site)
+        libsumo.person.moveToXY(person, "", *kerb.xy(0.0), kerb.sumo_angle_deg, keepRoute=2)
+
+    def _walk_kerb_starts(self) -> None:
+        """Every kerb-start pedestrian where it is at the end of this step: standing, or stepping out (its state is
+        judged on the readings after each step, :meth:`_check_kerb_starts`)."""
+        if not self._kerb:
+            return
+        end_s = libsumo.simulation.getTime() + self.scenario.episode.step_s
+        for copy, kerb in self._kerb.items():
+            x, y = kerb.xy(kerb.walked_m(end_s))
+            libsumo.person.moveToXY(self._persons[copy], "", x, y, kerb.sumo_angle_deg, keepRoute=2)
+
+    def _check_kerb_starts(self, ego_route_m, ego_speed) -> None:
+        """Start the kerb-start pedestrians whose ego's time to the walking line (distance over its current speed) has
+        fallen to their ``step_out_ttc_s``, and give each reading its speed and heading (it is moved by hand, so
+        SUMO's own speed of it says nothing)."""
+        now_s = libsumo.simulation.getTime()
+        r = self.readings
+        for copy, kerb in self._kerb.items():
+            route_m, speed = (ego_route_m, ego_speed) if self.scalar else (ego_route_m[copy], ego_speed[copy])
+            if kerb.started_s is None:
+                to_line_m = kerb.line_m - route_m
+                if to_line_m <= 0.0 or (speed > 0.0 and to_line_m / speed <= kerb.case.step_out_ttc_s):
+                    kerb.started_s = now_s
+            if not self.scalar:
+                r.foe_speed[copy], r.foe_heading[copy] = kerb.speed_mps(now_s), kerb.heading
 
     def _route_for(self, edges: tuple[str, ...]) -> str:
         route = self._routes.get(edges)
@@ -409,6 +499,10 @@ class SumoStepper:
             for copy in range(self.copies):
                 if copy not in place:
                     _set_acceleration(self._ego[copy], float(accelerations_mps2[copy]), step)
+            self._drive_foes(place)
+            if self._leads:
+                self._drive_leads(place)
+        self._walk_kerb_starts()
         _simulation_step(0.0)
         if libsumo.simulation.getArrivedNumber():  # the scenario file's road lengths rule this out
             raise RuntimeError(
@@ -418,6 +512,17 @@ class SumoStepper:
         if place and libsumo.simulation.getPendingVehicles():
             raise RuntimeError(f"{self.network.path}: SUMO did not insert {list(libsumo.simulation.getPendingVehicles())}")
         return self._read()
+
+    def _drive_foes(self, place: dict) -> None:
+        """The crossing cars with a ``foe_accel``: this step's speed, v + a·Δt within [0, top speed]
+        (:func:`abts.world.case.foe_speed_after`); SUMO (speed mode 32) drives exactly it and moves the car by it × Δt.
+        A car just placed is inserted this step without moving, so it starts changing speed on the next."""
+        for copy, (case, speed) in self._foe_accel.items():
+            if copy in place or self._foe_held[copy]:
+                continue
+            speed = foe_speed_after(self.scenario, case, speed)
+            self._foe_accel[copy] = (case, speed)
+            libsumo.vehicle.setSpeed(self._foes[copy], speed)
 
     def _read(self) -> Readings:
         # Plain getters, batched per variable: in libsumo they cost well under half of what
@@ -435,12 +540,18 @@ class SumoStepper:
                 other = (*_position(foe), _speed(foe), _heading_from_sumo(_angle(foe)))
                 other_m = float(self._foe_start_m[0]) + _distance(foe)
                 self._hold_at_end(0, other_m, other[2])
+                if self._leads:
+                    other = (*(float(v) for v in self._lead_rears(other[0], other[1], other[3])), *other[2:])
             elif self._walker:
                 person = self._persons[0]
                 other, other_m = (
                     (*_person_position(person), _person_speed(person), _heading_from_sumo(_person_angle(person))),
                     0.0,
                 )
+                if self._kerb:
+                    self._check_kerb_starts(ego_m, speed)
+                    kerb = self._kerb[0]
+                    other = (*other[:2], kerb.speed_mps(libsumo.simulation.getTime()), kerb.heading)
             else:
                 other, other_m = (*self._obstacle_xy[0], 0.0, heading), float(self._foe_start_m[0])
             return Readings(
@@ -465,12 +576,16 @@ class SumoStepper:
             r.foe_speed[:] = [_speed(v) for v in self._foes]
             r.foe_heading[:] = _heading_from_sumo(np.array([_angle(v) for v in self._foes]))
             r.foe_route_m[:] = self._foe_start_m + np.array([_distance(v) for v in self._foes])
+            if self._leads:
+                r.foe_x[:], r.foe_y[:] = self._lead_rears(r.foe_x, r.foe_y, r.foe_heading)
             for copy in np.flatnonzero(self._foe_end_m - r.foe_route_m < self._end_margin_m(r.foe_speed)):
                 self._hold_at_end(copy, r.foe_route_m[copy], r.foe_speed[copy])
         elif self._walker:
             r.foe_x[:], r.foe_y[:] = zip(*[_person_position(p) for p in self._persons])
             r.foe_speed[:] = [_person_speed(p) for p in self._persons]
             r.foe_heading[:] = _heading_from_sumo(np.array([_person_angle(p) for p in self._persons]))
+            if self._kerb:
+                self._check_kerb_starts(r.ego_route_m, r.ego_speed)
         else:  # the stop line, or the stopped car's rear bumper: fixed, in the ego's direction
             r.foe_heading[:] = r.ego_heading
             r.foe_route_m[:] = self._foe_start_m
@@ -494,6 +609,60 @@ class SumoStepper:
     def simulation_time_s(self) -> float:
         self._ensure_running()
         return libsumo.simulation.getTime()
+
+
+@dataclass(slots=True)
+class KerbStart:
+    """A pedestrian that stands (at the kerb, or behind the parked car) and steps out when the ego's time to its walking
+    line reaches the case's ``step_out_ttc_s``, accelerating to its speed over
+    :data:`abts.world.pedestrian.STEP_OUT_ACCEL_M` (Euro NCAP's target), then walking on across to the other footpath.
+    Positions are the walk frame's (:mod:`abts.world.pedestrian`): ``lateral`` to the ego's left on the walking line."""
+
+    case: Case
+    origin: tuple[float, float]
+    along: tuple[float, float]
+    line_m: float
+    """The walking line's route coordinate on the ego's path."""
+    start_m: float
+    """Where it stands (lateral)."""
+    sign: float
+    walk_m: float
+    """How far it walks before it stops, on the other footpath."""
+    started_s: float | None = None
+    """The simulation time it stepped out (None: still standing)."""
+
+    @classmethod
+    def of(cls, scenario: Scenario, case: Case, site: Site) -> KerbStart:
+        street, sign = pedestrian.layout(scenario), pedestrian.walk_sign(case.pedestrian_side)
+        start = pedestrian.step_out_start_lateral_m(scenario, case)
+        end = street.far_footpath_m + 1.0 if sign > 0 else street.near_footpath_m - 1.0
+        walk = site.walk
+        return cls(case, walk.origin_xy, walk.along_xy, site.target_m, start, sign, abs(end - start))
+
+    def walked_m(self, time_s: float) -> float:
+        if self.started_s is None:
+            return 0.0
+        return min(pedestrian.stepped_m(self.case, time_s - self.started_s)[0], self.walk_m)
+
+    def speed_mps(self, time_s: float) -> float:
+        if self.started_s is None or self.walked_m(time_s) >= self.walk_m:
+            return 0.0
+        return pedestrian.stepped_m(self.case, time_s - self.started_s)[1]
+
+    def xy(self, walked_m: float) -> tuple[float, float]:
+        lateral = self.start_m + self.sign * walked_m
+        (ox, oy), (ax, ay) = self.origin, self.along
+        return ox - ay * lateral, oy + ax * lateral  # the left normal of the lane's direction is (-ay, ax)
+
+    @property
+    def heading(self) -> float:
+        """Its walking direction (radians counter-clockwise from east), standing or walking."""
+        ax, ay = self.along
+        return math.atan2(self.sign * ax, -self.sign * ay)
+
+    @property
+    def sumo_angle_deg(self) -> float:
+        return 90.0 - math.degrees(self.heading)
 
 
 @dataclass(frozen=True, slots=True)
