@@ -257,3 +257,24 @@ def test_the_pedestrian_bar_asks_for_progress_and_no_final_gap():
     names = [check.name for check in bar.quality_bar("pedestrian", summary, rows)]
     assert not any("final gap" in name for name in names)
     assert "median time to clear at most 0.3 s behind ttc-aeb's, on the cases both cleared" in names
+
+
+def test_the_beyond_sections_come_from_their_evaluations_or_the_published_report(tmp_path):
+    import json
+
+    from abts.results import beyond
+    from abts.results.folders import Folders
+
+    options = SimpleNamespace(folders=Folders(work=tmp_path, policies=tmp_path / "p", docs=tmp_path / "d"))
+    figures = {"avoidable_collision_rate": 0.0, "early_stop_rate": 0.01, "high_speed_rate_drivable": 0.2}
+    figures |= {"jerk_rms": 5.0, "max_decel_p95": 8.2, "shield_rate": None}
+    summary = {"cases": 10, "avoidable_cases": 9, "policies": {"pretrained+shield": figures, "ttc-aeb": figures}}
+    for where in ("moving_foe/cross", "sumo_networks/game/grid6/grid6"):
+        out = beyond.folder(options, where)
+        out.mkdir(parents=True)
+        (out / "summary.json").write_text(json.dumps(summary))
+    published = {beyond.HEADINGS["ncap"]: ["## " + beyond.HEADINGS["ncap"], "", "as published", ""]}
+    text = "\n".join(beyond.sections(options, published))
+    assert "as published" in text  # no ncap evaluation here: the published section stays
+    assert "| cross (10, 9 avoidable) | pretrained+shield | 0.0 % | 1.0 % | 20.0 % | 5.00 | 8.20 | – |" in text
+    assert "| game/grid6/grid6 (10, 9 avoidable) |" in text

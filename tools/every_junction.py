@@ -33,12 +33,10 @@ from pathlib import Path
 from abts import atomic
 from abts.control.policy import PolicyError, load
 from abts.data import NETS_DIR
+from abts.envs.sumo_wheel import network_path
 from abts.evaluate import cli as eval_cli
 from abts.world.network import scenario_path_for
 from abts.world.scenario import load_scenario
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from sumo_networks import network_path
 
 BASELINES = ("ttc-aeb", "idm")
 EARLY_STOP_MAX = 0.01

@@ -35,17 +35,13 @@ from lxml import etree
 
 from abts import atomic
 from abts.envs.sites_cli import foreign_sites
+from abts.envs.sumo_wheel import SHORT_NAMES, every_network, network_path, networks_with_sites, sumo_home
 from abts.evaluate import cli as eval_cli
 from abts.world.network import DEFAULT_FOREIGN_SCENARIO, NetworkError
 from abts.world.scenario import ZONES, load_scenario
 from abts.world.sites import needs_of, read_net_bytes, usable, why_no_sites
 
-#: Short name → the network's path inside the wheel's SUMO folder.
-NETWORKS = {
-    "cross": "tools/game/cross/cross.net.xml",  # 9 junctions, one 4-way traffic light
-    "A10KW": "tools/game/A10KW/osm.net.xml",  # an OSM import: 232 junctions, 92 right-before-left
-    "DRT": "tools/game/DRT/osm.net.xml",  # a 5 MB OSM import of a town
-}
+NETWORKS = SHORT_NAMES
 DEFAULT = ("cross", "A10KW")
 ALL = "all"
 COLUMNS = (
@@ -54,45 +50,6 @@ COLUMNS = (
     ("high_speed_rate", "high speed"),
     ("success_rate", "safe"),
 )
-
-
-def sumo_home() -> Path:
-    import sumo
-
-    return Path(sumo.SUMO_HOME)
-
-
-def network_path(name: str) -> Path:
-    """A short name's file, or a name of ``--net all`` (its path in the wheel's SUMO folder, suffix dropped)."""
-    if name in NETWORKS:
-        return sumo_home() / NETWORKS[name]
-    for path in every_network():
-        if network_name(path) == name:
-            return path
-    raise KeyError(name)
-
-
-def network_name(path: Path) -> str:
-    """The short name of a wheel network: ``cross`` …, else its path without ``tools/`` and the suffix."""
-    relative = path.relative_to(sumo_home()).as_posix()
-    for name, known in NETWORKS.items():
-        if known == relative:
-            return name
-    return relative.removeprefix("tools/").removesuffix(".gz").removesuffix(".net.xml")
-
-
-def networks_with_sites(scenario: str | None = None) -> list[str]:
-    """The names of every wheel network with at least one usable site for the scenario (abts-sites' reading)."""
-    needs = needs_of(load_scenario(Path(scenario) if scenario else DEFAULT_FOREIGN_SCENARIO))
-    names = []
-    for path in every_network():
-        try:
-            sites = foreign_sites(path, needs)
-        except NetworkError:
-            continue
-        if any(not usable(site, needs) for site in sites):
-            names.append(network_name(path))
-    return names
 
 
 def get_options(argv=None) -> argparse.Namespace:
@@ -134,12 +91,6 @@ def table(out: Path, names) -> str:
                 + " |"
             )
     return "\n".join(lines) + "\n"
-
-
-def every_network() -> list[Path]:
-    """Every SUMO network in the wheel's SUMO folder (``.net.xml`` and ``.net.xml.gz``), sorted by path."""
-    home = sumo_home()
-    return sorted((p for p in home.rglob("*.net.xml*") if p.name.endswith((".net.xml", ".net.xml.gz"))), key=str)
 
 
 def _junctions(path: Path) -> int:

@@ -18,7 +18,10 @@ Stages, each skipping work that is already complete (a killed run resumes):
 4. friction: the shipped policy and the baselines on the same held-out cases at μ 0.7,
    0.5 and 0.3 (wet to icy; the shipped policy of a scenario not trained in this work
    folder is the published one);
-5. report: results.md and its figures, from the run and evaluation folders.  A scenario
+5. beyond: the shipped policies behind the filter and the baselines on Euro NCAP's car-to-car
+   tests (points), at junctions with crossing cars that brake or speed up (the filter of today
+   against the one of before), and on every SUMO network with a site (--network-episodes each);
+6. report: results.md and its figures, from the run and evaluation folders.  A scenario
    with no run in this work folder keeps its section of the published report (--docs),
    so one scenario can be retrained and republished alone.
 
@@ -42,7 +45,7 @@ from abts.world.scenario import KINDS
 PROG = "tools/results.py"
 #: The scenarios the pipeline trains and reports: one per kind.
 SCENARIOS = KINDS
-STAGES = ("train", "ship", "evaluate", "friction", "report")
+STAGES = ("train", "ship", "evaluate", "friction", "beyond", "report")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -122,6 +125,9 @@ def _parser() -> argparse.ArgumentParser:
     test = p.add_argument_group("evaluation")
     test.add_argument("--eval-episodes", type=int, default=1000, help="held-out test cases (default 1000)")
     test.add_argument(
+        "--network-episodes", type=int, default=100, help="cases on each SUMO network of the beyond stage (default 100)"
+    )
+    test.add_argument(
         "--eval-seed", type=int, default=2026, help="seed of the held-out test cases (no training run uses it; default 2026)"
     )
     where = p.add_argument_group("folders")
@@ -152,6 +158,7 @@ def check(options) -> None:
         ("--ship-candidates", options.ship_candidates),
         ("--validation-episodes", options.validation_episodes),
         ("--eval-episodes", options.eval_episodes),
+        ("--network-episodes", options.network_episodes),
     ):
         positive(flag, value)
     if options.episodes is not None:
@@ -186,6 +193,7 @@ def get_options(args=None) -> argparse.Namespace:
 
 
 def stage_functions(options) -> dict:
+    from abts.results.beyond import beyond
     from abts.results.evaluation import evaluate, friction
     from abts.results.report import report
     from abts.results.shipping import ship
@@ -194,7 +202,7 @@ def stage_functions(options) -> dict:
         from abts.results.cluster import train
     else:
         from abts.results.runs import train
-    return {"train": train, "ship": ship, "evaluate": evaluate, "friction": friction, "report": report}
+    return {"train": train, "ship": ship, "evaluate": evaluate, "friction": friction, "beyond": beyond, "report": report}
 
 
 def main(options) -> int:

@@ -2,7 +2,7 @@
 
 Per scenario: ``--eval-episodes`` cases sampled with ``--eval-seed`` (which no training
 run uses) and a grid over the paper's whole speed range and over distances from 0.7× to
-1.3× the paper's (the pedestrian: Euro NCAP's crossing-test grids); at the intersection also
+1.3× the paper's (the pedestrian and the car ahead: Euro NCAP's test grids); at the intersection also
 one episode for the paper's Figure 4.  The shipped policy plays alone and behind the safety
 filter (``+shield``), beside every seed's policy and the baselines.  Everything is written
 under ``<work>/eval/<scenario>/``.
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from abts.envs.protocols import PROTOCOLS
+from abts.envs.protocols import ALL_PROTOCOLS, PROTOCOLS
 from abts.results.shipping import abts_eval, seed_policies
 
 BASELINES = ("full-brake", "hold-speed", "ttc-aeb", "idm", "rss")
@@ -30,6 +30,11 @@ SPEED_RANGE_MPS = (8.33, 27.77)
 #: The grid's distances, as shares of the paper's (45 m to the intersection; 60 m to the obstacle, ours).
 DISTANCE_SHARES = (0.7, 1.0, 1.3)
 PAPER_DISTANCE_M = {"intersection": 45.0, "static_obstacle": 60.0, "stop_sign": 60.0}
+#: Scenarios whose grid is Euro NCAP's tests of their kind: the pedestrian's crossing tests, the car ahead's CCRm, CCRb.
+PROTOCOL_GRIDS = {
+    "pedestrian": tuple(PROTOCOLS),
+    "lead_vehicle": tuple(name for name, p in ALL_PROTOCOLS.items() if p.kind == "lead_vehicle"),
+}
 
 
 def grid_cases(scenario: str, path: Path) -> Path:
@@ -106,8 +111,8 @@ def evaluate(options) -> None:
             folders.evaluation(scenario, "test"),
             ["--episodes", str(options.eval_episodes), "--seed", str(options.eval_seed)],
         )
-        if scenario == "pedestrian":  # its speed grids are Euro NCAP's tests
-            protocols = [arg for name in PROTOCOLS for arg in ("--protocol", name)]
+        if scenario in PROTOCOL_GRIDS:  # its speed grids are Euro NCAP's tests
+            protocols = [arg for name in PROTOCOL_GRIDS[scenario] for arg in ("--protocol", name)]
             abts_eval(scenario, policies, folders.evaluation(scenario, "grid"), [*protocols, "--plots", "0"])
         else:
             grid = grid_cases(scenario, folders.work / f"grid_{scenario}.csv")

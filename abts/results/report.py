@@ -1,4 +1,4 @@
-"""Stage 4, report: ``results.md`` and its figures, from the run and evaluation folders.
+"""Stage 6, report: ``results.md`` and its figures, from the run and evaluation folders.
 
 The prose lives in ``templates/*.md`` (``$placeholders``, filled with
 :class:`string.Template`), the one-line captions below; this module assembles them
@@ -14,6 +14,7 @@ from pathlib import Path
 from string import Template
 
 from abts.results.bar import SELECTION, SHIELDED, Check, quality_bar
+from abts.results.beyond import sections as beyond_sections
 from abts.results.evaluation import SPEED_RANGE_MPS
 from abts.results.figures import plot_learning, plot_valley
 from abts.results.folders import ROOT
@@ -31,6 +32,10 @@ EVALUATION_TITLE = Template("### $title ($cases cases, $avoidable avoidable, $dr
 EVALUATION_KINDS = {"test": "Held-out sampled cases", "grid": "Speed × distance grid"}
 #: The pedestrian's grid evaluation is Euro NCAP's crossing tests.
 PEDESTRIAN_GRID = "Euro NCAP crossing tests (CPNA-25, CPNA-75, CPFA-50, CPNC-50 at 10–60 km/h)"
+PROTOCOL_GRID_TITLES = {
+    "pedestrian": PEDESTRIAN_GRID,
+    "lead_vehicle": "Euro NCAP car-to-car rear tests (CCRm at 30–80 km/h, CCRb at 50 km/h, 12 and 40 m)",
+}
 CARRIED = Template(
     "Sections carried over as they were from the published report, with the presets, seeds and shipping they state "
     "(no run of theirs in this work folder): $scenarios."
@@ -213,7 +218,7 @@ def evaluation_section(options, scenario: str, kind: str) -> list[str]:
     if not path.exists():
         return []
     summary = json.loads(path.read_text())
-    name = PEDESTRIAN_GRID if (scenario, kind) == ("pedestrian", "grid") else EVALUATION_KINDS[kind]
+    name = PROTOCOL_GRID_TITLES.get(scenario, EVALUATION_KINDS[kind]) if kind == "grid" else EVALUATION_KINDS[kind]
     title = EVALUATION_TITLE.substitute(
         title=name, cases=summary["cases"], avoidable=summary["avoidable_cases"], drivable=summary.get("drivable_cases", "–")
     )
@@ -318,7 +323,7 @@ def training_part(section: list[str]) -> list[str]:
 
 
 def report(options) -> Path:
-    """Stage 4: write the report and its figures under ``<work>/report/`` (with --publish, copy them into docs/)."""
+    """Stage 6: write the report and its figures under ``<work>/report/`` (with --publish, copy them into docs/)."""
     folders = options.folders
     runs = {scenario: learning_runs(options, scenario) for scenario in options.scenarios}
     if not any(runs.values()):
@@ -354,6 +359,7 @@ def report(options) -> Path:
     elif "intersection" in carried and VALLEY_HEADING in published:
         lines += published[VALLEY_HEADING]
     lines += friction_section(options, SCENARIOS)
+    lines += beyond_sections(options, published)
     lines += [*fragment("paper"), ""]
     from abts.atomic import write_text
 

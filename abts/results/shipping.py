@@ -68,10 +68,17 @@ def seed_policies(options, scenario: str) -> dict[Path, Path]:
 
 def abts_eval(scenario: str, policies: list[str], out: Path, extra: list[str]) -> None:
     """``abts-eval`` of ``policies`` on the scenario's network into ``out`` (its output is in ``out``'s files)."""
-    command = [bin_path("abts-eval"), "--net", str(net(scenario)), "--out", str(out)]
+    print(f"evaluate: {scenario} → {out}", flush=True)
+    run_eval(policies, out, ["--net", str(net(scenario)), *extra], quiet=True)
+
+
+def run_eval(policies, out: Path, extra: list[str], quiet: bool = False) -> None:
+    """``abts-eval`` of ``policies`` into ``out`` with the arguments ``extra`` (the network, the cases)."""
+    command = [bin_path("abts-eval"), "--out", str(out)]
     for name in policies:
         command += ["--policy", name]
-    print(f"evaluate: {scenario} → {out}", flush=True)
+    if not quiet:
+        print(f"evaluate: {out}", flush=True)
     subprocess.run(command + extra, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
 
 

@@ -1,0 +1,146 @@
+"""Stage 5, beyond: what the shipped controller does beyond the paper's scenarios, and the report's sections on it.
+
+Three evaluations of the shipped policies behind the safety filter (what abts ships) beside the rule-based
+controllers, under ``<work>/eval/beyond/``:
+
+* ``ncap``: Euro NCAP's car-to-car tests (CCRs, CCRm, CCRb, CCCscp, CCFtap), each on its network, scored in
+  points (:mod:`abts.evaluate.ncap`); ``hold-speed`` shows what no braking earns;
+* ``moving_foe``: abts's intersection and SUMO's cross with crossing cars that brake or speed up
+  (``scenarios/moving_foe/intersection.toml``), behind the filter of today (``+shield``) and the one of before,
+  which assumes the foe keeps its speed (``+shield-const``);
+* ``sumo_networks``: every network the SUMO wheel ships with a usable intersection site
+  (:func:`abts.envs.sumo_wheel.networks_with_sites`), ``--network-episodes`` cases each.
+
+The report (:func:`sections`) shows each from its evaluation, or carries the published one over.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from abts.envs.protocols import ALL_PROTOCOLS, PROTOCOLS
+from abts.envs.sumo_wheel import network_path, networks_with_sites
+from abts.evaluate.ncap import score_table
+from abts.results.folders import ROOT
+from abts.results.shipping import run_eval
+
+#: The car-to-car protocols, in Euro NCAP's order.
+CAR_TO_CAR = tuple(name for name in ALL_PROTOCOLS if name not in PROTOCOLS)
+NCAP_POLICIES = ("pretrained+shield", "ttc-aeb", "idm", "hold-speed")
+FILTER_POLICIES = ("pretrained+shield", "pretrained+shield-const", "idm+shield", "idm+shield-const", "ttc-aeb", "idm")
+NETWORK_POLICIES = ("pretrained+shield", "ttc-aeb", "idm")
+MOVING_FOE = ROOT / "scenarios" / "moving_foe" / "intersection.toml"
+FILTER_NETS = {"intersection": ROOT / "sumo_nets" / "intersection.net.xml", "cross": None}
+HEADINGS = {
+    "ncap": "Euro NCAP's car-to-car tests",
+    "moving_foe": "The filter for a foe that brakes or speeds up",
+    "sumo_networks": "Every SUMO network with a site",
+}
+
+
+def folder(options, name: str) -> Path:
+    return options.folders.work / "eval" / "beyond" / name
+
+
+def beyond(options) -> None:
+    """Stage 5: the three evaluations (each skipped when its folder holds a finished one)."""
+    ncap = folder(options, "ncap")
+    if not (ncap / "summary.json").exists():
+        protocols = [arg for name in CAR_TO_CAR for arg in ("--protocol", name)]
+        run_eval(NCAP_POLICIES, ncap, [*protocols, "--plots", "0"])
+    for name, net in FILTER_NETS.items():
+        out = folder(options, "moving_foe") / name
+        if not (out / "summary.json").exists():
+            where = ["--net", str(net or network_path(name)), "--scenario", str(MOVING_FOE)]
+            cases = ["--episodes", str(options.eval_episodes), "--seed", str(options.eval_seed), "--plots", "0"]
+            run_eval(FILTER_POLICIES, out, [*where, *cases])
+    for name in networks_with_sites():
+        out = folder(options, "sumo_networks") / name
+        if not (out / "summary.json").exists():
+            cases = ["--episodes", str(options.network_episodes), "--seed", str(options.eval_seed), "--plots", "0"]
+            run_eval(NETWORK_POLICIES, out, ["--net", str(network_path(name)), *cases])
+
+
+def _percent(value) -> str:
+    return "–" if value is None else f"{100 * value:.1f} %"
+
+
+def ncap_lines(options) -> list[str]:
+    path = folder(options, "ncap") / "summary.json"
+    if not path.exists():
+        return []
+    scores = json.loads(path.read_text())["ncap"]["policies"]
+    policies = [p for p in NCAP_POLICIES if p in scores]
+    intro = (
+        "Each test point's impact speed in Euro NCAP's colour bands (docs/experiments.md names the protocol "
+        "versions and the stand-ins); one point per protocol; 100 % overlap only."
+    )
+    return [intro, "", score_table(scores, policies).rstrip("\n"), ""]
+
+
+FIGURES = (
+    ("avoidable_collision_rate", "coll. on avoidable"),
+    ("early_stop_rate", "early stop"),
+    ("high_speed_rate_drivable", "high speed (drivable)"),
+    ("jerk_rms", "RMS jerk"),
+    ("max_decel_p95", "p95 peak decel"),
+    ("shield_rate", "overridden"),
+)
+
+
+def _cell(key: str, value) -> str:
+    if value is None:
+        return "–"
+    return f"{value:.2f}" if key.startswith(("jerk", "max_decel")) else _percent(value)
+
+
+def _rows(label: str, summary: dict) -> list[str]:
+    rows = []
+    for policy, s in summary["policies"].items():
+        cells = [_cell(key, s.get(key)) for key, _ in FIGURES]
+        rows.append(f"| {label} | {policy} | " + " | ".join(cells) + " |")
+        label = ""
+    return rows
+
+
+def _table(first: str, folders: list[tuple[str, Path]]) -> list[str]:
+    lines = [f"| {first} | policy | " + " | ".join(name for _, name in FIGURES) + " |", "|---|---|" + "---:|" * len(FIGURES)]
+    for label, path in folders:
+        summary = json.loads((path / "summary.json").read_text())
+        lines += _rows(f"{label} ({summary['cases']}, {summary['avoidable_cases']} avoidable)", summary)
+    return lines
+
+
+def moving_foe_lines(options) -> list[str]:
+    found = [(name, folder(options, "moving_foe") / name) for name in FILTER_NETS]
+    found = [(name, path) for name, path in found if (path / "summary.json").exists()]
+    if not found:
+        return []
+    intro = (
+        "30 % of the crossing cars brake at up to 3 or speed up at up to 2 m/s² from the start "
+        "(`scenarios/moving_foe/intersection.toml`); `+shield` certifies its escapes for every such future, "
+        "`+shield-const` is the filter of before (the foe keeps its speed). Avoidable: by the oracle, for the same foe."
+    )
+    return [intro, "", *_table("network (cases)", found), ""]
+
+
+def sumo_network_lines(options) -> list[str]:
+    root = folder(options, "sumo_networks")
+    found = sorted((str(p.parent.relative_to(root)), p.parent) for p in root.rglob("summary.json"))
+    if not found:
+        return []
+    intro = "Every network the SUMO wheel ships with a usable intersection site; the foe ignores right of way."
+    return [intro, "", *_table("network (cases)", found), ""]
+
+
+def sections(options, published: dict[str, list[str]]) -> list[str]:
+    """The report's three sections: each from its evaluation, else as the published report had it."""
+    lines = []
+    for key, make in (("ncap", ncap_lines), ("moving_foe", moving_foe_lines), ("sumo_networks", sumo_network_lines)):
+        body = make(options)
+        if body:
+            lines += [f"## {HEADINGS[key]}", "", *body]
+        elif HEADINGS[key] in published:
+            lines += published[HEADINGS[key]]
+    return lines
