@@ -86,7 +86,7 @@ def lead_needed_decel_mps2(speed_mps: float, lead_mps: float, lead_decel_mps2: f
     behind_stop = speed_mps * speed_mps / (2.0 * (room_m + lead_mps * lead_mps / (2.0 * lead_decel_mps2)))
     if closing > 0.0:
         meeting = lead_decel_mps2 + closing * closing / (2.0 * room_m)
-        if closing / (meeting - lead_decel_mps2) <= lead_mps / lead_decel_mps2:  # they meet before it stops
+        if 2.0 * room_m / closing <= lead_mps / lead_decel_mps2:  # the speeds meet (after 2·room/closing) before it stops
             return meeting
     return behind_stop
 
