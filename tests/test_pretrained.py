@@ -15,6 +15,7 @@ from abts.control.baselines import Constant, HoldSpeed
 from abts.control.wrappers import Learned
 from abts.data import POLICIES_DIR
 from abts.envs.env import AbtsEnv
+from abts.envs.observation import RICHEST
 from abts.evaluate.runner import play
 from abts.world.case import case_from_mapping
 
@@ -53,7 +54,7 @@ def cases(name):
 @pytest.mark.parametrize("name", NAMES)
 def test_shipped_policy_avoids_avoidable_collisions_and_early_stops(name):
     path = POLICIES_DIR / f"{name}.pt"
-    env = AbtsEnv(net=net_path(name))
+    env = AbtsEnv(net=net_path(name), observation=RICHEST)  # each policy takes its own layout's features
     try:
         shipped = policies.load(path, env.scenario)
         oracle = [Constant(-1.0), Constant(1.0), HoldSpeed(env.scenario)]
