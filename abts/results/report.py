@@ -25,6 +25,7 @@ from abts.world.scenario import KINDS as SCENARIOS
 VALLEY_HEADING = "One intersection episode (the paper's Figure 4)"
 
 REPORT = "results.md"
+FRICTION_HEADING = "Road friction"
 
 NOT_TRAINED = Template("Not trained (no finished run in the work folder): $runs.")
 VALIDATION_TITLE = Template("Validation ($episodes cases, seed $seed; the shipped run is in bold):")
@@ -283,7 +284,7 @@ def friction_section(options, scenarios) -> list[str]:
     if not rows:
         return []
     return [
-        "## Road friction",
+        f"## {FRICTION_HEADING}",
         "",
         *fragment("friction", episodes=options.eval_episodes, seed=options.eval_seed),
         "",
@@ -358,7 +359,8 @@ def report(options) -> Path:
         lines += [*fragment("valley", figure=valley.name), ""]
     elif "intersection" in carried and VALLEY_HEADING in published:
         lines += published[VALLEY_HEADING]
-    lines += friction_section(options, SCENARIOS)
+    friction = friction_section(options, SCENARIOS)
+    lines += friction or published.get(FRICTION_HEADING, [])  # none in this work folder: as published
     lines += beyond_sections(options, published)
     lines += [*fragment("paper"), ""]
     from abts.atomic import write_text
