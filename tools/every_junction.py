@@ -61,9 +61,14 @@ def get_options(argv=None) -> argparse.Namespace:
 
 
 def trained_nets(policy: str) -> set[str]:
-    """The networks a policy file says it trained on (resolved paths)."""
+    """The networks a policy file says it trained on, as ``<folder>/<file>`` (``random/r00_rand_l1_pri.net.xml``):
+    a checkout, an installed package and a copy of the folder name a member alike."""
     nets = load(policy).config.get("net") or []
-    return {str(Path(net).resolve()) for net in ([nets] if isinstance(nets, str) else nets)}
+    return {_member(Path(net)) for net in ([nets] if isinstance(nets, str) else nets)}
+
+
+def _member(path: Path) -> str:
+    return f"{path.parent.name}/{path.name}"
 
 
 def plays(policy: str, net: Path) -> bool:
@@ -81,7 +86,7 @@ def networks(policies: list[str]) -> list[tuple[str, Path, str]]:
     found = [("cross", network_path("cross"), "held out"), ("A10KW", network_path("A10KW"), "held out")]
     for family in ("family", "random"):
         for path in sorted((NETS_DIR / family).glob("*.net.xml*")):
-            if str(path.resolve()) not in seen:
+            if _member(path) not in seen:
                 found.append((f"{family}/{path.name.split('.')[0]}", path, "held out"))
     own = [NETS_DIR / f"{name}.net.xml" for name in OWN]
     found += [(name, net, "own") for name, net in zip(OWN, own) if all(plays(policy, net) for policy in policies)]
