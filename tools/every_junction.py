@@ -174,9 +174,10 @@ def main(argv=None) -> int:
                 ok = rate <= reference if label not in BASELINES else None
                 rows.append({"network": "pedestrian, hidden", "group": "own", "policy": label, "cases": count, "meets": ok})
                 rows[-1]["avoidable_collision_rate"] = rate
+                bar = "" if ok is None else f"coll ≤ ttc-aeb's {100 * reference:.1f} %"
                 table.append(
                     f"| pedestrian, hidden ({count} avoidable) | own | {label} | {100 * rate:.1f} % | | | "
-                    f"| coll ≤ ttc-aeb's {100 * reference:.1f} % | {'' if ok is None else 'yes' if ok else 'no'} |"
+                    f"| {bar} | {'' if ok is None else 'yes' if ok else 'no'} |"
                 )
     text = "\n".join(table) + "\n"
     atomic.write_text(out / "bar.md", text)
