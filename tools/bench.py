@@ -3,22 +3,26 @@
 
     python tools/bench.py                 # everything available
     python tools/bench.py --only env      # simulation figures only
+    python tools/bench.py --only train --only switch --repeats 1   # updates, trainer runs, network switches
     python tools/bench.py --steps 20000 --net sumo_nets/static_obstacle.net.xml
 
 Prints, each beside what bounds it: steps per second of a bare libsumo loop (two cars per
 copy, reading position, speed and angle, commanding an acceleration: the floor of any SUMO
 environment; for K copies, on the vectorised environment's network), of the single
 Gymnasium environment and of the vectorised one (K copies in one simulation, in
-scenario-steps); one DDPG and one TD3 update (by hand and through autograd) beside their
+scenario-steps); the update of each preset (``paper``'s DDPG, ``td3`` on its ``invariant``
+observation of 110 inputs and on the paper's 40; by hand and through autograd) beside its
 floors, the matrix products' FLOPs at the measured matmul rate and the memory-bound
-kernels (Adam, soft update) timed alone; a critic pass for three seeds stacked (``baddbmm``)
-against three separate ones; real ``abts-train`` runs at one and two torch
-threads; Stable-Baselines3's DDPG on the same environment, networks, buffer and minibatch
-and highway-env's ``intersection-v1`` (both from the ``bench`` extra: ``pip install -e
-'.[bench]'``); and the ratios between them.  Each figure is the best of ``--repeats`` runs,
-since a noisy machine only ever slows a run down; an update's figures are all from its
-quietest run.  The runs are interleaved, each round running every measurement once, so
-that the figures a ratio compares met the same spells of the machine's noise.
+kernels (Adam, soft update) timed alone; what a new episode costs when it switches networks
+(a SUMO restart, as :class:`abts.envs.env.NetworkChoice` does) against one on the same
+network; a critic pass for three seeds stacked (``baddbmm``) against three separate ones;
+real ``abts-train`` runs at one and two torch threads; Stable-Baselines3's DDPG on the same
+environment, networks, buffer and minibatch and highway-env's ``intersection-v1`` (both
+from the ``bench`` extra: ``pip install -e '.[bench]'``); and the ratios between them.
+Each figure is the best of ``--repeats`` runs, since a noisy machine only ever slows a run
+down; an update's figures are all from its quietest run.  The runs are interleaved, each
+round running every measurement once, so that the figures a ratio compares met the same
+spells of the machine's noise.
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ def get_options(args=None):
     parser.add_argument("--copies", type=int, nargs="*", default=[8, 32], help="K for the vectorised environment")
     parser.add_argument(
         "--only",
-        choices=["env", "train", "peers", "shield"],
+        choices=["env", "train", "peers", "shield", "switch"],
         action="append",
         help="restrict to some groups (repeatable; default all)",
     )
@@ -163,6 +167,89 @@ def _vector_env(net: str, steps: int, copies: int) -> float:
     return rate
 
 
+#: The networks whose episode-switch cost the bench measures (``--only switch``): abts's intersection, one of the
+#: generated family and SUMO's own ``cross`` from the eclipse-sumo wheel (found at run time).
+SWITCH_NETS = ("intersection", "sumo_nets/family/x090_l1_pri.net.xml", "sumo:cross")
+
+
+def _switch_net(name: str) -> str:
+    if name == "intersection":
+        return str(ROOT / "sumo_nets" / "intersection.net.xml")
+    if name.startswith("sumo:"):
+        from abts.envs.sumo_wheel import sumo_home
+
+        return str(sumo_home() / "tools" / "game" / name.removeprefix("sumo:") / f"{name.removeprefix('sumo:')}.net.xml")
+    return str(ROOT / name)
+
+
+def _switch_cost(name: str, episodes: int = 40, steps: int = 20) -> str:
+    """What a new episode costs on one network (JSON, milliseconds per episode): a reset on the network the
+    simulation already runs, against a reset that switches to it, as :class:`abts.envs.env.NetworkChoice` does
+    when it draws another network (each network's :class:`abts.envs.env.AbtsEnv` owns a simulation; libsumo runs
+    one per process, so the switch closes the running one and starts SUMO on the drawn network).  Two
+    environments on the same network, reset in turn, make every reset a switch without mixing in a second
+    network's cost.  ``steps`` constant-action steps follow each reset (not timed), so that every reset
+    replaces cars that drove.  Also: how many SUMO starts a :class:`NetworkChoice` of this network and abts's
+    intersection makes over ``episodes`` drawn episodes, against the number of draws that changed network (a
+    draw of the network already running must not restart SUMO)."""
+    import numpy as np
+
+    import abts.world.stepper as stepper
+    from abts.envs.env import AbtsEnv, NetworkChoice
+
+    net = _switch_net(name)
+    action = np.zeros(1, np.float32)
+
+    def play(env) -> None:
+        for _ in range(steps):
+            _, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                break
+
+    def per_reset_ms(envs) -> float:
+        spent = 0.0
+        for i in range(episodes):
+            env = envs[i % len(envs)]
+            start = time.perf_counter()
+            env.reset()
+            spent += time.perf_counter() - start
+            play(env)
+        return spent / episodes * 1e3
+
+    same = [AbtsEnv(net=net)]
+    same[0].reset(seed=0)
+    costs = {"same_reset_ms": per_reset_ms(same)}
+    same[0].close()
+    pair = [AbtsEnv(net=net), AbtsEnv(net=net)]
+    pair[0].reset(seed=0), pair[1].reset(seed=1)
+    costs["switch_reset_ms"] = per_reset_ms(pair)
+    for env in pair:
+        env.close()
+    starts, real_start = [0], stepper.libsumo.start
+
+    def counting_start(*args, **kwargs):
+        starts[0] += 1
+        return real_start(*args, **kwargs)
+
+    stepper.libsumo.start = counting_start
+    try:
+        choice = NetworkChoice(
+            [net, _switch_net("intersection")] if name != "intersection" else [net, _switch_net(SWITCH_NETS[1])]
+        )
+        choice.reset(seed=0)
+        starts[0], changes, previous = 0, 0, choice.current
+        for _ in range(episodes):
+            choice.reset()
+            changes += choice.current is not previous
+            previous = choice.current
+            play(choice)
+        choice.close()
+    finally:
+        stepper.libsumo.start = real_start
+    costs |= {"choice_episodes": episodes, "choice_network_changes": changes, "choice_sumo_starts": starts[0]}
+    return json.dumps(costs)
+
+
 def _in_subprocess_text(name: str, *args) -> str:
     code = f"import tools.bench as b; print(b.{name}(*{args!r}))"  # run from ROOT: tools/ is a package there
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
@@ -274,6 +361,16 @@ def shield_jobs(options) -> dict:
     return jobs
 
 
+def switch_jobs(options) -> dict:
+    """The episode-switch cost on each of :data:`SWITCH_NETS` (the lowest of the samples per figure; the start
+    counts are the same in every sample)."""
+    jobs = {}
+    for name in SWITCH_NETS:
+        tag = Path(name.removeprefix("sumo:")).name.removesuffix(".net.xml")
+        jobs[f"switch {tag}"] = (_json_job("_switch_cost", name), _lowest_each(f"switch_{tag}_"))
+    return jobs
+
+
 def update_flops(config, obs_dim: int, batch_size: int) -> float:
     """FLOPs (2 per multiply-add) of the matrix products in one update, the actor's share averaged over the
     policy delay: the target pass, each critic's forward and backward, and the actor step through critic 0."""
@@ -305,11 +402,11 @@ def _best_us(fn, calls: int, repeats: int = 5) -> float:
     return best
 
 
-def _update_costs(preset_name: str = "paper", updates: int = 1000, threads: int = 1) -> str:
-    """One update of a preset's agent on the paper's networks (minibatch 16, ``threads`` torch threads), by hand
-    and through autograd, beside its floors: the matrix products' FLOPs at the matmul rate measured here, and
-    the time of the memory-bound kernels alone (fused Adam of both groups, soft update of both targets; JSON,
-    microseconds)."""
+def _update_costs(preset_name: str = "paper", updates: int = 1000, threads: int = 1, observation: str | None = None) -> str:
+    """One update of a preset's agent (its networks and observation layout, or ``observation`` instead; minibatch
+    16, ``threads`` torch threads), by hand and through autograd, beside its floors: the matrix products' FLOPs at
+    the matmul rate measured here, and the time of the memory-bound kernels alone (fused Adam of both groups, soft
+    update of both targets; JSON, microseconds)."""
     import numpy as np
     import torch
 
@@ -318,7 +415,7 @@ def _update_costs(preset_name: str = "paper", updates: int = 1000, threads: int 
     from abts.agent.replay_buffer import ReplayBuffer
     from abts.training.config import preset
 
-    config = preset(preset_name)
+    config = preset(preset_name, **({"observation": observation} if observation else {}))
     torch.set_num_threads(threads)  # the floor's matmul rate is measured at the same count
     torch.manual_seed(0)
     agent = DDPG(config.observation_scale(10), config.agent_config(), config.batch_size)
@@ -333,6 +430,7 @@ def _update_costs(preset_name: str = "paper", updates: int = 1000, threads: int 
             update(buffer.sample())
         costs[name] = _best_us(lambda update=update: update(buffer.sample()), updates // 5)
     costs["sample_us"] = _best_us(buffer.sample, 2000)
+    costs["obs_dim"] = obs_dim
     # the matmul rate: the paper's widest product, 16×400 · 400×200, weights stored (in, out) as the update does
     x, w, out = torch.randn(config.batch_size, 400), torch.randn(400, 200), torch.empty(config.batch_size, 200)
     product_us = _best_us(lambda: torch.mm(x, w, out=out), 5000)
@@ -379,8 +477,9 @@ def _stacked_costs(seeds: int = 3, threads: int = 1) -> str:
     return json.dumps({"separate_us": _best_us(separate, 2000), "stacked_us": _best_us(together, 2000)})
 
 
-def _trainer_rate(net: str, episodes: int, envs: int, threads: int = 1) -> float:
-    """Environment steps per second of a real ``abts-train`` run (paper preset), from its metrics.csv."""
+def _trainer_rate(net: str, episodes: int, envs: int, threads: int = 1, preset_name: str = "paper") -> float:
+    """Environment steps per second of a real ``abts-train`` run (paper preset, or ``preset_name``; no evaluations),
+    from its metrics.csv."""
     import csv
     import tempfile
 
@@ -403,6 +502,8 @@ def _trainer_rate(net: str, episodes: int, envs: int, threads: int = 1) -> float
             "0",
             "--torch-threads",
             str(threads),
+            "--preset",
+            preset_name,
         ]
         subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
         rows = list(csv.DictReader(open(f"{out}/run/metrics.csv")))
@@ -463,10 +564,21 @@ def _highway_rate(seconds: float) -> float:
     return steps / policy_hz / (time.perf_counter() - start)
 
 
+#: The updates measured: figure prefix, preset, torch threads, observation layout (None: the preset's).  ``td3`` is
+#: the preset as shipped (the ``invariant`` layout, 110 inputs); ``td3_obs40`` the same agent on the paper's 40
+#: inputs (the ``td3`` row of the bench before the preset changed layout).
+UPDATES = (
+    ("paper", "paper", 1, None),
+    ("td3", "td3", 1, None),
+    ("td3_obs40", "td3", 1, "paper"),
+    ("paper_t2", "paper", 2, None),
+)
+
+
 def train_jobs(options) -> dict:
     jobs = {
-        f"update {name}": (_json_job("_update_costs", preset_name, 1000, threads), _quietest(name, "update_us"))
-        for name, preset_name, threads in (("paper", "paper", 1), ("td3", "td3", 1), ("paper_t2", "paper", 2))
+        f"update {name}": (_json_job("_update_costs", preset_name, 1000, threads, observation), _quietest(name, "update_us"))
+        for name, preset_name, threads, observation in UPDATES
     }
     for threads in (1, 2):
         jobs[f"stacked t{threads}"] = (
@@ -480,6 +592,10 @@ def train_jobs(options) -> dict:
             ),
             _fastest(f"trainer_K{envs}_t{threads}_env_steps_per_s"),
         )
+    jobs["abts-train td3 K1 t1"] = (  # the default preset, as `make train` runs it (without its evaluations)
+        lambda: _in_subprocess("_trainer_rate", options.net, options.train_episodes, 1, 1, "td3"),
+        _fastest("trainer_td3_K1_t1_env_steps_per_s"),
+    )
     return jobs
 
 
@@ -524,7 +640,13 @@ def ratios(figures: dict) -> dict:
         for key in ("env_steps_per_s", *[k for k in figures if k.startswith(("vector_env", "bare_libsumo_K"))]):
             if key in figures:
                 out[f"{key.removesuffix('_steps_per_s').removesuffix('_scenario')} / bare"] = figures[key] / bare
-    for preset_name in ("paper", "td3", "paper_t2"):
+    for k in (k for k in figures if k.startswith("vector_env_K")):  # against SUMO's own loop of the same K copies
+        copies = k.removeprefix("vector_env_K").split("_")[0]
+        if f"bare_libsumo_K{copies}_scenario_steps_per_s" in figures:
+            out[f"vector_env_K{copies} / bare_libsumo_K{copies}"] = (
+                figures[k] / figures[f"bare_libsumo_K{copies}_scenario_steps_per_s"]
+            )
+    for preset_name in (name for name, *_ in UPDATES):
         if f"{preset_name}_update_us" in figures:
             update, floor = figures[f"{preset_name}_update_us"], figures[f"{preset_name}_matmul_floor_us"]
             out[f"{preset_name} update / matmul floor"] = update / floor
@@ -546,6 +668,9 @@ def ratios(figures: dict) -> dict:
         out["shield / (env step + policy)"] = figures["shield_us_per_step"] / (
             figures["env_us_per_step"] + figures["policy_us_per_step"]
         )
+    for key in [k for k in figures if k.startswith("switch_") and k.endswith("_switch_reset_ms")]:
+        tag = key.removeprefix("switch_").removesuffix("_switch_reset_ms")
+        out[f"switch / same-network reset, {tag}"] = figures[key] / figures[f"switch_{tag}_same_reset_ms"]
     highway = figures.get("highway_env_intersection_sim_s_per_wall_s")
     if highway and "env_steps_per_s" in figures:
         out["abts_env_sim_s_per_wall_s"] = figures["env_steps_per_s"] * 0.1
@@ -578,8 +703,8 @@ def _read(path: str) -> str:
 
 
 def main(options) -> int:
-    groups = set(options.only or ["env", "train", "peers", "shield"])
-    builders = {"env": env_jobs, "train": train_jobs, "peers": peer_jobs, "shield": shield_jobs}
+    groups = set(options.only or ["env", "train", "peers", "shield", "switch"])
+    builders = {"env": env_jobs, "train": train_jobs, "peers": peer_jobs, "shield": shield_jobs, "switch": switch_jobs}
     jobs = {}
     for group, build in builders.items():
         if group in groups:

@@ -111,13 +111,31 @@ class Layers:
         self._weights_t = [w.t() for w in self.weights]
         self._layer_inputs_t = [inputs.t(), *(out.t() for out in self.outputs[:-1])]
         self._layer_inputs = [inputs, *self.outputs[:-1]]
+        # Each pass's per-layer operands as one tuple, in the order the pass visits the layers: the loops then
+        # do no indexing of their own (at ~130 small ops per update, Python's share of each op counts).
+        last = len(self.weights) - 1
+        steps = enumerate(zip(self.weights, self.biases, self.outputs))
+        self._forward_steps = [(bias, weight, out, i < last) for i, (weight, bias, out) in steps]
+        self._backward_steps = [
+            (
+                self._layer_inputs_t[i],
+                self.weight_grads[i],
+                self.bias_grads[i],
+                self._weights_t[i],
+                self.grads[i - 1],
+                self._layer_inputs[i],
+            )
+            for i in range(last, 0, -1)
+        ]
+        self._first_step = (self._layer_inputs_t[0], self.weight_grads[0], self.bias_grads[0])
+        self._input_weights_t: dict[tuple, torch.Tensor] = {}  # d output / d some input columns, by their slice
 
     def forward(self) -> torch.Tensor:
         """The network's output for the rows of ``inputs`` (a buffer; overwritten by the next forward)."""
-        h, last = self.inputs, len(self.weights) - 1
-        for i, (weight, bias, out) in enumerate(zip(self.weights, self.biases, self.outputs)):
+        h = self.inputs
+        for bias, weight, out, hidden in self._forward_steps:
             torch.addmm(bias, h, weight, out=out)
-            if i < last:
+            if hidden:
                 _leaky_relu_(out, LEAK)
             h = out
         return h
@@ -126,19 +144,24 @@ class Layers:
         """Back-propagate d loss / d output: into the weight and bias gradients if ``weights``, and, with
         ``input_columns``, return d loss / d those input columns (the critic's action column, say)."""
         g = grad_output
-        for i in range(len(self.weights) - 1, -1, -1):
+        for layer_input_t, weight_grad, bias_grad, weight_t, upstream, layer_input in self._backward_steps:
             if weights:
-                torch.mm(self._layer_inputs_t[i], g, out=self.weight_grads[i])
-                torch.sum(g, 0, out=self.bias_grads[i])
-            if i == 0:
-                break
-            upstream = self.grads[i - 1]
-            torch.mm(g, self._weights_t[i], out=upstream)
-            _leaky_relu_backward(upstream, self._layer_inputs[i], LEAK, True, grad_input=upstream)
+                torch.mm(layer_input_t, g, out=weight_grad)
+                torch.sum(g, 0, out=bias_grad)
+            torch.mm(g, weight_t, out=upstream)
+            _leaky_relu_backward(upstream, layer_input, LEAK, True, grad_input=upstream)
             g = upstream
+        if weights:
+            layer_input_t, weight_grad, bias_grad = self._first_step
+            torch.mm(layer_input_t, g, out=weight_grad)
+            torch.sum(g, 0, out=bias_grad)
         if input_columns is None:
             return None
-        return torch.mm(g, self.weights[0][input_columns].t())
+        key = (input_columns.start, input_columns.stop, input_columns.step)
+        weight_t = self._input_weights_t.get(key)
+        if weight_t is None:
+            weight_t = self._input_weights_t[key] = self.weights[0][input_columns].t()
+        return torch.mm(g, weight_t)
 
 
 def tanh_backward(grad_output: torch.Tensor, tanh_output: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
@@ -167,9 +190,10 @@ def adam_step(optimizer: torch.optim.Adam) -> None:
     param = group["params"][0]
     state = optimizer.state[param]
     if not state:  # as Adam initialises a fused state on its first step
-        state["step"] = torch.zeros((), dtype=torch.float32)
-        state["exp_avg"] = torch.zeros_like(param, memory_format=torch.preserve_format)
-        state["exp_avg_sq"] = torch.zeros_like(param, memory_format=torch.preserve_format)
+        with torch.inference_mode(False):  # plain tensors even inside DDPG.update: step() and checkpoints use them
+            state["step"] = torch.zeros((), dtype=torch.float32)
+            state["exp_avg"] = torch.zeros_like(param, memory_format=torch.preserve_format)
+            state["exp_avg_sq"] = torch.zeros_like(param, memory_format=torch.preserve_format)
     state["step"].add_(1)
     beta1, beta2 = group["betas"]
     torch._fused_adam_(

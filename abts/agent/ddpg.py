@@ -174,26 +174,43 @@ class DDPG:
         self._mean_grad = torch.full((n, 1), -1.0 / n)  # d(−mean q)/dq
         self._noise = torch.empty(n, self.config.action_dim)
         self._pre_grad = torch.empty(n, self.config.action_dim)
+        # views the update reads every call, made once (a view costs about as much as a small op)
+        self._error_flat = self._error.view(-1)
+        self._pre = self._actor_pass.outputs[-1]
+        self._pre_flat = self._pre.view(-1)
+        self._actor_loss_sum, self._critic_loss_sum = self.loss_sums[:1], self.loss_sums[1:]
 
-    @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Greedy action μ(s) for one raw observation (shape (obs_dim,)) or a batch (N, obs_dim)."""
         obs = np.asarray(obs, dtype=np.float32)
         if obs.ndim == 1 or len(obs) == 1:  # one row, the trainer's every step: the hand-written forward
-            torch.div(torch.from_numpy(obs.reshape(1, -1)), self.actor.obs_scale, out=self._act_pass.inputs)
-            action = torch.tanh(self._act_pass.forward(), out=self._act_output).numpy().copy()
+            # inference mode: the same kernels as no_grad with less dispatch per op (every tensor here is made
+            # outside it, and the action leaves as a NumPy copy)
+            with torch.inference_mode():
+                torch.div(torch.from_numpy(obs.reshape(1, -1)), self.actor.obs_scale, out=self._act_pass.inputs)
+                action = torch.tanh(self._act_pass.forward(), out=self._act_output).numpy().copy()
             return action[0] if obs.ndim == 1 else action
-        return self.actor(torch.from_numpy(obs)).numpy()
+        with torch.no_grad():
+            return self.actor(torch.from_numpy(obs)).numpy()
 
     # -- the update by hand (the path training takes) --
 
-    @torch.no_grad()
     def update(self, batch: Batch) -> None:
         """One update, forward and backward passes written out (:mod:`abts.agent.backprop`); the same maths as
-        :meth:`update_autograd`."""
-        c, n = self.config, len(batch.rewards)
+        :meth:`update_autograd`.
+
+        It runs in inference mode: the same kernels on the same operands as under ``no_grad``, with less dispatch
+        per op (about a tenth of the passes' ~130 small ops' overhead).  Every tensor it writes is made outside
+        inference mode (the buffers, the Adam state), so autograd, ``state_dict`` and checkpoints see plain tensors.
+        """
+        n = len(batch.rewards)
         if n != self._batch_size:
             self._buffers(n)
+        with torch.inference_mode():
+            self._update(batch, n)
+
+    def _update(self, batch: Batch, n: int) -> None:
+        c = self.config
         # 1. the critic target
         torch.div(batch.next_obs, self.actor.obs_scale, out=self._next_obs_in)
         next_action = torch.tanh(self._target_actor_pass.forward(), out=self._next_action_in)
@@ -209,10 +226,10 @@ class DDPG:
         # 2. the critic step on the mean squared error (both critics' losses summed)
         torch.div(batch.obs, self.actor.obs_scale, out=self._obs_in)
         self._action_in.copy_(batch.actions)
+        flat = self._error_flat
         for critic in self._critic_passes:
             error = torch.sub(critic.forward(), next_q_value, out=self._error)
-            flat = error.view(-1)
-            self.loss_sums[1:].add_(torch.dot(flat, flat), alpha=1.0 / n)
+            self._critic_loss_sum.add_(torch.dot(flat, flat), alpha=1.0 / n)
             critic.backward(torch.mul(error, 2.0 / n, out=self._q_grad))
         adam_step(self.critic_optimizer)
         self.updates_done += 1
@@ -223,12 +240,12 @@ class DDPG:
         pre = self._actor_pass.forward()
         action = torch.tanh(pre, out=self._action_in)
         critic = self._critic_passes[0]
-        self.loss_sums[:1].sub_(critic.forward().sum(), alpha=1.0 / n)
+        self._actor_loss_sum.sub_(critic.forward().sum(), alpha=1.0 / n)
         action_grad = critic.backward(self._mean_grad, weights=False, input_columns=self._action_columns)
         pre_grad = tanh_backward(action_grad, action, self._pre_grad)
         if c.pre_activation_weight:
-            flat = pre.view(-1)
-            self.loss_sums[:1].add_(torch.dot(flat, flat), alpha=c.pre_activation_weight / pre.numel())
+            flat = self._pre_flat
+            self._actor_loss_sum.add_(torch.dot(flat, flat), alpha=c.pre_activation_weight / pre.numel())
             pre_grad.add_(pre, alpha=2.0 * c.pre_activation_weight / pre.numel())
         self._actor_pass.backward(pre_grad)
         adam_step(self.actor_optimizer)

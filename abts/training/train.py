@@ -116,7 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         metavar="NET",
         help="validate (the greedy evaluations that pick best.pt) on this network's sites instead of the training's: "
-        "networks it never trains on, e.g. SUMO's cross; repeatable, or a folder",
+        "networks it never trains on, e.g. cross or A10KW (the SUMO wheel's); repeatable, or a folder",
     )
     run.add_argument("--scenario", help="scenario file (default: the one the network records)")
     run.add_argument(
@@ -250,6 +250,24 @@ def evaluation_cases(single, count: int, seed: int):
     return sample_cases(single.scenario, count, seed, single.core.sampling_sites)
 
 
+class _EvaluatedPolicy(Policy):
+    """The training agent's policy as the periodic evaluation plays it: one observation at a time through the
+    agent's hand-written forward (:meth:`abts.agent.ddpg.DDPG.act`, the same kernels on the same operands as the
+    actor module, so the same actions bit for bit), batches through the module.
+
+    The evaluation plays about twice as many steps as training (200 cases every 100 episodes for ``td3``), and
+    the module's call (``nn.Sequential`` of 11 modules) costs several times the forward's arithmetic.
+    """
+
+    def __init__(self, agent: DDPG, scenario: dict, config: dict):
+        super().__init__(agent.actor, scenario, config)
+        self._act = agent.act
+
+    def __call__(self, obs) -> np.ndarray:
+        obs = self.inputs(obs)
+        return self._act(obs) if obs.ndim == 1 else super().__call__(obs)
+
+
 class Trainer:
     """One run in one folder: alternates training episodes, evaluations and checkpoints until done or stopped."""
 
@@ -313,15 +331,16 @@ class Trainer:
 
     # -- checkpoints --
 
-    def policy(self) -> Policy:
+    def policy(self, evaluated: bool = False) -> Policy:
+        """The agent's actor as a policy (what policy files hold); ``evaluated``: the one the evaluation plays,
+        which acts through the agent's hand-written forward (:class:`_EvaluatedPolicy`)."""
         info = {**self.config.to_dict(), "net": self.run_info["net"], "scenario": self.run_info["scenario"]}
         single = self.single_env
         mixture = single.scenario_names if getattr(single, "mixture", False) else None
-        return Policy(
-            self.agent.actor,
-            describe_scenario(self.scenario, self.config.observe_friction, mixture, self.config.observation),
-            info,
-        )
+        scenario = describe_scenario(self.scenario, self.config.observe_friction, mixture, self.config.observation)
+        if evaluated:
+            return _EvaluatedPolicy(self.agent, scenario, info)
+        return Policy(self.agent.actor, scenario, info)
 
     def checkpoint(self) -> dict:
         r = self.rollout
@@ -355,7 +374,7 @@ class Trainer:
 
     def evaluate(self) -> dict:
         """Greedy (noise-free) episodes on the fixed case set; the training generators are not touched."""
-        played = play_cases(self.judge_env, self.eval_cases, self.policy())
+        played = play_cases(self.judge_env, self.eval_cases, self.policy(evaluated=True))
         self.rollout.restart()  # the copies were used for the evaluation: training episodes start afresh
         return evaluation_result(self.eval_scenarios, self.episodes_done, played)
 

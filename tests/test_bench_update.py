@@ -1,0 +1,34 @@
+"""tools/bench.py's update and network-switch measurements: what they measure, on small runs."""
+
+from __future__ import annotations
+
+import json
+
+import tools.bench as bench
+from abts.training.config import preset
+
+
+def test_the_bench_measures_every_presets_update():
+    """paper, td3 as shipped (the invariant layout) and td3 on the paper's 40 inputs, each with its own floor."""
+    names = {name: (preset_name, observation) for name, preset_name, _, observation in bench.UPDATES}
+    assert {"paper", "td3", "td3_obs40"} <= set(names)
+    assert preset("td3").observation == "invariant" and names["td3"] == ("td3", None)
+    assert names["td3_obs40"] == ("td3", "paper")
+    td3, td3_40 = preset("td3"), preset("td3", observation="paper")
+    wide = bench.update_flops(td3.agent_config(), 110, td3.batch_size)
+    narrow = bench.update_flops(td3_40.agent_config(), 40, td3_40.batch_size)
+    assert wide > narrow  # the wider first layers cost more products
+    # the invariant layout's extra products: 70 more inputs into the first layers (400 wide in actor and critics)
+    batch = td3.batch_size
+    forward_extra = 2 * batch * 70 * 400
+    critic_step_extra = td3.critics * 2 * forward_extra  # forward and dW of each critic's first layer
+    target_extra = forward_extra * (1 + td3.critics)
+    actor_step_extra = 3 * forward_extra / td3.policy_delay  # the actor's forward and dW, the critic's forward
+    assert wide - narrow == target_extra + critic_step_extra + actor_step_extra
+
+
+def test_the_switch_measurement_counts_sumo_starts():
+    """A reset that switches networks restarts SUMO; a draw of the network already running does not."""
+    costs = json.loads(bench._switch_cost("intersection", episodes=6, steps=3))
+    assert costs["switch_reset_ms"] > costs["same_reset_ms"] > 0
+    assert costs["choice_sumo_starts"] == costs["choice_network_changes"]
