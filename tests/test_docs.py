@@ -420,6 +420,11 @@ def check_eval(world: World, command: Command, index: int, argv) -> None:
     for name in ("net", "scenario", "cases"):
         if getattr(options, name, None):
             world.need(getattr(options, name), index)
+    if options.net is None and len(cli.protocol_networks(options.protocol)) > 1:  # one abts-eval per network
+        rest = [w for i, w in enumerate(argv) if w != "--protocol" and (i == 0 or argv[i - 1] != "--protocol")]
+        for net, names in cli.protocol_networks(options.protocol).items():
+            check_eval(world, command, index, [*rest, "--net", net, *(w for n in names for w in ("--protocol", n))])
+        return
     net = options.net or next(iter(cli.protocol_networks(options.protocol)))  # protocols name their networks
     with world.inside():
         try:

@@ -191,7 +191,7 @@ def score_table(scores: dict, policies: list[str]) -> str:
     for name in names:
         first = scores[policies[0]]["protocols"][name]
         cells = [f"{scores[p]['protocols'][name]['points']:.3f}" for p in policies]
-        label = f"{first['test']} ({first['test_points']} tests, of {first['max_points']:g})"
+        label = f"{first['test']} ({first['test_points']} test points, of {first['max_points']:g})"
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     total_max = scores[policies[0]]["max_points"]
     lines.append(f"| **total** (of {total_max:g}) | " + " | ".join(f"**{scores[p]['total']:.3f}**" for p in policies) + " |")
