@@ -63,7 +63,7 @@ _LOW = np.array([-1000.0, -1000.0, -150.0, -150.0, 0.0, -RANGE_M, -RANGE_M, 0.0,
 
 
 class LayoutError(ValueError):
-    """An observation layout name that is not one of :data:`LAYOUTS`."""
+    """An observation layout that is not one of :data:`LAYOUTS`, or that an observation cannot give."""
 
 
 def features_per_step(layout: str) -> int:
