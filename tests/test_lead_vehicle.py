@@ -133,44 +133,6 @@ def test_the_paper_observation_is_the_first_four_invariant_features_per_step():
         assert newest[2] == pytest.approx(info["foe_speed"] - info["ego_speed"], abs=1e-4)
 
 
-@pytest.mark.parametrize("layout", ["paper", "invariant"])
-def test_copies_match_single_environments(layout):
-    copies, seed = 3, 4
-    actions = np.random.default_rng(0).uniform(-1, 1, (130, copies, 1))
-    venv = gym.make_vec("abts/LeadVehicle-v0", num_envs=copies, observation=layout)
-    try:
-        obs, _ = venv.reset(seed=seed)
-        cases = list(venv.cases)
-        traces, rewards, outcomes = [[obs[i]] for i in range(copies)], [[] for _ in range(copies)], [None] * copies
-        done = np.zeros(copies, bool)
-        for step_actions in actions:
-            obs, reward, terminated, truncated, info = venv.step(step_actions)
-            for i in np.flatnonzero(~done):
-                traces[i].append(obs[i])
-                rewards[i].append(reward[i])
-                if terminated[i] or truncated[i]:
-                    done[i], outcomes[i] = True, info["outcome"][i]
-            if done.all():
-                break
-    finally:
-        venv.close()
-    env = AbtsEnv(net=net_path("lead_vehicle"), observation=layout)
-    try:
-        for i in range(copies):
-            obs, info = env.reset(seed=seed + i)
-            assert env.case == cases[i]
-            single_obs, single_rewards = [obs], []
-            for t in range(len(rewards[i])):
-                obs, reward, terminated, truncated, info = env.step(actions[t, i])
-                single_obs.append(obs)
-                single_rewards.append(reward)
-            assert (terminated or truncated) and info["outcome"] == outcomes[i]
-            np.testing.assert_array_equal(np.array(single_obs), np.array(traces[i]))
-            np.testing.assert_allclose(single_rewards, rewards[i], rtol=0, atol=1e-12)
-    finally:
-        env.close()
-
-
 def test_sampled_cases_keep_the_constant_speed_time_to_collision_in_the_window():
     scenario = load_scenario("lead_vehicle")
     cases = sample_cases(scenario, 200, seed=5)

@@ -89,6 +89,7 @@ ALL_TERMS = {
         ("abts/Intersection-v0", "intersection"),
         ("abts/StaticObstacle-v0", "static_obstacle"),
         ("abts/Pedestrian-v0", "pedestrian"),
+        ("abts/LeadVehicle-v0", "lead_vehicle"),
     ],
 )
 def test_copies_match_single_environment(env_id, name, reward, layout):
@@ -99,7 +100,7 @@ def test_copies_match_single_environment(env_id, name, reward, layout):
     try:
         for i in range(copies):
             obs, info = env.reset(seed=seed + i)
-            assert info["case"]["ego_speed"] == cases[i].ego_speed  # copy i samples as a single env seeded seed + i
+            assert env.case == cases[i]  # copy i samples as a single env seeded seed + i
             single_obs, single_rewards = [obs], []
             for t in range(len(rewards[i])):
                 obs, reward, terminated, truncated, info = env.step(actions[t, i])
