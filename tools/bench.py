@@ -10,7 +10,8 @@ Prints, each beside what bounds it: steps per second of a bare libsumo loop (two
 copy, reading position, speed and angle, commanding an acceleration: the floor of any SUMO
 environment; for K copies, on the vectorised environment's network), of the single
 Gymnasium environment and of the vectorised one (K copies in one simulation, in
-scenario-steps); the update of each preset (``paper``'s DDPG, ``td3`` on its ``invariant``
+scenario-steps), where its round goes (the stepper's libsumo calls against abts's arithmetic) and
+SUMO's step with every car read by plain getters against subscriptions; the update of each preset (``paper``'s DDPG, ``td3`` on its ``invariant``
 observation of 110 inputs and on the paper's 40; by hand and through autograd) beside its
 floors, the matrix products' FLOPs at the measured matmul rate and the memory-bound
 kernels (Adam, soft update) timed alone; what a new episode costs when it switches networks
@@ -165,6 +166,98 @@ def _vector_env(net: str, steps: int, copies: int) -> float:
     rate = rounds * copies / (time.perf_counter() - start)
     env.close()
     return rate
+
+
+def _vector_split(net: str, steps: int, copies: int) -> str:
+    """Where a round of :class:`abts.envs.vector.AbtsVectorEnv` goes, in µs (JSON): the stepper's part (placing
+    cars, commanding them, SUMO's step and reading every car: libsumo's calls) and the rest (abts's arithmetic:
+    rules, reward, history, ``info``).  ``copies`` over the stepper's part is the rate the environment would reach
+    if that rest cost nothing: the ceiling of any arithmetic on top of this stepper."""
+    import numpy as np
+
+    from abts.envs.vector import AbtsVectorEnv
+
+    env = AbtsVectorEnv(num_envs=copies, net=net)
+    env.reset(seed=0)
+    stepper, spent = env.core.stepper, [0.0]
+    advance = stepper.advance
+
+    def timed(*args, **kwargs):
+        start = time.perf_counter()
+        readings = advance(*args, **kwargs)
+        spent[0] += time.perf_counter() - start
+        return readings
+
+    stepper.advance = timed
+    actions = np.zeros((copies, 1), np.float32)
+    rounds = max(1, steps // copies)
+    start = time.perf_counter()
+    for _ in range(rounds):
+        env.step(actions)
+    total = time.perf_counter() - start
+    env.close()
+    return json.dumps({"round_us": total / rounds * 1e6, "stepper_us": spent[0] / rounds * 1e6})
+
+
+def _reads(net: str, steps: int, copies: int) -> str:
+    """µs per round of SUMO's step plus reading position, speed, angle and distance of every car (two per copy, on
+    the vectorised environment's network of ``copies``), by plain getters and by subscriptions fetched in one
+    ``getAllSubscriptionResults`` call (JSON).  Subscriptions are filled inside the step, so the step is counted."""
+    import libsumo
+    import numpy as np
+
+    from abts.envs.vector import copies_network
+
+    net = str(copies_network(net, None, copies)[0])
+    libsumo.start(
+        ["sumo", "-n", net, "-r", net.replace(".net.xml", ".rou.xml"), "--step-length", "0.1"]
+        + ["--no-step-log", "true", "--no-warnings", "true", "--collision.action", "warn"]
+    )
+    routes, cars = libsumo.route.getIDList(), []
+    for i in range(copies):
+        mine = [r for r in routes if (r.rsplit(".", 1)[1] if "." in r else "0") == str(i)]
+        for car, route, depart in ((f"ego.{i}", mine[0], "10"), (f"other.{i}", mine[-1], "40")):
+            libsumo.vehicle.add(car, route, departPos=depart, departSpeed="0")
+            libsumo.vehicle.setSpeedMode(car, 32)
+            libsumo.vehicle.setSpeed(car, 0.2)  # crawl: no car leaves its road during the measurement
+            cars.append(car)
+    libsumo.simulationStep()
+    vehicle, names = (
+        libsumo.vehicle,
+        (
+            libsumo.constants.VAR_POSITION,
+            libsumo.constants.VAR_SPEED,
+            libsumo.constants.VAR_ANGLE,
+            libsumo.constants.VAR_DISTANCE,
+        ),
+    )
+
+    def getters():
+        return (
+            np.array([vehicle.getPosition(c) for c in cars]),
+            np.array([vehicle.getSpeed(c) for c in cars]),
+            np.array([vehicle.getAngle(c) for c in cars]),
+            np.array([vehicle.getDistance(c) for c in cars]),
+        )
+
+    def subscribed():
+        rows = [results[c] for results in (vehicle.getAllSubscriptionResults(),) for c in cars]
+        return tuple(np.array([row[name] for row in rows]) for name in names)
+
+    def per_round(read) -> float:
+        rounds = max(1, steps // copies)
+        start = time.perf_counter()
+        for _ in range(rounds):
+            libsumo.simulationStep()
+            read()
+        return (time.perf_counter() - start) / rounds * 1e6
+
+    figures = {"getters_us": per_round(getters)}
+    for car in cars:
+        vehicle.subscribe(car, list(names))
+    figures["subscriptions_us"] = per_round(subscribed)
+    libsumo.close()
+    return json.dumps(figures)
 
 
 #: The networks whose episode-switch cost the bench measures (``--only switch``): abts's intersection, one of the
@@ -343,6 +436,8 @@ def env_jobs(options) -> dict:
             lambda k=k: _in_subprocess("_vector_env", net, steps, k),
             _fastest(f"vector_env_K{k}_scenario_steps_per_s"),
         )
+        jobs[f"vector split K{k}"] = (_json_job("_vector_split", net, steps, k), _quietest(f"vector_env_K{k}", "round_us"))
+        jobs[f"reads K{k}"] = (_json_job("_reads", net, steps, k), _lowest_each(f"step_and_read_K{k}_"))
     return jobs
 
 
@@ -633,19 +728,34 @@ def measure(jobs: dict, repeats: int) -> dict:
     return figures
 
 
-def ratios(figures: dict) -> dict:
+def _env_ratios(figures: dict) -> dict:
+    """The simulation's ratios: each environment against the bare loops, and where a vectorised round goes."""
     bare = figures.get("bare_libsumo_steps_per_s")
+    rates = [k for k in figures if k.startswith(("vector_env", "bare_libsumo_K")) and k.endswith("_steps_per_s")]
     out = {}
     if bare:
-        for key in ("env_steps_per_s", *[k for k in figures if k.startswith(("vector_env", "bare_libsumo_K"))]):
+        for key in ("env_steps_per_s", *rates):
             if key in figures:
                 out[f"{key.removesuffix('_steps_per_s').removesuffix('_scenario')} / bare"] = figures[key] / bare
-    for k in (k for k in figures if k.startswith("vector_env_K")):  # against SUMO's own loop of the same K copies
+    for k in (k for k in rates if k.startswith("vector_env_K")):  # against SUMO's own loop of the same K copies
         copies = k.removeprefix("vector_env_K").split("_")[0]
         if f"bare_libsumo_K{copies}_scenario_steps_per_s" in figures:
             out[f"vector_env_K{copies} / bare_libsumo_K{copies}"] = (
                 figures[k] / figures[f"bare_libsumo_K{copies}_scenario_steps_per_s"]
             )
+    for k in (k for k in figures if k.startswith("vector_env_K") and k.endswith("_stepper_us")):
+        copies = int(k.removeprefix("vector_env_K").split("_")[0])
+        out[f"vector_env_K{copies} stepper share of a round"] = figures[k] / figures[f"vector_env_K{copies}_round_us"]
+        if bare:  # the rate with abts's arithmetic at zero cost, against the bare single loop
+            out[f"vector_env_K{copies} ceiling (stepper alone) / bare"] = copies / figures[k] * 1e6 / bare
+    for k in (k for k in figures if k.startswith("step_and_read_K") and k.endswith("_subscriptions_us")):
+        copies = k.removeprefix("step_and_read_K").split("_")[0]
+        out[f"reads K{copies}: subscriptions / getters"] = figures[k] / figures[f"step_and_read_K{copies}_getters_us"]
+    return out
+
+
+def ratios(figures: dict) -> dict:
+    out = _env_ratios(figures)
     for preset_name in (name for name, *_ in UPDATES):
         if f"{preset_name}_update_us" in figures:
             update, floor = figures[f"{preset_name}_update_us"], figures[f"{preset_name}_matmul_floor_us"]
