@@ -6,24 +6,23 @@
     python tools/bench.py --only train --only switch --repeats 1   # updates, trainer runs, network switches
     python tools/bench.py --steps 20000 --net sumo_nets/static_obstacle.net.xml
 
-Prints, each beside what bounds it: steps per second of a bare libsumo loop (two cars per
-copy, reading position, speed and angle, commanding an acceleration: the floor of any SUMO
-environment; for K copies, on the vectorised environment's network), of the single
-Gymnasium environment and of the vectorised one (K copies in one simulation, in
-scenario-steps), where its round goes (the stepper's libsumo calls against abts's arithmetic) and
-SUMO's step with every car read by plain getters against subscriptions; the update of each preset (``paper``'s DDPG, ``td3`` on its ``invariant``
-observation of 110 inputs and on the paper's 40; by hand and through autograd) beside its
-floors, the matrix products' FLOPs at the measured matmul rate and the memory-bound
-kernels (Adam, soft update) timed alone; what a new episode costs when it switches networks
-(a SUMO restart, as :class:`abts.envs.env.NetworkChoice` does) against one on the same
-network; a critic pass for three seeds stacked (``baddbmm``) against three separate ones;
-real ``abts-train`` runs at one and two torch threads; Stable-Baselines3's DDPG on the same
-environment, networks, buffer and minibatch and highway-env's ``intersection-v1`` (both
-from the ``bench`` extra: ``pip install -e '.[bench]'``); and the ratios between them.
-Each figure is the best of ``--repeats`` runs, since a noisy machine only ever slows a run
-down; an update's figures are all from its quietest run.  The runs are interleaved, each
-round running every measurement once, so that the figures a ratio compares met the same
-spells of the machine's noise.
+Prints, each beside what bounds it: steps per second of a bare libsumo loop (two cars per copy,
+reading position, speed and angle, commanding an acceleration: the floor of any SUMO environment;
+for K copies, on the vectorised environment's network), of the single Gymnasium environment and of
+the vectorised one (K copies in one simulation, in scenario-steps), where its round goes (the
+stepper's libsumo calls against abts's arithmetic) and SUMO's step with every car read by plain
+getters against subscriptions; the update of each preset (``paper``'s DDPG, ``td3`` on its
+``invariant`` observation of 110 inputs and on the paper's 40; by hand and through autograd) beside
+its floors, the matrix products' FLOPs at the measured matmul rate and the memory-bound kernels
+(Adam, soft update) timed alone; what a new episode costs when it switches networks (a SUMO restart,
+as :class:`abts.envs.env.NetworkChoice` does) against one on the same network; a critic pass for
+three seeds stacked (``baddbmm``) against three separate ones; real ``abts-train`` runs at one and
+two torch threads; Stable-Baselines3's DDPG on the same environment, networks, buffer and minibatch
+and highway-env's ``intersection-v1`` (both from the ``bench`` extra: ``pip install -e
+'.[bench]'``); and the ratios between them. Each figure is the best of ``--repeats`` runs, since a
+noisy machine only ever slows a run down; an update's figures are all from its quietest run. The
+runs are interleaved, each round running every measurement once, so that the figures a ratio
+compares met the same spells of the machine's noise.
 """
 
 from __future__ import annotations
