@@ -751,3 +751,28 @@ def test_a_mixture_draws_each_scenario_as_often_however_many_networks_it_has():
     finally:
         env.close()
     assert 0.4 < draws.count(3) / len(draws) < 0.6  # the one pedestrian street: half the episodes
+
+
+def test_scenario_weights_make_a_scenario_more_frequent_and_name_what_is_wrong():
+    """--scenario-weights intersection=3: three intersection episodes for each pedestrian one; a name the mixture
+    does not play, or a weight that is not positive, is refused in one line."""
+    from abts.envs.env import NetworkChoice
+    from abts.world.network import NetworkError
+
+    family = sorted((ROOT / "sumo_nets" / "family").glob("*.net.xml"))[:3]
+    nets = [*family, ROOT / "sumo_nets" / "pedestrian.net.xml"]
+    config = TrainConfig(scenario_weights="intersection=3")
+    env = NetworkChoice(nets, scenario_weights=config.scenario_weight_map())
+    try:
+        env.reset(seed=0)
+        draws = [env._draw() for _ in range(800)]
+    finally:
+        env.close()
+    assert 0.20 < draws.count(3) / len(draws) < 0.30  # the pedestrian street: a quarter of the episodes
+    with pytest.raises(NetworkError, match=r"\['stop_sign'\].*intersection, pedestrian"):
+        NetworkChoice(nets, scenario_weights={"stop_sign": 2.0})
+    with pytest.raises(NetworkError, match="nothing to weigh"):
+        NetworkChoice(family, scenario_weights={"intersection": 2.0})
+    for text in ("intersection", "intersection=0", "intersection=-1", "intersection=x", "a=1,a=2", ","):
+        with pytest.raises(ConfigError, match="--scenario-weights"):
+            TrainConfig(scenario_weights=text)

@@ -619,12 +619,20 @@ class NetworkChoice(gym.Env):
     their observations must have one layout (history length, features, step).  :attr:`scenario`
     is then the first network's, for that layout; :attr:`current` plays the episode.  A mixture's
     episode draws its scenario first, each as often, then one of that scenario's networks, so that
-    twenty junctions do not crowd out the one pedestrian street.
+    twenty junctions do not crowd out the one pedestrian street; ``scenario_weights`` ({name: weight},
+    a scenario not named weighing 1) makes some scenarios more frequent than others.
     """
 
     metadata = {"render_modes": []}
 
-    def __init__(self, nets, scenario: str | Path | None = None, junctions=None, **kwargs):
+    def __init__(
+        self,
+        nets,
+        scenario: str | Path | None = None,
+        junctions=None,
+        scenario_weights: dict[str, float] | None = None,
+        **kwargs,
+    ):
         nets = network_files(nets)
         if not nets:
             raise NetworkError("no network given")
@@ -642,6 +650,21 @@ class NetworkChoice(gym.Env):
                 )
         self.observation_space, self.action_space = self.envs[0].observation_space, self.envs[0].action_space
         self.current, self._net = self.envs[0], str(self.paths[0])
+        self.weights = self._scenario_shares(scenario_weights)
+
+    def _scenario_shares(self, weights: dict[str, float] | None):
+        """Each scenario's share of a mixture's episodes, in :attr:`scenario_names`' order (None: each as often)."""
+        if weights is None:
+            return None
+        names = self.scenario_names
+        unknown = sorted(set(weights) - set(names))
+        if unknown or not self.mixture:
+            raise NetworkError(
+                f"scenario weights name {unknown or sorted(weights)}: the networks play {', '.join(names)}"
+                + ("" if self.mixture else " only, so there is nothing to weigh")
+            )
+        shares = np.array([weights.get(name, 1.0) for name in names])
+        return shares / shares.sum()
 
     @property
     def scenario_names(self) -> list[str]:
@@ -676,11 +699,15 @@ class NetworkChoice(gym.Env):
         return obs, info | {"net": self._net}
 
     def _draw(self) -> int:
-        """The next episode's network: uniform over the networks; a mixture's over its scenarios first."""
+        """The next episode's network: uniform over the networks; a mixture's over its scenarios first (each as
+        often, or by their weights), then over that scenario's networks."""
         if not self.mixture:
             return int(self.np_random.integers(len(self.envs)))
         names = self.scenario_names
-        name = names[int(self.np_random.integers(len(names)))]
+        if self.weights is None:
+            name = names[int(self.np_random.integers(len(names)))]
+        else:
+            name = names[int(self.np_random.choice(len(names), p=self.weights))]
         members = [i for i, env in enumerate(self.envs) if env.scenario.name == name]
         return members[int(self.np_random.integers(len(members)))]
 

@@ -106,6 +106,9 @@ class TrainConfig(DDPGConfig):
     ours). Unset: the scenario files'."""
     friction_max: float | None = None
     """Highest road friction μ of training and evaluation cases (see friction_min)."""
+    scenario_weights: str | None = None
+    """How often a mixture's episodes play each scenario, as name=weight pairs (e.g. intersection=2); a scenario not
+    named weighs 1. Unset: each scenario as often, whatever its number of networks (abts.envs.env.NetworkChoice)."""
     observe_friction: bool = False
     """The agent also sees the road's friction μ: one input after the paper's 40, as from a road-condition estimate
     (ours; the paper's state has none). Saved in the policy, which then needs it wherever it drives."""
@@ -180,6 +183,10 @@ class TrainConfig(DDPGConfig):
         """(friction_min, friction_max), or None when the scenario files decide."""
         return None if self.friction_min is None else (self.friction_min, self.friction_max)
 
+    def scenario_weight_map(self) -> dict[str, float] | None:
+        """scenario_weights as {scenario name: weight}, or None when unset."""
+        return None if self.scenario_weights is None else parse_weights(self.scenario_weights)
+
     def observation_scale(self, history_steps: int) -> np.ndarray:
         """Per-input divisor of the observation: distances by obs_scale_position_m, velocities and speeds by
         obs_scale_velocity_mps (and "seen" and μ, with observe_friction, by 1)."""
@@ -231,6 +238,11 @@ class TrainConfig(DDPGConfig):
         if self.friction_min is not None:
             need(0 < self.friction_min <= MAX_FRICTION, "friction_min", f"must lie in (0, {MAX_FRICTION}]")
             need(self.friction_min <= self.friction_max <= MAX_FRICTION, "friction_max", "must lie in [--friction-min, 1.5]")
+        if self.scenario_weights is not None:
+            try:
+                parse_weights(self.scenario_weights)
+            except ValueError as err:
+                raise ConfigError(f"--scenario-weights {err}") from None
         need(0 <= self.gamma <= 1, "gamma", "must lie in [0, 1]")
         need(0 < self.tau <= 1, "tau", "must lie in (0, 1]")
         need(0 < self.noise_decay <= 1, "noise_decay", "must lie in (0, 1]")
@@ -336,7 +348,7 @@ GROUPS = {
         "obs_scale_velocity_mps",
         "observe_friction",
     ),
-    "environment": ("zone", "observation", "friction_min", "friction_max"),
+    "environment": ("zone", "observation", "friction_min", "friction_max", "scenario_weights"),
     "exploration": (
         "random_steps",
         "ou_theta",
@@ -417,10 +429,31 @@ def markdown() -> str:
     return "\n".join(lines)
 
 
+def parse_weights(text: str) -> dict[str, float]:
+    """ "name=weight[,name=weight...]" as a mapping; a weight is a positive number, a name given once."""
+    weights = {}
+    for part in (p.strip() for p in text.split(",") if p.strip()):
+        name, sep, value = part.partition("=")
+        try:
+            weight = float(value)
+        except ValueError:
+            weight = math.nan
+        if not sep or not name.strip() or not (math.isfinite(weight) and weight > 0):
+            raise ValueError(f"expects name=weight pairs with positive weights, got {part!r}")
+        if name.strip() in weights:
+            raise ValueError(f"names {name.strip()!r} twice")
+        weights[name.strip()] = weight
+    if not weights:
+        raise ValueError(f"expects name=weight pairs, got {text!r}")
+    return weights
+
+
 def parse_field(kind, text: str):
     """Turn a flag's text into the field's type (argparse's ``type=``)."""
     if kind == float | None:
         return float(text)
+    if kind == str | None:
+        return text
     if kind is bool:
         words = {"true": True, "yes": True, "1": True, "false": False, "no": False, "0": False}
         if text.lower() not in words:

@@ -143,7 +143,8 @@ def build_parser() -> argparse.ArgumentParser:
             def convert(text, kind=kind):
                 return parse_field(kind, text)
 
-            convert.__name__ = "integers" if kind == tuple[int, ...] else "number" if kind == float | None else kind.__name__
+            names = {tuple[int, ...]: "integers", float | None: "number", str | None: "text"}
+            convert.__name__ = names.get(kind, getattr(kind, "__name__", "value"))
             # SUPPRESS: only flags the user gave reach the config, so --resume can tell what was changed.
             switch = {"nargs": "?", "const": True} if kind is bool else {}  # --shield alone means --shield true
             section.add_argument(
@@ -226,7 +227,14 @@ def make_env(config: TrainConfig, run: dict):
 
     if len(nets) > 1:
         return OneCopy(
-            NetworkChoice(nets, reward=reward, fast_case_share=config.fast_case_share, **common), full_info=config.shield
+            NetworkChoice(
+                nets,
+                reward=reward,
+                fast_case_share=config.fast_case_share,
+                scenario_weights=config.scenario_weight_map(),
+                **common,
+            ),
+            full_info=config.shield,
         )
     return OneCopy(
         AbtsEnv(net=nets[0], reward=reward, fast_case_share=config.fast_case_share, **common), full_info=config.shield
