@@ -53,6 +53,9 @@ def get_options(args=None):
         help="restrict to some groups (repeatable; default all)",
     )
     parser.add_argument("--train-episodes", type=int, default=60, help="episodes of the measured abts-train runs")
+    parser.add_argument(
+        "--peer-episodes", type=int, default=300, help="episodes of each whole run set beside Stable-Baselines3's"
+    )
     parser.add_argument("--json", type=Path, help="also write the figures here")
     return parser.parse_args(args)
 
@@ -605,38 +608,42 @@ def _trainer_rate(net: str, episodes: int, envs: int, threads: int = 1, preset_n
     return steps / float(rows[-1]["wall_clock_s"])
 
 
-def _sb3_rate(net: str, steps: int, threads: int = 1) -> float:
-    """Stable-Baselines3's DDPG on the same abts environment, networks, buffer and minibatch."""
+def _sb3_rate(net: str, episodes: int, threads: int = 1) -> float:
+    """Environment steps per second of a whole Stable-Baselines3 DDPG run of ``episodes`` episodes on the environment
+    ``abts-train --preset paper`` trains on, with the paper preset's networks, buffer, minibatch, learning start and
+    OU noise, one update per step (SB3 takes one learning rate: the critic's), to set beside :func:`_trainer_rate` of
+    the same episodes."""
     import numpy as np
     import torch
     from stable_baselines3 import DDPG as SB3DDPG
+    from stable_baselines3.common.callbacks import StopTrainingOnMaxEpisodes
     from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
 
     from abts.envs.env import AbtsEnv
+    from abts.training.config import preset
 
+    paper = preset("paper")
     torch.set_num_threads(threads)
-    env = AbtsEnv(net=net)
-    hidden = [400, 200, 100, 200, 400]
+    env = AbtsEnv(net=net, zone=paper.zone, observation=paper.observation)
     model = SB3DDPG(
         "MlpPolicy",
         env,
-        learning_rate=5e-5,
-        buffer_size=20_000,
-        batch_size=16,
-        gamma=0.99,
-        tau=0.001,
+        learning_rate=paper.critic_lr,
+        buffer_size=paper.buffer_size,
+        batch_size=paper.batch_size,
+        gamma=paper.gamma,
+        tau=paper.tau,
         train_freq=1,
-        gradient_steps=1,
-        learning_starts=100,
+        gradient_steps=paper.updates_per_step,
+        learning_starts=paper.learning_starts,
         seed=0,
         device="cpu",
-        action_noise=OrnsteinUhlenbeckActionNoise(np.zeros(1), 0.2 * np.ones(1)),
-        policy_kwargs=dict(net_arch=dict(pi=hidden, qf=hidden), activation_fn=torch.nn.LeakyReLU),
+        action_noise=OrnsteinUhlenbeckActionNoise(np.zeros(1), paper.ou_sigma * np.ones(1), theta=paper.ou_theta),
+        policy_kwargs=dict(net_arch=dict(pi=list(paper.hidden), qf=list(paper.hidden)), activation_fn=torch.nn.LeakyReLU),
     )
-    model.learn(total_timesteps=200)  # warm-up: past learning_starts
     start = time.perf_counter()
-    model.learn(total_timesteps=steps, reset_num_timesteps=False)
-    rate = steps / (time.perf_counter() - start)
+    model.learn(total_timesteps=10**9, callback=StopTrainingOnMaxEpisodes(episodes))
+    rate = model.num_timesteps / (time.perf_counter() - start)
     env.close()
     return rate
 
@@ -699,12 +706,16 @@ def peer_jobs(options) -> dict:
     for module, what in (("stable_baselines3", "Stable-Baselines3"), ("highway_env", "highway-env")):
         if importlib.util.find_spec(module) is None:
             print(f"{what}: not measured (pip install -e '.[bench]')")
-    if importlib.util.find_spec("stable_baselines3") is not None:
-        for threads in (1, 2):
-            jobs[f"sb3 t{threads}"] = (
-                lambda threads=threads: _in_subprocess("_sb3_rate", options.net, 2000, threads),
-                _fastest(f"sb3_ddpg_t{threads}_env_steps_per_s"),
-            )
+    if importlib.util.find_spec("stable_baselines3") is not None:  # whole runs of the same episodes, interleaved
+        episodes = options.peer_episodes
+        jobs["abts-train whole run"] = (
+            lambda: _in_subprocess("_trainer_rate", options.net, episodes, 1, 1),
+            _fastest("trainer_run_t1_env_steps_per_s"),
+        )
+        jobs["sb3 whole run"] = (
+            lambda: _in_subprocess("_sb3_rate", options.net, episodes, 1),
+            _fastest("sb3_ddpg_run_t1_env_steps_per_s"),
+        )
     if importlib.util.find_spec("highway_env") is not None:
         jobs["highway-env"] = (
             lambda: _in_subprocess("_highway_rate", 10.0),
@@ -768,10 +779,10 @@ def ratios(figures: dict) -> dict:
             out[f"3 seeds stacked / separate, t{threads}"] = (
                 figures[f"critic_pass_3_seeds_t{threads}_stacked_us"] / figures[f"critic_pass_3_seeds_t{threads}_separate_us"]
             )
-    for key in ("trainer_K1_t1", "trainer_K1_t2", "trainer_K8_t1"):
-        sb3 = figures.get(f"sb3_ddpg_{key[-2:]}_env_steps_per_s")  # at the same torch threads
-        if sb3 and f"{key}_env_steps_per_s" in figures:
-            out[f"{key} / sb3_ddpg_{key[-2:]}"] = figures[f"{key}_env_steps_per_s"] / sb3
+    if "sb3_ddpg_run_t1_env_steps_per_s" in figures:  # whole runs of the same episodes, one thread each
+        out["trainer_run / sb3_ddpg_run"] = (
+            figures["trainer_run_t1_env_steps_per_s"] / figures["sb3_ddpg_run_t1_env_steps_per_s"]
+        )
     if "shield_us_per_step" in figures:
         out["shield / env step"] = figures["shield_us_per_step"] / figures["env_us_per_step"]
         out["shield / (env step + policy)"] = figures["shield_us_per_step"] / (
