@@ -38,6 +38,8 @@ def test_the_vector_split_and_the_reads_are_measured_on_real_runs():
     """A vectorised round splits into the stepper's libsumo part and the rest; both ways of reading the cars run."""
     split = json.loads(bench._vector_split("sumo_nets/intersection.net.xml", 64, 4))
     assert 0 < split["stepper_us"] < split["round_us"]
+    single = json.loads(bench._single_split("sumo_nets/intersection.net.xml", 64))
+    assert 0 < single["stepper_us"] < single["round_us"]
     reads = json.loads(bench._reads("sumo_nets/intersection.net.xml", 64, 4))
     assert reads["getters_us"] > 0 and reads["subscriptions_us"] > 0
 
@@ -50,6 +52,8 @@ def test_the_env_ratios_keep_rates_and_round_times_apart():
         "vector_env_K32_scenario_steps_per_s": 40_000.0,
         "vector_env_K32_round_us": 800.0,
         "vector_env_K32_stepper_us": 400.0,
+        "env_K1_round_us": 100.0,
+        "env_K1_stepper_us": 50.0,
         "step_and_read_K32_getters_us": 200.0,
         "step_and_read_K32_subscriptions_us": 250.0,
     }
@@ -57,5 +61,6 @@ def test_the_env_ratios_keep_rates_and_round_times_apart():
     assert out["vector_env_K32 / bare"] == 0.4 and out["vector_env_K32 / bare_libsumo_K32"] == 0.2
     assert out["vector_env_K32 stepper share of a round"] == 0.5
     assert out["vector_env_K32 ceiling (stepper alone) / bare"] == 32 / 400e-6 / 100_000
+    assert out["env_K1 ceiling (stepper alone) / bare"] == 1 / 50e-6 / 100_000
     assert out["reads K32: subscriptions / getters"] == 1.25
     assert not any("round_us" in key or "stepper_us /" in key for key in out)

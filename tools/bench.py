@@ -9,7 +9,7 @@
 Prints, each beside what bounds it: steps per second of a bare libsumo loop (two cars per copy,
 reading position, speed and angle, commanding an acceleration: the floor of any SUMO environment;
 for K copies, on the vectorised environment's network), of the single Gymnasium environment and of
-the vectorised one (K copies in one simulation, in scenario-steps), where its round goes (the
+the vectorised one (K copies in one simulation, in scenario-steps), where a step of each goes (the
 stepper's libsumo calls against abts's arithmetic) and SUMO's step with every car read by plain
 getters against subscriptions; the update of each preset (``paper``'s DDPG, ``td3`` on its
 ``invariant`` observation of 110 inputs and on the paper's 40; by hand and through autograd) beside
@@ -170,6 +170,41 @@ def _vector_env(net: str, steps: int, copies: int) -> float:
     return rate
 
 
+def _timing_stepper(env_core) -> list[float]:
+    """Wrap the core's stepper so that the seconds spent in its ``advance`` (libsumo's calls) add up in the list."""
+    stepper, spent = env_core.stepper, [0.0]
+    advance = stepper.advance
+
+    def timed(*args, **kwargs):
+        start = time.perf_counter()
+        readings = advance(*args, **kwargs)
+        spent[0] += time.perf_counter() - start
+        return readings
+
+    stepper.advance = timed
+    return spent
+
+
+def _single_split(net: str, steps: int) -> str:
+    """µs per step of :class:`abts.envs.env.AbtsEnv` (resets included) and of its stepper's part in it (JSON), as
+    :func:`_vector_split` for one copy."""
+    import numpy as np
+
+    from abts.envs.env import AbtsEnv
+
+    env = AbtsEnv(net=net)
+    env.reset(seed=0)
+    spent, action = _timing_stepper(env.core), np.zeros(1, np.float32)
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    total = time.perf_counter() - start
+    env.close()
+    return json.dumps({"round_us": total / steps * 1e6, "stepper_us": spent[0] / steps * 1e6})
+
+
 def _vector_split(net: str, steps: int, copies: int) -> str:
     """Where a round of :class:`abts.envs.vector.AbtsVectorEnv` goes, in µs (JSON): the stepper's part (placing
     cars, commanding them, SUMO's step and reading every car: libsumo's calls) and the rest (abts's arithmetic:
@@ -181,16 +216,7 @@ def _vector_split(net: str, steps: int, copies: int) -> str:
 
     env = AbtsVectorEnv(num_envs=copies, net=net)
     env.reset(seed=0)
-    stepper, spent = env.core.stepper, [0.0]
-    advance = stepper.advance
-
-    def timed(*args, **kwargs):
-        start = time.perf_counter()
-        readings = advance(*args, **kwargs)
-        spent[0] += time.perf_counter() - start
-        return readings
-
-    stepper.advance = timed
+    spent = _timing_stepper(env.core)
     actions = np.zeros((copies, 1), np.float32)
     rounds = max(1, steps // copies)
     start = time.perf_counter()
@@ -428,6 +454,7 @@ def env_jobs(options) -> dict:
     jobs = {
         "bare": (lambda: _in_subprocess("_bare_loop", net, steps), _fastest("bare_libsumo_steps_per_s")),
         "env": (lambda: _in_subprocess("_single_env", net, steps), _fastest("env_steps_per_s")),
+        "env split": (_json_job("_single_split", net, steps), _quietest("env_K1", "round_us")),
     }
     for k in options.copies:
         jobs[f"bare K{k}"] = (
@@ -753,11 +780,12 @@ def _env_ratios(figures: dict) -> dict:
             out[f"vector_env_K{copies} / bare_libsumo_K{copies}"] = (
                 figures[k] / figures[f"bare_libsumo_K{copies}_scenario_steps_per_s"]
             )
-    for k in (k for k in figures if k.startswith("vector_env_K") and k.endswith("_stepper_us")):
-        copies = int(k.removeprefix("vector_env_K").split("_")[0])
-        out[f"vector_env_K{copies} stepper share of a round"] = figures[k] / figures[f"vector_env_K{copies}_round_us"]
+    for k in (k for k in figures if k.startswith(("vector_env_K", "env_K")) and k.endswith("_stepper_us")):
+        name = k.removesuffix("_stepper_us")
+        copies = int(name.rsplit("_K", 1)[1])
+        out[f"{name} stepper share of a round"] = figures[k] / figures[f"{name}_round_us"]
         if bare:  # the rate with abts's arithmetic at zero cost, against the bare single loop
-            out[f"vector_env_K{copies} ceiling (stepper alone) / bare"] = copies / figures[k] * 1e6 / bare
+            out[f"{name} ceiling (stepper alone) / bare"] = copies / figures[k] * 1e6 / bare
     for k in (k for k in figures if k.startswith("step_and_read_K") and k.endswith("_subscriptions_us")):
         copies = k.removeprefix("step_and_read_K").split("_")[0]
         out[f"reads K{copies}: subscriptions / getters"] = figures[k] / figures[f"step_and_read_K{copies}_getters_us"]
