@@ -776,3 +776,36 @@ def test_scenario_weights_make_a_scenario_more_frequent_and_name_what_is_wrong()
     for text in ("intersection", "intersection=0", "intersection=-1", "intersection=x", "a=1,a=2", ","):
         with pytest.raises(ConfigError, match="--scenario-weights"):
             TrainConfig(scenario_weights=text)
+
+
+class _FullThrottle:
+    """A stand-in for a learned policy that always asks for full throttle (what the filter must overrule)."""
+
+    def inputs(self, obs, friction):
+        return obs
+
+    def __call__(self, obs):
+        return [1.0]
+
+
+def test_eval_shield_judges_the_policy_behind_the_filter(tmp_path):
+    """--eval-shield: the evaluation's episodes play P+shield; full throttle then collides far less than alone."""
+    from abts.envs.env import AbtsEnv
+    from abts.evaluate.runner import play_cases
+    from abts.training.train import evaluation_cases
+
+    with pytest.raises(ConfigError, match="--envs 1"):
+        TrainConfig(eval_shield=True, envs=2)
+    env = AbtsEnv(net=NET)
+    try:
+        cases = evaluation_cases(env, 16, 7)
+        alone = [outcome for outcome, _ in play_cases(env, cases, _FullThrottle())]
+        behind = [outcome for outcome, _ in play_cases(env, cases, _FullThrottle(), shield=True)]
+    finally:
+        env.close()
+    assert alone.count("collision") >= 5
+    assert behind.count("collision") < alone.count("collision") / 3
+    run = tmp_path / "judged"
+    done = train([*SMALL, "--shield", "--eval-shield", "--episodes", 2, "--eval-every", 2, "--eval-cases", 4, "--out", run])
+    assert done.returncode == 0, done.stderr
+    assert json.loads((run / "config.json").read_text())["eval_shield"] is True and len(rows(run, "eval.csv")) == 1

@@ -405,21 +405,33 @@ def _run_ray(spec, chunks, workers, progress):
 # -- many cases on one environment (the trainer's evaluation) ------------------------------------------
 
 
-def play_cases(env, cases: list[Case], policy) -> list[tuple[str, Trace]]:
+def play_cases(env, cases: list[Case], policy, shield: bool = False) -> list[tuple[str, Trace]]:
     """Greedy episodes of a learned ``policy`` (a batched callable, :class:`abts.control.policy.Policy`) on ``cases``.
 
-    ``env``: an :class:`abts.envs.env.AbtsEnv`, or an :class:`abts.envs.vector.AbtsVectorEnv` whose K copies play
-    K cases at a time.  Returns (outcome, trace) per case, in order; the environment's case generators
-    are left as they were.
+    ``env``: an :class:`abts.envs.env.AbtsEnv` or a :class:`abts.envs.env.NetworkChoice`, or an
+    :class:`abts.envs.vector.AbtsVectorEnv` whose K copies play K cases at a time.  ``shield``: the policy plays
+    behind the safety filter (``P+shield``; one environment copy only).  Returns (outcome, trace) per case, in
+    order; the environment's case generators are left as they were.
     """
     from gymnasium.vector import VectorEnv
 
     if isinstance(env, VectorEnv):
+        if shield:
+            raise ValueError("play_cases: behind the filter the cases play one copy at a time (not a vector env)")
         return _play_copies(env, cases, policy)
-    learned = wrappers.Learned(policy)
+    learned, filtered = wrappers.Learned(policy), {}
+
+    def controller(case: Case):
+        if not shield:
+            return learned
+        scenario = env.scenario_of(case) if hasattr(env, "scenario_of") else env.scenario
+        if scenario.name not in filtered:  # one filter per scenario (a mixture plays several)
+            filtered[scenario.name] = wrappers.Shielded(learned, scenario)
+        return filtered[scenario.name]
+
     # Over several networks (abts.envs.env.NetworkChoice), a network at a time: switching reloads SUMO.
     order = sorted(range(len(cases)), key=lambda i: str(cases[i].net or ""))
-    played = {i: play(env, cases[i], learned) for i in order}
+    played = {i: play(env, cases[i], controller(cases[i])) for i in order}
     return [played[i] for i in range(len(cases))]
 
 

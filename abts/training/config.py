@@ -140,7 +140,10 @@ class TrainConfig(DDPGConfig):
     shield: bool = False
     """Explore behind the safety filter (abts.control.shield, ours): every action tried, noise included, passes the filter
     before the environment, and the replay stores the action applied. The greedy evaluations and best.pt are of the
-    policy alone."""
+    policy alone unless eval_shield."""
+    eval_shield: bool = False
+    """The greedy evaluations, and so best.pt, play the policy behind the safety filter (P+shield), as it ships (ours);
+    off: the policy alone. Worth it with shield, whose policy learns to lean on the filter. Needs envs 1."""
     fast_case_share: float = 0.0
     """Share of training episodes drawn from the fastest quarter of ego speeds. Braking is hardest there
     (abts.envs.cases.sample_training_case); evaluation cases stay uniform; 0: uniform (the paper's)."""
@@ -247,6 +250,8 @@ class TrainConfig(DDPGConfig):
         need(0 < self.tau <= 1, "tau", "must lie in (0, 1]")
         need(0 < self.noise_decay <= 1, "noise_decay", "must lie in (0, 1]")
         need(len(self.hidden) >= 1 and all(h >= 1 for h in self.hidden), "hidden", "must be positive layer sizes")
+        if self.eval_shield and self.envs > 1:
+            raise ConfigError("--eval-shield plays the evaluations one copy at a time: it needs --envs 1")
         if self.batch_size > self.buffer_size:
             raise ConfigError(f"--batch-size {self.batch_size} is larger than --buffer-size {self.buffer_size}")
 
@@ -361,7 +366,7 @@ GROUPS = {
         "shield",
     ),
     "reward terms": REWARD_FIELDS,
-    "evaluation": ("eval_every", "eval_cases", "best_by", "eval_seed"),
+    "evaluation": ("eval_every", "eval_cases", "best_by", "eval_seed", "eval_shield"),
     "run": ("episodes", "seed", "checkpoint_every", "torch_threads", "envs"),
 }
 """abts-train --help's option groups; every field is in exactly one."""

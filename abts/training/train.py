@@ -381,8 +381,9 @@ class Trainer:
     # -- evaluation --
 
     def evaluate(self) -> dict:
-        """Greedy (noise-free) episodes on the fixed case set; the training generators are not touched."""
-        played = play_cases(self.judge_env, self.eval_cases, self.policy(evaluated=True))
+        """Greedy (noise-free) episodes on the fixed case set, behind the filter with eval_shield; the training
+        generators are not touched."""
+        played = play_cases(self.judge_env, self.eval_cases, self.policy(evaluated=True), shield=self.config.eval_shield)
         self.rollout.restart()  # the copies were used for the evaluation: training episodes start afresh
         return evaluation_result(self.eval_scenarios, self.episodes_done, played)
 
