@@ -753,7 +753,7 @@ def test_a_mixture_draws_each_scenario_as_often_however_many_networks_it_has():
     assert 0.4 < draws.count(3) / len(draws) < 0.6  # the one pedestrian street: half the episodes
 
 
-def test_scenario_weights_make_a_scenario_more_frequent_and_name_what_is_wrong():
+def test_scenario_weights_make_a_scenario_more_frequent_and_name_what_is_wrong(tmp_path):
     """--scenario-weights intersection=3: three intersection episodes for each pedestrian one; a name the mixture
     does not play, or a weight that is not positive, is refused in one line."""
     from abts.envs.env import NetworkChoice
@@ -773,6 +773,8 @@ def test_scenario_weights_make_a_scenario_more_frequent_and_name_what_is_wrong()
         NetworkChoice(nets, scenario_weights={"stop_sign": 2.0})
     with pytest.raises(NetworkError, match="nothing to weigh"):
         NetworkChoice(family, scenario_weights={"intersection": 2.0})
+    lone = train(["--net", NET, "--scenario-weights", "intersection=2", "--episodes", 1, "--out", tmp_path / "lone"])
+    assert lone.returncode == 2 and "--scenario-weights" in lone.stderr.strip().splitlines()[-1]
     for text in ("intersection", "intersection=0", "intersection=-1", "intersection=x", "a=1,a=2", ","):
         with pytest.raises(ConfigError, match="--scenario-weights"):
             TrainConfig(scenario_weights=text)

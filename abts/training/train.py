@@ -217,6 +217,8 @@ def make_env(config: TrainConfig, run: dict):
     reward = config.reward_overrides()
     common = {"scenario": run["scenario"], "junctions": run.get("junctions"), **_env_options(config)}
     nets = run_nets(run)
+    if config.scenario_weights is not None and len(nets) == 1:
+        raise TrainError(f"--scenario-weights weighs the scenarios of several networks; {nets[0]} is the only one")
     if config.envs > 1:
         from abts.envs.vector import AbtsVectorEnv
 
