@@ -378,7 +378,7 @@ def check_train(world: World, command: Command, index: int, argv) -> None:
         except ValueError as err:  # TrainError, ConfigError, NetworkError, …: what abts-train prints
             raise Failure(f"abts-train refuses it: {err}") from None
         out = prepared[2] if isinstance(prepared, tuple) else prepared.out
-        scenario = load_world(network_files(args.net)[0], args.scenario)[0].name if args.net else None
+        scenario = _trained_scenario(args, load_world, network_files)
     if args.resume:
         return
     relative = world.writable(str(out))
@@ -393,6 +393,20 @@ def check_train(world: World, command: Command, index: int, argv) -> None:
             raise Failure(f"a one-episode run of `{command.text}` failed (exit {status})")
 
     world.makes(Made(relative, index, command, "run", scenario, build, tuple(argv)))
+
+
+def _trained_scenario(args, load_world, network_files) -> str | None:
+    """The scenario an abts-train command trains: its first network's, or ``unified`` for networks of several
+    scenarios (a mixture: its policy drives every one of them)."""
+    if not args.net:
+        return None
+    if args.scenario is not None:
+        return load_world(network_files(args.net)[0], args.scenario)[0].name
+    from abts.world.network import scenario_path_for
+    from abts.world.scenario import load_scenario
+
+    names = {load_scenario(scenario_path_for(net)).name for net in network_files(args.net)}
+    return names.pop() if len(names) == 1 else "unified"
 
 
 def _eval_labels(cli, options) -> list[str]:
@@ -446,7 +460,7 @@ def check_eval(world: World, command: Command, index: int, argv) -> None:
         if not _a_run_policy(made, relative):
             raise Failure(f"--policy {name}: not a policy file that `{made.command.text}` writes")
         trained_on = made.scenario_of(relative)
-        if trained_on != scenario.name and scenario_kind(trained_on) != scenario.kind:
+        if trained_on not in (scenario.name, "unified") and scenario_kind(trained_on) != scenario.kind:
             raise Failure(f"--policy {name}: a run trained on {trained_on}, evaluated on {scenario.name}")
         # Stands in for the run's policy: the shipped one of the same scenario, under the same file name.
         stand_in = world.ws / ".stand-ins" / relative
