@@ -17,12 +17,13 @@ its floors, the matrix products' FLOPs at the measured matmul rate and the memor
 (Adam, soft update) timed alone; what a new episode costs when it switches networks (a SUMO restart,
 as :class:`abts.envs.env.NetworkChoice` does) against one on the same network; a critic pass for
 three seeds stacked (``baddbmm``) against three separate ones; real ``abts-train`` runs at one and
-two torch threads; Stable-Baselines3's DDPG on the same environment, networks, buffer and minibatch
-and highway-env's ``intersection-v1`` (both from the ``bench`` extra: ``pip install -e
-'.[bench]'``); and the ratios between them. Each figure is the best of ``--repeats`` runs, since a
-noisy machine only ever slows a run down; an update's figures are all from its quietest run. The
-runs are interleaved, each round running every measurement once, so that the figures a ratio
-compares met the same spells of the machine's noise.
+two torch threads; whole runs of ``--peer-episodes`` episodes of ``abts-train`` and of
+Stable-Baselines3's DDPG on the same environment, networks, buffer and minibatch, interleaved;
+highway-env's ``intersection-v1`` (both from the ``bench`` extra: ``pip install -e '.[bench]'``);
+and the ratios between them. Each figure is the best of ``--repeats`` runs, since a noisy machine
+only ever slows a run down; an update's figures are all from its quietest run. The runs are
+interleaved, each round running every measurement once, so that the figures a ratio compares met the
+same spells of the machine's noise.
 """
 
 from __future__ import annotations
