@@ -28,11 +28,15 @@ def write_text(path: str | Path, text: str) -> None:
 
 
 def torch_save(obj, path: str | Path) -> None:
+    """``torch.save`` serialised straight into the temporary file (no in-memory copy: a training checkpoint is
+    15–35 MB, and the copy cost a quarter of each write), then renamed."""
     import torch
 
-    buffer = io.BytesIO()
-    torch.save(obj, buffer)
-    write_bytes(path, buffer.getvalue())
+    path = Path(path)
+    tmp = _temporary(path)
+    with open(tmp, "wb") as handle:
+        torch.save(obj, handle)
+    os.replace(tmp, path)
 
 
 def save_figure(fig, path: str | Path, dpi: int = 110) -> None:

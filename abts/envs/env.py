@@ -587,13 +587,13 @@ def network_files(paths) -> list[Path]:
     """Network files from paths and folders (a folder: its ``*.net.xml`` and ``*.net.xml.gz``, sorted); a name that
     is no file may be a network the SUMO wheel ships (``cross``, ``A10KW``, ``game/grid6/grid6``:
     :mod:`abts.envs.sumo_wheel`)."""
-    from abts.envs.sumo_wheel import SHORT_NAMES, network_path
+    from abts.envs.sumo_wheel import wheel_network
 
     files = []
     for given in paths:
         path = network_file(given)
-        if not path.exists() and str(given) in SHORT_NAMES:
-            path = network_path(str(given))
+        if not path.exists():
+            path = wheel_network(given) or path
         if path.is_dir():
             found = sorted([*path.glob("*.net.xml"), *path.glob("*.net.xml.gz")])
             if not found:

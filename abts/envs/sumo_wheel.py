@@ -54,6 +54,14 @@ def network_path(name: str) -> Path:
     raise KeyError(f"no network {name!r} in the SUMO wheel at {sumo_home()}")
 
 
+def wheel_network(given: str | Path) -> Path | None:
+    """The wheel's network that ``given`` names, when it is one of :data:`SHORT_NAMES` and no file of that name
+    exists; None otherwise (``given`` is a path, or nothing abts knows)."""
+    if str(given) in SHORT_NAMES and not Path(given).exists():
+        return network_path(str(given))
+    return None
+
+
 def networks_with_sites(scenario: str | Path | None = None) -> list[str]:
     """The names of every wheel network with at least one usable site for the scenario (abts-sites' reading)."""
     needs = needs_of(load_scenario(Path(scenario) if scenario else DEFAULT_FOREIGN_SCENARIO))

@@ -26,7 +26,7 @@ from pathlib import Path
 from abts import atomic, data
 from abts.control import baselines, wrappers
 from abts.envs.protocols import ALL_PROTOCOLS, protocol_cases, protocol_problem
-from abts.envs.sumo_wheel import SHORT_NAMES, network_path
+from abts.envs.sumo_wheel import wheel_network
 from abts.world.scenario import MAX_FRICTION, ZONES
 
 PRETRAINED = "pretrained"
@@ -124,8 +124,8 @@ def get_options(argv=None) -> argparse.Namespace:
     options = p.parse_args(argv)
     options.policy = options.policy or [PRETRAINED]
     options.net = options.net or protocol_net(options.protocol)
-    if options.net in SHORT_NAMES and not Path(options.net).exists():  # a network the SUMO wheel ships
-        options.net = str(network_path(options.net))
+    if options.net is not None:  # cross, A10KW, DRT: a network the SUMO wheel ships
+        options.net = str(wheel_network(options.net) or options.net)
     if options.cases and (options.episodes is not None or options.seed is not None):
         raise InputError("give either --cases or --episodes/--seed, not both")
     if options.protocol and (options.cases or options.episodes is not None or options.seed is not None):

@@ -21,7 +21,6 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -200,15 +199,8 @@ class RunFolder:
                 self.tb.add_scalar(f"eval/{key}", value, result["episode"])
 
     def save(self, checkpoint: dict, name: str = "last.pt") -> None:
-        """Write a checkpoint as :func:`abts.atomic.torch_save` does (a temporary file beside it, then a rename;
-        the same bytes), but serialised straight into the file: a checkpoint (networks, Adam moments, up to 20 000
-        replay rows: 15–35 MB) is written every 10 episodes, and the in-memory copy cost a quarter of each write."""
         self.tb.flush()
-        path = self.out / name
-        tmp = atomic._temporary(path)
-        with open(tmp, "wb") as handle:
-            torch.save(checkpoint, handle)
-        os.replace(tmp, path)
+        atomic.torch_save(checkpoint, self.out / name)
 
     def close(self) -> None:
         self.metrics.close()
