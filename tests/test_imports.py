@@ -12,9 +12,9 @@ PACKAGE = Path(__file__).resolve().parent.parent / "abts"
 #: The stages in data-flow order; a module may import its own stage or an earlier one.
 STAGES = ("", "world", "envs", "agent", "control", "evaluate", "training", "results", "policy")
 #: Top-level helpers every stage may use.
-BASE = {"abts", "abts.atomic", "abts.xp", "abts.data"}
+BASE = {"abts", "abts.atomic", "abts.safe_pt", "abts.xp", "abts.data"}
 #: The package's top level holds no more than these modules (besides the stage folders).
-TOP_LEVEL = {"__init__.py", "atomic.py", "xp.py", "policy.py"}
+TOP_LEVEL = {"__init__.py", "atomic.py", "safe_pt.py", "xp.py", "policy.py"}
 
 
 def _modules() -> dict[str, Path]:

@@ -7,7 +7,6 @@ temporary folders, so the checkout's own files are never at risk.
 from __future__ import annotations
 
 import csv
-import io
 import json
 from pathlib import Path
 
@@ -15,6 +14,7 @@ import pytest
 import torch
 from conftest import ROOT as PROJECT
 
+from abts import safe_pt
 from abts.control import policy
 from abts.results import cli, shipping
 from abts.results.folders import ROOT
@@ -37,7 +37,7 @@ def finished_run(run: Path, episodes: int = 3) -> None:
     run.mkdir(parents=True)
     (run / "config.json").write_text(json.dumps({"episodes": episodes, "preset": PRESET}))
     torch.save({"episodes_done": episodes}, run / "last.pt")
-    shipped = torch.load(io.BytesIO(COMMITTED), map_location="cpu", weights_only=False)
+    shipped = safe_pt.load("policy", data=COMMITTED)
     torch.save({"best": {"episode": episodes}, "policy": shipped}, run / "best.pt")
     write_csv(
         run / "metrics.csv", [{"episode": e, "return": 10.0 * e, "wall_clock_s": 0.5 * e} for e in range(1, episodes + 1)]

@@ -11,8 +11,8 @@ import time
 from pathlib import Path
 
 import pytest
-import torch
 
+from abts import safe_pt
 from abts.results import cli, cluster, runs
 
 ray = pytest.importorskip("ray")
@@ -50,8 +50,8 @@ def rows(run):
 
 def episodes_done(run) -> int:
     try:
-        return torch.load(run / "last.pt", map_location="cpu", weights_only=False)["episodes_done"]
-    except (FileNotFoundError, EOFError, RuntimeError):
+        return safe_pt.load(run / "last.pt")["episodes_done"]
+    except FileNotFoundError:  # not written yet
         return 0
 
 

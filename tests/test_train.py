@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from abts import safe_pt
 from abts.training.config import PRESETS, ConfigError, TrainConfig, preset
 from abts.training.run_folder import EVAL_COLUMNS, METRICS_COLUMNS, WALL_CLOCK_COLUMNS
 from abts.training.train import build_parser, main
@@ -67,7 +68,7 @@ def without_wall_clock(table):
 
 
 def weights(path: Path) -> dict:
-    agent = torch.load(path, map_location="cpu", weights_only=False)["agent"]
+    agent = safe_pt.load(path)["agent"]
     return {f"{net}.{k}": v for net in ("actor", "critic", "target_actor", "target_critic") for k, v in agent[net].items()}
 
 
@@ -225,7 +226,7 @@ def test_resume_without_checkpoint(tmp_path, capsys):
     (tmp_path / "bad").mkdir()
     (tmp_path / "bad" / "last.pt").write_text("not a checkpoint")
     assert main(["--resume", str(tmp_path / "bad")]) == 2
-    assert "cannot read checkpoint" in _error_line(capsys)
+    assert "not a torch archive (not an abts checkpoint)" in _error_line(capsys)
 
 
 @pytest.mark.slow
@@ -242,7 +243,7 @@ def test_resume_mends_a_best_pt_a_kill_left_behind_last_pt(reference, tmp_path):
 
     run = tmp_path / "run"
     shutil.copytree(reference, run)
-    state = torch.load(run / "last.pt", weights_only=False)
+    state = safe_pt.load(run / "last.pt")
     older = {**state, "episodes_done": 8, "best": {**state["best"], "episode": 8}}
     torch.save(older, run / "best.pt")
     torch.save({**state, "best": older["best"]}, run / "last.pt")
@@ -254,7 +255,7 @@ def test_resume_mends_a_best_pt_a_kill_left_behind_last_pt(reference, tmp_path):
     assert main(["--resume", str(run)]) == 0
     assert (run / "best.pt").read_bytes() == (run / "last.pt").read_bytes()
     # Both written: best.pt already holds that episode and is left alone (here: a copy saved apart from last.pt).
-    torch.save(torch.load(run / "last.pt", weights_only=False), run / "best.pt")
+    torch.save(safe_pt.load(run / "last.pt"), run / "best.pt")
     untouched = (run / "best.pt").read_bytes()
     assert main(["--resume", str(run)]) == 0
     assert (run / "best.pt").read_bytes() == untouched
@@ -308,7 +309,7 @@ def test_init_from_starts_a_new_run_from_the_sources_networks_and_resumes_as_its
     assert done.returncode == 0, done.stderr
     source, fine = weights(reference / "last.pt"), weights(out / "last.pt")
     assert source.keys() == fine.keys() and all(torch.equal(source[k], fine[k]) for k in source)
-    state = torch.load(out / "last.pt", map_location="cpu", weights_only=False)
+    state = safe_pt.load(out / "last.pt")
     assert (state["episodes_done"], state["updates"], len(rows(out))) == (2, 0, 2)  # its own counters
     agent = state["agent"]
     assert agent["actor_optimizer"]["state"] == agent["critic_optimizer"]["state"] == {}  # fresh optimisers
@@ -366,7 +367,7 @@ def test_smoke_run_folder_contents(tmp_path):
         load(run / "best.pt", static)
     # the policy of every evaluation is kept; best.pt's is one of them
     assert sorted(p.name for p in (run / "evals").iterdir()) == ["ep00012.pt", "ep00024.pt"]
-    best_episode = torch.load(run / "best.pt", weights_only=False)["best"]["episode"]
+    best_episode = safe_pt.load(run / "best.pt")["best"]["episode"]
     kept = load(run / "evals" / f"ep{best_episode:05d}.pt", scenario)
     assert (kept(obs) == actions).all()
     assert_eval_matches_abts_eval(run, evals[-1], 5, tmp_path)
@@ -436,7 +437,7 @@ def test_resume_after_sigkill_matches_an_uninterrupted_run(reference, tmp_path):
     _wait_for_rows(run, 11, process)  # mid-run: past an evaluation, between checkpoints
     process.send_signal(signal.SIGKILL)
     process.wait()
-    done_before = torch.load(run / "last.pt", weights_only=False)["episodes_done"]
+    done_before = safe_pt.load(run / "last.pt")["episodes_done"]
     assert 0 < done_before < EPISODES
     resumed = train(["--resume", run])
     assert resumed.returncode == 0, resumed.stderr
@@ -445,16 +446,18 @@ def test_resume_after_sigkill_matches_an_uninterrupted_run(reference, tmp_path):
 
 
 @pytest.mark.slow
-def test_ctrl_c_saves_and_resumes(reference, tmp_path):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_stop_signal_saves_and_the_resumed_run_equals_one_never_stopped(reference, tmp_path, signum):
+    """Ctrl-C, or a batch system's SIGTERM: the run saves, exits 130, and resumes to the same metrics.csv."""
     run = tmp_path / "interrupted"
     cmd = [sys.executable, "-m", "abts.training.train", *map(str, SMALL), "--episodes", str(EPISODES), "--out", str(run)]
     process = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     _wait_for_rows(run, 5, process)
-    process.send_signal(signal.SIGINT)
+    process.send_signal(signum)
     _, err = process.communicate(timeout=60)
     assert process.returncode == 130, err
     assert "Traceback" not in err and "--resume" in err
-    state = torch.load(run / "last.pt", weights_only=False)
+    state = safe_pt.load(run / "last.pt")
     assert state["episodes_done"] == len(rows(run)) < EPISODES
     resumed = train(["--resume", run])
     assert resumed.returncode == 0, resumed.stderr
@@ -482,7 +485,7 @@ def test_several_copies_in_one_simulation(tmp_path):
     assert [int(r["episode"]) for r in evals] == [5, 10]
     assert all(float(r["safe_rate"]) * 4 == round(float(r["safe_rate"]) * 4) for r in evals)  # 4 cases counted, not 6
     assert_eval_matches_abts_eval(run, evals[-1], 4, tmp_path)
-    state = torch.load(run / "last.pt", weights_only=False)
+    state = safe_pt.load(run / "last.pt")
     assert state["env_steps"] >= sum(int(r["steps"]) for r in table)
     assert state["updates"] == state["env_steps"] - 15  # one update per env step once a minibatch is stored
 
@@ -557,7 +560,7 @@ def test_td3_run_resumes_bit_for_bit(tmp_path):
     resumed = train(["--resume", split, "--episodes", "12"])
     assert resumed.returncode == 0, resumed.stderr
     assert without_wall_clock(rows(whole)) == without_wall_clock(rows(split))
-    a, b = (torch.load(run / "last.pt", weights_only=False)["agent"] for run in (whole, split))
+    a, b = (safe_pt.load(run / "last.pt")["agent"] for run in (whole, split))
     assert {"critic2", "target_critic2"} <= a.keys() and a["updates_done"] == b["updates_done"] > 0
     for net in ("actor", "critic", "critic2", "target_actor", "target_critic", "target_critic2"):
         assert all(torch.equal(a[net][k], b[net][k]) for k in a[net])
@@ -630,7 +633,7 @@ def test_resuming_a_checkpoint_of_another_format_is_refused(reference, tmp_path,
 
     other = tmp_path / "other"
     shutil.copytree(reference, other)
-    state = torch.load(other / "last.pt", weights_only=False)
+    state = safe_pt.load(other / "last.pt")
     torch.save({**state, "format": "abts-train-1"}, other / "last.pt")
     assert main(["--resume", str(other), "--episodes", str(EPISODES + 4)]) == 2
     assert "not an abts-train checkpoint (expected format 'abts-train-2')" in _error_line(capsys)

@@ -1,7 +1,7 @@
 """A trained policy as a file and a callable (public as ``abts.policy.load(path)``).
 
 A policy file (or the ``"policy"`` entry of a training checkpoint) is a dict
-saved with ``torch.save``:
+saved with ``torch.save`` and read without running code (:mod:`abts.safe_pt`):
 
 ====================  ==========================================================
 ``format``            ``"abts-policy-1"``
@@ -25,11 +25,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from abts import atomic
+from abts import atomic, safe_pt
 from abts.agent.actor_critic import Actor
 from abts.control.wrappers import ShieldedPolicy
 from abts.data import SCENARIOS_DIR
 from abts.envs.observation import PAPER, features_per_step, layout_for, project
+from abts.safe_pt import UnsafeFileError
 from abts.world.scenario import Scenario, load_scenario
 
 FORMAT = "abts-policy-1"
@@ -144,12 +145,19 @@ def describe_scenario(
 
 
 def from_dict(data: dict, path: Path | None = None) -> Policy:
-    if data.get("format") != FORMAT:
-        raise PolicyError(f"{path or 'policy'}: not an abts policy (format {data.get('format')!r}, expected {FORMAT!r})")
-    scale = np.asarray(data["obs_scale"], dtype=np.float32)
-    actor = Actor(scale, tuple(data["hidden"]))
-    actor.load_state_dict({"obs_scale": actor.obs_scale, **data["actor_state"]})  # obs_scale fills a missing buffer
-    return Policy(actor.eval(), data["scenario"], data.get("config", {}), path)
+    """The policy of a policy file's dict; one :class:`PolicyError` line for anything else."""
+    label = path or "policy"
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        found = data.get("format") if isinstance(data, dict) else type(data).__name__
+        raise PolicyError(f"{label}: not an abts policy (format {found!r}, expected {FORMAT!r})")
+    try:
+        scale = np.asarray(data["obs_scale"], dtype=np.float32)
+        actor = Actor(scale, tuple(data["hidden"]))
+        actor.load_state_dict({"obs_scale": actor.obs_scale, **data["actor_state"]})  # obs_scale fills a missing buffer
+        return Policy(actor.eval(), dict(data["scenario"]), dict(data.get("config", {})), path)
+    except (KeyError, TypeError, ValueError, RuntimeError) as err:  # a damaged or hand-made file
+        first = (str(err).strip().splitlines() or [type(err).__name__])[0]
+        raise PolicyError(f"{label}: a damaged abts policy ({type(err).__name__}: {first[:160]})") from None
 
 
 def load(path: str | Path, scenario: Scenario | None = None, shield: bool = False):
@@ -163,26 +171,15 @@ def load(path: str | Path, scenario: Scenario | None = None, shield: bool = Fals
     if not path.is_file():
         raise PolicyError(f"{path}: policy file not found")
     try:
-        data = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:  # torch raises many kinds for a corrupt or foreign file
-        raise PolicyError(f"{path}: {_unreadable(err)}") from None
-    if not isinstance(data, dict):
-        raise PolicyError(f"{path}: not an abts policy file")
+        data = safe_pt.load(path, "policy file")
+    except UnsafeFileError as err:
+        raise PolicyError(str(err)) from None
     policy = from_dict(data.get("policy", data), path)
     if scenario is not None:
         policy.check_compatible(scenario)
     if not shield:
         return policy
     return ShieldedPolicy(policy, scenario or _trained_scenario(policy))
-
-
-def _unreadable(err: Exception) -> str:
-    """One line on why torch could not read a file (its own messages run to several lines)."""
-    text = str(err)
-    if "central directory" in text or "zip archive" in text or isinstance(err, EOFError):
-        return "truncated or corrupt policy file (torch finds no complete archive in it)"
-    first = text.strip().splitlines()[0] if text.strip() else type(err).__name__
-    return f"cannot read policy file ({type(err).__name__}: {first[:160]})"
 
 
 def _trained_scenario(policy: Policy) -> Scenario:

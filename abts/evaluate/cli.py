@@ -14,6 +14,7 @@ import argparse
 import csv
 import dataclasses
 import io
+import itertools
 import json
 import os
 import shutil
@@ -362,13 +363,15 @@ def _cell(value) -> str:
     return str(value)
 
 
-def csv_text(header: list[str], rows: list[dict]) -> str:
+def csv_lines(header: list[str], rows):
+    """The CSV's lines one at a time: a long campaign's whole text at once would be a second copy of its rows."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(header)
-    for row in rows:
-        writer.writerow([_cell(row.get(column)) for column in header])
-    return buffer.getvalue()
+    for values in itertools.chain([header], ([_cell(row.get(column)) for column in header] for row in rows)):
+        writer.writerow(values)
+        yield buffer.getvalue()
+        buffer.seek(0)
+        buffer.truncate()
 
 
 def versions() -> dict:
@@ -459,7 +462,23 @@ def run(argv) -> int:
         f"\n{len(cases)} cases × {len(labels)} policies in {elapsed:.1f} s ({len(cases) / elapsed:.0f} cases/s); "
         f"results in {out}"
     )
-    return 0
+    return report_errors(rows, labels[0], len(cases))
+
+
+def report_errors(rows: list[dict], first_label: str, cases: int) -> int:
+    """Exit status 1, with one line on stderr, if the simulation raised on some cases (their rows have outcome
+    ``error``; the other cases completed and every output is written); 0 otherwise."""
+    from abts.evaluate.metrics import ERROR
+
+    failed = [r for r in rows if r["policy"] == first_label and r["outcome"] == ERROR]
+    if not failed:
+        return 0
+    print(
+        f"abts-eval: error: the simulation raised on {len(failed)} of {cases} cases (first: case {failed[0]['case']}, "
+        f"{failed[0]['error']}); their rows have outcome 'error', summary.json lists them, the rest completed",
+        file=sys.stderr,
+    )
+    return 1
 
 
 def _without(argv, names: tuple[str, ...]) -> list[str]:
@@ -592,12 +611,14 @@ def play(spec, cases, options, out: Path):
 def write_tables(out: Path, argv, options, scenario, network, spec, source: str, cases, policies, rows, elapsed) -> str:
     """episodes.csv (one row per case and policy), summary.json and compare.md; returns compare.md's text."""
     from abts.evaluate import metrics
+    from abts.evaluate.metrics import ERROR
 
     labels = [label for label, _ in policies]
-    atomic.write_text(out / "episodes.csv", csv_text(metrics.episode_columns(scenario, sites=not network.generated), rows))
+    atomic.write_lines(out / "episodes.csv", csv_lines(metrics.episode_columns(scenario, sites=not network.generated), rows))
     summary = metrics.summarise(rows, labels, scenario.on_gap)
     # whether a case is avoidable or drivable is the case's, not the policy's: read off the first policy's rows
-    avoidable, drivable = (sum(r[key] for r in rows if r["policy"] == labels[0]) for key in ("avoidable", "drivable"))
+    avoidable, drivable = (sum(bool(r[key]) for r in rows if r["policy"] == labels[0]) for key in ("avoidable", "drivable"))
+    errors = [{"case": r["case"], "error": r["error"]} for r in rows if r["policy"] == labels[0] and r["outcome"] == ERROR]
     report = {
         "scenario": scenario.name,
         "net": spec.net,
@@ -612,6 +633,7 @@ def write_tables(out: Path, argv, options, scenario, network, spec, source: str,
             "sumo": options.sumo_seed,
         },
         "policies": {label: {"source": src, **summary[label]} for label, src in policies},
+        "errors": errors,
         "oracle": list(baselines.ORACLE),
         "workers": options.workers,
         "ray": options.ray,
@@ -621,7 +643,7 @@ def write_tables(out: Path, argv, options, scenario, network, spec, source: str,
         "versions": versions(),
         "command": ["abts-eval", *argv],
     }
-    points = ncap_points(options, rows, labels)
+    points = None if errors else ncap_points(options, rows, labels)  # a test point that raised has no colour
     if points:
         report["ncap"] = points
     atomic.write_text(out / "summary.json", json.dumps(report, indent=2) + "\n")
@@ -658,6 +680,8 @@ def write_plots(out: Path, scenario, shown, results, rows, labels) -> None:
     trajectory_rows = []
     by_case = {case_rows[0]["case"]: (case_rows, traces) for _, case_rows, traces in results if traces}
     for name, case in {case.case: case for case in shown}.items():
+        if name not in by_case:  # the simulation raised on it: no trace
+            continue
         case_rows, traces = by_case[name]
         plots.trajectory(out / f"trajectory_{_label(name)}.png", case, traces, {r["policy"]: r for r in case_rows}, scenario)
         for label, trace in traces.items():
@@ -665,7 +689,7 @@ def write_plots(out: Path, scenario, shown, results, rows, labels) -> None:
                 trajectory_rows.append({"case": name, "policy": label, **{k: v[i] for k, v in trace.items()}})
     if trajectory_rows:
         header_cols = ["case", "policy", *[k for k in trajectory_rows[0] if k not in ("case", "policy")]]
-        atomic.write_text(out / "trajectories.csv", csv_text(header_cols, trajectory_rows))
+        atomic.write_lines(out / "trajectories.csv", csv_lines(header_cols, trajectory_rows))
     plots.outcome_map(out / "outcome_map.png", rows, labels, scenario)
 
 

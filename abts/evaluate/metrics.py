@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -125,6 +126,36 @@ def episode_columns(scenario: Scenario, sites: bool = False) -> list[str]:
     return [*named, *physical, "case", "policy", "outcome", "avoidable", "drivable", *METRIC_COLUMNS, *lead]
 
 
+class Row(Mapping):
+    """An episodes.csv row as abts-eval holds it until it writes the outputs: its values in one tuple, its keys
+    shared with every row of the same columns.  A dict row costs about 1.4 kB; this one about 0.6 kB, which is
+    what a 20 000-case campaign's memory grows by (tools/soak.py)."""
+
+    __slots__ = ("_index", "_values")
+    _INDEXES: dict[tuple, dict] = {}
+
+    def __init__(self, row: dict):
+        keys = tuple(row)
+        self._index = Row._INDEXES.setdefault(keys, {key: i for i, key in enumerate(keys)})
+        self._values = tuple(row.values())
+
+    def __getitem__(self, key):
+        return self._values[self._index[key]]
+
+    def __iter__(self):
+        return iter(self._index)
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+    def __repr__(self) -> str:
+        return f"Row({dict(self)!r})"
+
+
+ERROR = "error"
+"""The outcome of a case whose simulation raised (:func:`abts.evaluate.runner.error_rows`): no metrics, no rate."""
+
+
 def episode_row(case: Case, policy: str, avoidable: bool, drivable: bool, metrics: dict) -> dict:
     """``avoidable``: a constant escape of the oracle avoids the collision; ``drivable``: some plan drives the case
     safely (no collision, early stop or high speed; :meth:`abts.evaluate.runner.Worker.classify`)."""
@@ -148,10 +179,13 @@ def summarise(rows: list[dict], policies: list[str], static: bool) -> dict:
     intersection (``cleared_rate`` of them): an episode that ends first (collision, high
     speed, the time limit) has no time to clear.  So two policies' medians can be over
     different cases; compare them on the cases both cleared (``paired_time_to_clear``).
+
+    A case whose simulation raised (outcome ``error``) is counted under ``errors`` and left out of every rate.
     """
     summary = {}
     for policy in policies:
-        mine = [r for r in rows if r["policy"] == policy]
+        failed = sum(r["policy"] == policy and r["outcome"] == ERROR for r in rows)
+        mine = [r for r in rows if r["policy"] == policy and r["outcome"] != ERROR]
         n = len(mine)
         avoidable = [r for r in mine if r["avoidable"]]
         drivable = [r for r in mine if r.get("drivable")]
@@ -162,6 +196,7 @@ def summarise(rows: list[dict], policies: list[str], static: bool) -> dict:
 
         summary[policy] = {
             "episodes": n,
+            "errors": failed,
             "collision_rate": rate("collision"),
             "avoidable_cases": len(avoidable),
             "avoidable_collision_rate": rate("collision", avoidable),
@@ -191,6 +226,7 @@ def summarise(rows: list[dict], policies: list[str], static: bool) -> dict:
 
 COMPARE_ROWS = (
     ("episodes", "episodes", "{:d}"),
+    ("errors", "cases the simulation raised on (left out of every rate)", "{:d}"),
     ("collision_rate", "collision rate", "{:.1%}"),
     ("avoidable_collision_rate", "collision rate on avoidable cases", "{:.1%}"),
     ("unavoidable_collisions", "collisions on unavoidable cases", "{:d}"),
@@ -220,15 +256,21 @@ def paired_time_to_clear(rows: list[dict], policy: str, reference: str) -> dict:
     return {"cases": len(both), policy: _median([t[policy] for t in both]), reference: _median([t[reference] for t in both])}
 
 
+SHOWN_IF_ANY = {"errors"}
+"""compare.md's rows shown only where some policy has a non-zero value."""
+
+
 def compare_table(summary: dict, policies: list[str]) -> str:
     """Markdown: one column per policy, one row per summary metric that applies to the scenario."""
     lines = ["| metric | " + " | ".join(policies) + " |", "|---|" + "---:|" * len(policies)]
     for key, label, fmt in COMPARE_ROWS:
-        if all(summary[policy][key] is None for policy in policies):
+        if all(summary[policy].get(key) in (None, 0) for policy in policies) and key in SHOWN_IF_ANY:
+            continue  # no errors: no row
+        if all(summary[policy].get(key) is None for policy in policies):
             continue  # e.g. the final gap at the intersection, clearing the intersection in scenario 1
         cells = []
         for policy in policies:
-            value = summary[policy][key]
+            value = summary[policy].get(key)
             cells.append("–" if value is None else fmt.format(value))
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

@@ -10,12 +10,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from abts import atomic
+from abts.evaluate.metrics import ERROR
 
 OUTCOME_STYLE = {
     "collision": ("tab:red", "x"),
     "early_stop": ("tab:orange", "v"),
     "high_speed": ("tab:purple", "^"),
     "safe": ("tab:green", "o"),
+    ERROR: ("tab:gray", "s"),  # the simulation raised on the case
 }
 
 

@@ -35,7 +35,7 @@ import numpy as np
 from abts.control import baselines, wrappers
 from abts.envs.observation import RICHEST
 from abts.evaluate.geometry import box_view
-from abts.evaluate.metrics import Trace, episode_metrics, episode_row
+from abts.evaluate.metrics import ERROR, Row, Trace, episode_metrics, episode_row
 from abts.world.case import Case
 from abts.world.generate import REAL_TIME_DELAY_MS
 
@@ -130,15 +130,36 @@ def case_rows(spec: EvalSpec, case: Case, classes: tuple[bool, bool], metrics: d
     return [episode_row(case, label, *classes, metrics[label]) for label, _ in spec.policies]
 
 
+def error_rows(spec: EvalSpec, case: Case, err: Exception) -> list[dict]:
+    """episodes.csv's rows of a case that raised: outcome :data:`abts.evaluate.metrics.ERROR`, no metrics, and the
+    one-line message under ``error`` (summary.json's ``errors``)."""
+    first = (str(err).strip().splitlines() or [""])[0]
+    message = f"{type(err).__name__}: {first[:200]}".rstrip(": ")
+    return [
+        {**case.values(), "case": case.case, "policy": label, "outcome": ERROR, "avoidable": None, "drivable": None}
+        | {"error": message}
+        for label, _ in spec.policies
+    ]
+
+
 class Worker:
     """One process's environment and policies; plays whole cases (requested policies, the oracle, and the
     plans that show a case drivable)."""
 
     def __init__(self, spec: EvalSpec):
+        self.spec = spec
+        self.env = self._new_env()
+        self.scenario = self.env.scenario
+        self.policies = {label: make_policy(source, self.scenario) for label, source in spec.policies}
+        self.oracle = {name: baselines.make_builtin(name, self.scenario) for name in baselines.ORACLE}
+        self.plans = baselines.drivable_plans(self.scenario)
+        self._pending: tuple[Path, Path] | None = None  # FCD written to tmp, complete after the next reload
+
+    def _new_env(self):
         from abts.envs.env import AbtsEnv
 
-        self.spec = spec
-        self.env = AbtsEnv(
+        spec = self.spec
+        return AbtsEnv(
             net=spec.net,
             scenario=spec.scenario,
             sumo_seed=spec.sumo_seed,
@@ -148,11 +169,19 @@ class Worker:
             zone=spec.zone,
             observation=RICHEST,  # each learned policy takes its own layout's features of it
         )
-        self.scenario = self.env.scenario
-        self.policies = {label: make_policy(source, self.scenario) for label, source in spec.policies}
-        self.oracle = {name: baselines.make_builtin(name, self.scenario) for name in baselines.ORACLE}
-        self.plans = baselines.drivable_plans(self.scenario)
-        self._pending: tuple[Path, Path] | None = None  # FCD written to tmp, complete after the next reload
+
+    def _restart_after(self, case: Case, err: Exception) -> list[dict]:
+        """The error rows of a case that raised (:func:`error_rows`), after a new simulation replaces the one it
+        left in an unknown state.  Closing the old one completes the previous case's FCD; this case's is dropped."""
+        try:
+            self.env.close()
+        except Exception:  # the simulation that raised may not close cleanly either; the new one replaces it
+            pass
+        self._finish_fcd()
+        for label, _ in self.spec.policies if self.spec.fcd_dir else ():
+            Path(self.spec.fcd_dir, f".{fcd_name(case.case, label)}.{os.getpid()}.tmp").unlink(missing_ok=True)
+        self.env = self._new_env()
+        return error_rows(self.spec, case, err)
 
     def _finish_fcd(self) -> None:
         if self._pending is not None:
@@ -211,11 +240,27 @@ class Worker:
         return metrics, traces or None
 
     def run_batch(self, items):
+        """[(index, rows, traces)] of ``items`` [(index, case)].  A case whose simulation raises gets error rows
+        (outcome ``error``) and a new simulation; the batch's other cases complete."""
         # The oracle's episodes of the whole batch come first, so the recorded episodes follow one
         # another: each recording's reload then also closes the previous file (one reload per episode).
-        classes = [self.classify(case) for _, case in items]
+        classes, failed = {}, {}
+        for index, case in items:
+            try:
+                classes[index] = self.classify(case)
+            except Exception as err:  # SUMO or a policy raised in this case: report it, play the others
+                failed[index] = self._restart_after(case, err)
+        results = []
         try:
-            return [self.run_case(index, case, known) for (index, case), known in zip(items, classes)]
+            for index, case in items:
+                if index not in failed:
+                    try:
+                        results.append(self.run_case(index, case, classes[index]))
+                        continue
+                    except Exception as err:
+                        failed[index] = self._restart_after(case, err)
+                results.append((index, failed[index], None))
+            return results
         finally:
             if self._pending is not None:
                 self.env.flush_fcd()
@@ -245,6 +290,12 @@ def close_local_worker() -> None:
         _WORKER = None
 
 
+def compact(batch: list) -> list:
+    """A batch's results with its rows held as :class:`abts.evaluate.metrics.Row` (a long campaign holds every row
+    until it writes episodes.csv)."""
+    return [(index, [Row(row) for row in rows], traces) for index, rows, traces in batch]
+
+
 def batches(cases: list[Case], workers: int) -> list[list[tuple[int, Case]]]:
     """Consecutive chunks, about four per worker (load balance) but at most BATCH_MAX_CASES cases each."""
     size = max(1, min(BATCH_MAX_CASES, math.ceil(len(cases) / (4 * max(workers, 1)))))
@@ -263,7 +314,7 @@ def run_all(spec: EvalSpec, cases: list[Case], workers: int, use_ray: bool = Fal
         done = {}
         try:
             for bid, items in chunks.items():
-                done[bid] = run_batch(spec, items)
+                done[bid] = compact(run_batch(spec, items))
                 if progress:
                     progress(len(items))
         finally:
@@ -356,8 +407,8 @@ def _run_pool(spec, chunks, workers, progress):
             futures = {pool.submit(run_batch, spec, items): bid for bid, items in pending.items()}
             try:
                 for future in as_completed(futures):
-                    bid = futures[future]
-                    done[bid] = future.result()
+                    bid = futures.pop(future)  # the future holds its result as long as it is referenced
+                    done[bid] = compact(future.result())
                     del pending[bid]
                     if progress:
                         progress(len(chunks[bid]))
@@ -366,7 +417,7 @@ def _run_pool(spec, chunks, workers, progress):
                 # Batches that finished before the pool broke keep their results; the rest run again.
                 for future, bid in futures.items():
                     if bid in pending and future.done() and not future.cancelled() and future.exception() is None:
-                        done[bid] = future.result()
+                        done[bid] = compact(future.result())
                         del pending[bid]
                 if restarts > MAX_POOL_RESTARTS:
                     raise EvalError(f"worker processes died {restarts} times; {len(pending)} batch(es) unfinished") from None
@@ -393,7 +444,7 @@ def _run_ray(spec, chunks, workers, progress):
             ready, waiting = ray.wait(waiting, num_returns=1)
             for ref in ready:
                 bid = refs[ref]
-                done[bid] = ray.get(ref)
+                done[bid] = compact(ray.get(ref))
                 if progress:
                     progress(len(chunks[bid]))
         return done

@@ -31,10 +31,22 @@ def read_csv(path: Path) -> list[dict]:
         return list(csv.DictReader(handle))
 
 
-def torch_load(path: Path) -> dict:
-    import torch
+def checkpoint_entry(path: Path, *keys: str):
+    """``checkpoint[keys[0]][keys[1]]…`` of a run's checkpoint, read without running code; a file that is refused
+    or lacks the entry is a one-line :class:`RunError`."""
+    from abts.safe_pt import UnsafeFileError, load
 
-    return torch.load(path, map_location="cpu", weights_only=False)
+    try:
+        value = load(path, "checkpoint")
+    except UnsafeFileError as err:
+        raise RunError(str(err)) from None
+    except FileNotFoundError:
+        raise RunError(f"{path}: no such checkpoint") from None
+    for key in keys:
+        if not isinstance(value, dict) or key not in value:
+            raise RunError(f"{path}: not an abts-train checkpoint (it has no {'/'.join(keys)})")
+        value = value[key]
+    return value
 
 
 def run_state(path: Path) -> str:
@@ -46,7 +58,7 @@ def run_state(path: Path) -> str:
     if not (path / "last.pt").exists() or not (path / "config.json").exists():
         return "new"
     wanted = json.loads((path / "config.json").read_text())["episodes"]
-    done = torch_load(path / "last.pt")["episodes_done"]
+    done = checkpoint_entry(path / "last.pt", "episodes_done")
     return "done" if done >= wanted else "partial"
 
 

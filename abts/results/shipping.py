@@ -16,7 +16,7 @@ from pathlib import Path
 
 from abts.results.bar import SELECTION, choose
 from abts.results.folders import ROOT, Folders, bin_path, net
-from abts.results.runs import finished_runs, read_csv, torch_load
+from abts.results.runs import checkpoint_entry, finished_runs, read_csv
 
 
 def run_candidates(run: Path, count: int) -> list[tuple[int, Path]]:
@@ -30,7 +30,7 @@ def run_candidates(run: Path, count: int) -> list[tuple[int, Path]]:
     from abts.training.run_folder import eval_policy_path
     from abts.training.train import best_key
 
-    best = [(torch_load(run / "best.pt")["best"]["episode"], run / "best.pt")]
+    best = [(checkpoint_entry(run / "best.pt", "best", "episode"), run / "best.pt")]
     if count == 1:
         return best
     best_by = json.loads((run / "config.json").read_text()).get("best_by", "success")  # runs before --best-by: success

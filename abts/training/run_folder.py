@@ -19,17 +19,16 @@ file except the append-only CSVs is written to a temporary file and renamed.
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 from pathlib import Path
 
 import numpy as np
-import torch
 
-from abts import atomic
+from abts import atomic, safe_pt
 from abts.agent.ddpg import DDPG
 from abts.control.policy import from_dict as policy_from_dict
 from abts.envs.rules import OUTCOMES
+from abts.safe_pt import UnsafeFileError
 from abts.training.config import TrainConfig, flag
 from abts.world.scenario import Scenario
 
@@ -211,12 +210,12 @@ class RunFolder:
 # -- checkpoints -------------------------------------------------------------------------------------
 
 
-def read_checkpoint(path: Path, data: bytes | None = None):
-    """The object in a checkpoint file (``data``: its bytes, if already read)."""
+def read_checkpoint(path: Path, data: bytes | None = None) -> dict:
+    """The dict in a checkpoint file (``data``: its bytes, if already read), read without running code."""
     try:
-        return torch.load(io.BytesIO(data) if data is not None else path, map_location="cpu", weights_only=False)
-    except Exception as err:  # a foreign or damaged file; torch raises many kinds
-        raise TrainError(f"{path}: cannot read checkpoint ({type(err).__name__}: {err})") from None
+        return safe_pt.load(path, "checkpoint", data)
+    except UnsafeFileError as err:
+        raise TrainError(str(err)) from None
 
 
 def checkpoint_format(state) -> str | None:
@@ -248,8 +247,11 @@ def repair_best(out: Path, state: dict) -> None:
         return
     best = out / "best.pt"
     try:
-        held = torch.load(best, map_location="cpu", weights_only=False, mmap=True).get("episodes_done")
-    except Exception:  # missing, damaged or foreign: last.pt holds the state it should hold
+        held = safe_pt.load(best, "checkpoint").get("episodes_done")
+    except (
+        UnsafeFileError,
+        FileNotFoundError,
+    ):  # missing, damaged, foreign or hostile: last.pt holds the state it should hold
         held = None
     if held != done:
         atomic.write_bytes(best, (out / "last.pt").read_bytes())

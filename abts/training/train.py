@@ -636,6 +636,14 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: aborted; resume from the last checkpoint with: {PROG} --resume {out}", file=sys.stderr)
         return 130
+    except OSError as err:  # a full disk: atomic writes leave each file as it was before the failed write
+        where = err.filename or out
+        print(
+            f"{PROG}: error: {where}: cannot write ({err.strerror or err}); the run folder keeps its last complete "
+            f"checkpoint: free space, then {PROG} --resume {out}",
+            file=sys.stderr,
+        )
+        return 1
     finally:
         trainer.close()
     if status == 130:
