@@ -10,11 +10,11 @@ from gymnasium.utils.env_checker import check_env
 
 import abts  # noqa: F401  (registers the ids)
 from abts.control.baselines import make_builtin
+from abts.control.geometry import box_view
 from abts.control.shield import Shield
 from abts.envs.cases import sample_cases
 from abts.envs.env import AbtsEnv
 from abts.envs.protocols import protocol_cases
-from abts.evaluate.geometry import box_view
 from abts.world import lead
 from abts.world.case import CaseError, case_from_mapping, case_ttc_s
 from abts.world.scenario import ScenarioError, load_scenario, scenario_from_dict

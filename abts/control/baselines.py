@@ -2,7 +2,7 @@
 
 Every policy has ``reset(case, info)`` and ``act(obs, info, view) -> action`` where
 ``action`` is the agent's value in [-1, 1], ``info`` is the environment's info dict
-and ``view`` the scenario-2 box geometry (:mod:`abts.evaluate.geometry`, ``None`` in
+and ``view`` the scenario-2 box geometry (:mod:`abts.control.geometry`, ``None`` in
 scenario 1).  Controllers that think in accelerations (IDM, the AEB) turn them into
 an action with :func:`abts.world.vehicle.action_for_acceleration`, the inverse of
 the vehicle model, so they brake and drive exactly as hard as the agent

@@ -15,7 +15,13 @@ saved with ``torch.save`` and read without running code (:mod:`abts.safe_pt`):
                       the paper's, 4); a policy trained on a mixture has kind ``"unified"`` and lists its
                       ``"scenarios"``
 ``config``            the resolved training configuration (a plain dict)
+``residual``          optional: ``{"base": "idm", "scale": 0.5}`` for a policy trained as a residual on a rule
+                      (``abts-train --residual``): it drives as ``clip(rule + scale · actor, -1, 1)``
+                      (:class:`abts.control.wrappers.Residual`); absent: the actor drives alone
 ====================  ==========================================================
+
+A :class:`Policy` called on observations gives its actor's output; for a residual policy that is the residual,
+and the controller of :func:`abts.control.wrappers.learned` (or ``load(..., shield=True)``) adds the rule.
 """
 
 from __future__ import annotations
@@ -27,7 +33,7 @@ import torch
 
 from abts import atomic, safe_pt
 from abts.agent.actor_critic import Actor
-from abts.control.wrappers import ShieldedPolicy
+from abts.control.wrappers import RESIDUAL_BASES, ShieldedPolicy
 from abts.data import SCENARIOS_DIR
 from abts.envs.observation import PAPER, features_per_step, layout_for, project
 from abts.safe_pt import UnsafeFileError
@@ -46,12 +52,14 @@ class Policy:
     """Maps an observation (shape (steps · F,), F features per step of its layout) or a batch (N, steps · F) to
     actions in [-1, 1]."""
 
-    def __init__(self, actor: Actor, scenario: dict, config: dict, path: Path | None = None):
+    def __init__(self, actor: Actor, scenario: dict, config: dict, path: Path | None = None, residual: dict | None = None):
+        """``residual``: ``{"base", "scale"}`` of a policy trained as a residual on a rule; None: the actor drives."""
         self.actor = actor
         self.scenario = dict(scenario)
         self.config = dict(config)
         self.path = path
         self.obs_dim = actor.obs_dim
+        self.residual = None if residual is None else {"base": str(residual["base"]), "scale": float(residual["scale"])}
 
     @property
     def observes_friction(self) -> bool:
@@ -95,7 +103,7 @@ class Policy:
         return action[0] if single else action
 
     def to_dict(self) -> dict:
-        return {
+        data = {
             "format": FORMAT,
             "actor_state": self.actor.state_dict(),
             "hidden": self.actor.hidden,
@@ -103,6 +111,7 @@ class Policy:
             "scenario": self.scenario,
             "config": self.config,
         }
+        return data if self.residual is None else data | {"residual": dict(self.residual)}
 
     def check_compatible(self, scenario: Scenario, where: str = "") -> None:
         """Refuse a scenario of another kind or observation layout, with a clear message."""
@@ -150,11 +159,16 @@ def from_dict(data: dict, path: Path | None = None) -> Policy:
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         found = data.get("format") if isinstance(data, dict) else type(data).__name__
         raise PolicyError(f"{label}: not an abts policy (format {found!r}, expected {FORMAT!r})")
+    residual = data.get("residual")
+    base = residual.get("base") if isinstance(residual, dict) else residual
+    if residual is not None and base not in RESIDUAL_BASES:
+        known = ", ".join(RESIDUAL_BASES)
+        raise PolicyError(f"{label}: a residual on {base!r}, which this abts does not know (it knows {known})")
     try:
         scale = np.asarray(data["obs_scale"], dtype=np.float32)
         actor = Actor(scale, tuple(data["hidden"]))
         actor.load_state_dict({"obs_scale": actor.obs_scale, **data["actor_state"]})  # obs_scale fills a missing buffer
-        return Policy(actor.eval(), dict(data["scenario"]), dict(data.get("config", {})), path)
+        return Policy(actor.eval(), dict(data["scenario"]), dict(data.get("config", {})), path, residual)
     except (KeyError, TypeError, ValueError, RuntimeError) as err:  # a damaged or hand-made file
         first = (str(err).strip().splitlines() or [type(err).__name__])[0]
         raise PolicyError(f"{label}: a damaged abts policy ({type(err).__name__}: {first[:160]})") from None

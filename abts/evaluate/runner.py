@@ -33,8 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from abts.control import baselines, wrappers
+from abts.control.geometry import box_view
 from abts.envs.observation import RICHEST
-from abts.evaluate.geometry import box_view
 from abts.evaluate.metrics import ERROR, Row, Trace, episode_metrics, episode_row
 from abts.world.case import Case
 from abts.world.generate import REAL_TIME_DELAY_MS
@@ -88,7 +88,7 @@ def make_policy(source: str, scenario):
     # One observation at a time: torch's intra-op threads only spin against the other workers
     # (docs/experiments.md).
     torch.set_num_threads(1)
-    return wrappers.Learned(load(source, scenario))
+    return wrappers.learned(load(source, scenario), scenario)
 
 
 def play(env, case: Case, policy, fcd_path: str | None = None, trace=None) -> tuple[str, Trace]:
@@ -469,16 +469,17 @@ def play_cases(env, cases: list[Case], policy, shield: bool = False) -> list[tup
     if isinstance(env, VectorEnv):
         if shield:
             raise ValueError("play_cases: behind the filter the cases play one copy at a time (not a vector env)")
+        if getattr(policy, "residual", None) is not None:
+            raise ValueError("play_cases: a residual policy plays its rule one copy at a time (not a vector env)")
         return _play_copies(env, cases, policy)
-    learned, filtered = wrappers.Learned(policy), {}
+    controllers = {}
 
     def controller(case: Case):
-        if not shield:
-            return learned
         scenario = env.scenario_of(case) if hasattr(env, "scenario_of") else env.scenario
-        if scenario.name not in filtered:  # one filter per scenario (a mixture plays several)
-            filtered[scenario.name] = wrappers.Shielded(learned, scenario)
-        return filtered[scenario.name]
+        if scenario.name not in controllers:  # one per scenario (a mixture plays several): its filter, its rule
+            inner = wrappers.learned(policy, scenario)
+            controllers[scenario.name] = wrappers.Shielded(inner, scenario) if shield else inner
+        return controllers[scenario.name]
 
     # Over several networks (abts.envs.env.NetworkChoice), a network at a time: switching reloads SUMO.
     order = sorted(range(len(cases)), key=lambda i: str(cases[i].net or ""))

@@ -109,6 +109,15 @@ class TrainConfig(DDPGConfig):
     scenario_weights: str | None = None
     """How often a mixture's episodes play each scenario, as name=weight pairs (e.g. intersection=2); a scenario not
     named weighs 1. Unset: each scenario as often, whatever its number of networks (abts.envs.env.NetworkChoice)."""
+    residual: str | None = None
+    """Learn a residual on a rule (residual policy learning, Silver et al. 2018; Johannink et al. 2019; ours): idm,
+    the Intelligent Driver Model (abts.control.baselines.Idm). The environment applies clip(idm + residual_scale ·
+    actor, -1, 1) while the actor, its noise, the critic and the replay work on the residual; the policy file records
+    it, and abts-eval drives it as idm plus the residual. Unset: the actor drives alone (the paper's). Needs envs 1."""
+    residual_scale: float = 0.25
+    """Weight of the residual on the rule's action (see residual). Ours: at 0.25 the residual moves idm's command by
+    at most a quarter of the pedal (2 m/s² of brake), so idm's command stays the larger part; at 0.5, seed 0 alone
+    collided on 5.7 % of avoidable cases at abts's intersection, against 0.6 % at 0.25 (docs/experiments.md)."""
     observe_friction: bool = False
     """The agent also sees the road's friction μ: one input after the paper's 40, as from a road-condition estimate
     (ours; the paper's state has none). Saved in the policy, which then needs it wherever it drives."""
@@ -182,6 +191,10 @@ class TrainConfig(DDPGConfig):
         """The agent's settings (:class:`abts.agent.ddpg.DDPGConfig`) in this configuration."""
         return DDPGConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(DDPGConfig)})
 
+    def residual_spec(self) -> dict | None:
+        """What a policy file records of the residual: ``{"base", "scale"}``, or None without one."""
+        return None if self.residual is None else {"base": self.residual, "scale": self.residual_scale}
+
     def friction_range(self) -> tuple[float, float] | None:
         """(friction_min, friction_max), or None when the scenario files decide."""
         return None if self.friction_min is None else (self.friction_min, self.friction_max)
@@ -250,6 +263,13 @@ class TrainConfig(DDPGConfig):
         need(0 < self.tau <= 1, "tau", "must lie in (0, 1]")
         need(0 < self.noise_decay <= 1, "noise_decay", "must lie in (0, 1]")
         need(len(self.hidden) >= 1 and all(h >= 1 for h in self.hidden), "hidden", "must be positive layer sizes")
+        need(math.isfinite(self.residual_scale) and 0 < self.residual_scale <= 2, "residual_scale", "must lie in (0, 2]")
+        if self.residual is not None:
+            from abts.control.wrappers import RESIDUAL_BASES
+
+            need(self.residual in RESIDUAL_BASES, "residual", f"must be one of {', '.join(RESIDUAL_BASES)}")
+            if self.envs > 1:
+                raise ConfigError("--residual plays its rule one copy at a time: it needs --envs 1")
         if self.eval_shield and self.envs > 1:
             raise ConfigError("--eval-shield plays the evaluations one copy at a time: it needs --envs 1")
         if self.batch_size > self.buffer_size:
@@ -352,6 +372,8 @@ GROUPS = {
         "obs_scale_position_m",
         "obs_scale_velocity_mps",
         "observe_friction",
+        "residual",
+        "residual_scale",
     ),
     "environment": ("zone", "observation", "friction_min", "friction_max", "scenario_weights"),
     "exploration": (
@@ -396,17 +418,18 @@ def one_line(doc: str) -> str:
     return re.sub(r"\s*\((?:paper|ours)\b[^()]*(?:\([^()]*\)[^()]*)*\)", "", first).strip()
 
 
-def show(value) -> str:
-    """A field's value as typed on the command line (unset: 'scenario's')."""
+def show(value, name: str = "") -> str:
+    """A field's value as typed on the command line; unset: "the scenario file's" for the fields the scenario
+    file decides when unset (the reward weights, friction), else "unset"."""
     if value is None:
-        return "the scenario file's"
+        return "the scenario file's" if name in (*REWARD_FIELDS, "friction_min", "friction_max") else "unset"
     return ",".join(map(str, value)) if isinstance(value, tuple) else str(value)
 
 
 def defaults_text(name: str) -> str:
     """``default 200 (td3); paper 50``: the default preset's value, and the paper's where the paper states one."""
     default = getattr(preset(DEFAULT_PRESET), name)
-    text = f"default {show(default)} ({DEFAULT_PRESET})"
+    text = f"default {show(default, name)} ({DEFAULT_PRESET})"
     if name in PAPER_FIELDS:
         paper = getattr(TrainConfig(), name)
         text += f"; paper {0 if paper is None else show(paper)}"  # an unset reward term: the paper has none
@@ -428,7 +451,7 @@ def markdown() -> str:
     for group, fields in GROUPS.items():
         lines += [f"## {group}", "", "| flag | " + " | ".join(names) + " | meaning |", "|---|" + "---|" * len(names) + "---|"]
         for name in fields:
-            values = " | ".join(show(getattr(preset(p), name)) for p in names)
+            values = " | ".join(show(getattr(preset(p), name), name) for p in names)
             lines.append(f"| `{flag(name)}` | {values} | {docs.get(name, '')} |")
         lines.append("")
     return "\n".join(lines)

@@ -8,6 +8,10 @@ interface, so one copy runs the same loop as K, and makes the same random draws
 as a run of its own.  Every stored transition is followed by ``updates_per_step``
 updates once the buffer holds a minibatch (SB3's ``collect_rollouts``, CleanRL's
 one loop).
+
+With ``residual`` (``--residual idm``) the actor's action, noise included, is a residual: the environment (and the
+filter, with ``shield``) gets the rule's action plus the scaled residual (:class:`ResidualActions`), while the
+replay stores the residual, so the critic learns the value of the agent's own action.
 """
 
 from __future__ import annotations
@@ -19,6 +23,8 @@ import numpy as np
 from abts.agent.ddpg import DDPG
 from abts.agent.noise import OrnsteinUhlenbeckNoise
 from abts.agent.replay_buffer import ReplayBuffer
+from abts.control import wrappers
+from abts.control.geometry import box_view
 from abts.training.config import TrainConfig
 
 
@@ -39,6 +45,11 @@ class OneCopy:
     def playing(self):
         """The scenario of the episode under way (a mixture of networks plays one at a time)."""
         return getattr(self.env, "current", self.env).scenario
+
+    @property
+    def cases(self) -> list:
+        """The case of the episode under way (a list of one, as K copies would give K)."""
+        return [getattr(self.env, "current", self.env).case]
 
     @property
     def case_rngs(self) -> list[np.random.Generator]:
@@ -70,12 +81,45 @@ class OneCopy:
         self.env.close()
 
 
+def _copy(info: dict, i: int) -> dict:
+    """Copy ``i``'s values of a batched ``info`` (:meth:`OneCopy._batched` with ``full_info``)."""
+    return {key: value[i] for key, value in info.items()}
+
+
+class ResidualActions:
+    """The training side of a residual policy: one rule controller per copy and scenario, reset at each episode's
+    start with its case, turns the copies' residuals into the actions applied (:func:`abts.control.wrappers.compose`).
+    """
+
+    def __init__(self, base: str, scale: float, copies: int):
+        self.base, self.scale, self.copies = base, scale, copies
+        self._rules: dict[str, list] = {}
+
+    def _rules_for(self, scenario) -> list:
+        if scenario.name not in self._rules:
+            self._rules[scenario.name] = [wrappers.residual_base(self.base, scenario) for _ in range(self.copies)]
+        return self._rules[scenario.name]
+
+    def rule_actions(self, env, info: dict, live: np.ndarray, begun: np.ndarray) -> np.ndarray:
+        """The rule's actions (K, 1) of the ``live`` copies (0 for the others); ``begun``: copies whose episode
+        starts at this ``info`` (their rule is reset first)."""
+        rules = self._rules_for(getattr(env, "playing", env.scenario))
+        base = np.zeros((self.copies, 1), np.float32)
+        for i in np.flatnonzero(live):
+            one = _copy(info, i)
+            if begun[i]:
+                rules[i].reset(env.cases[i], one)
+            base[i, 0] = rules[i].act(None, one, box_view(one))
+        return base
+
+
 class Rollout:
     """Acts in the copies, stores transitions, runs the updates; owns the counters a checkpoint keeps."""
 
     def __init__(self, env, agent: DDPG, replay: ReplayBuffer, noise: OrnsteinUhlenbeckNoise, config: TrainConfig):
         self.env, self.agent, self.replay, self.noise, self.config = env, agent, replay, noise, config
         self._shields = {} if config.shield else None  # one safety filter per scenario (a mixture plays several)
+        self._residual = ResidualActions(config.residual, config.residual_scale, env.num_envs) if config.residual else None
         self.episodes_done = 0
         self.env_steps = 0
         self.updates = 0
@@ -150,15 +194,24 @@ class Rollout:
                 starting = np.zeros(k, bool)
                 returns, steps, overrides = np.zeros(k), np.zeros(k, np.int64), np.zeros(k, np.int64)
                 born_s, born_steps = np.full(k, time.perf_counter()), np.full(k, self.env_steps)
+                begun = np.ones(k, bool)  # copies whose episode starts at this step's observation
             tick = time.perf_counter()
             live = ~starting
             scale = self.noise_scale(self.episodes_done)
-            actions = self.explore(agent.act(obs), scale, live)
+            actions = stored = self.explore(agent.act(obs), scale, live)
+            if self._residual is not None:
+                rule = self._residual.rule_actions(env, info, live, begun)
+                actions = wrappers.compose(rule, stored, self._residual.scale)
             if self._shields is not None:
                 actions, overridden = self._shield().filter_batch(actions, info)
                 overrides[live] += overridden[live]
+                # The replay stores the action applied: a residual the filter replaced, as the residual it came to.
+                if self._residual is None:
+                    stored = actions
+                else:
+                    stored = np.where(overridden[:, None], wrappers.residual_of(actions, rule, self._residual.scale), stored)
             next_obs, reward, terminated, truncated, info = env.step(actions)
-            replay.add_batch(obs[live], actions[live], reward[live], next_obs[live], terminated[live])
+            replay.add_batch(obs[live], stored[live], reward[live], next_obs[live], terminated[live])
             n_live = int(live.sum())
             self._learn(n_live)
             self.env_steps += n_live
@@ -168,6 +221,7 @@ class Rollout:
             self.wall_clock_s += now - tick
             ended = np.flatnonzero((terminated | truncated) & live)
             self.noise.reset(starting)  # copies whose new episode began this step start the noise afresh
+            begun = starting.copy()
             starting[:] = False
             if len(ended):
                 actor_loss, critic_loss = agent.read_losses()

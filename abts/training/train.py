@@ -227,6 +227,7 @@ def make_env(config: TrainConfig, run: dict):
         )
     from abts.envs.env import AbtsEnv, NetworkChoice
 
+    full_info = config.shield or config.residual is not None  # the filter and the rule read the state
     if len(nets) > 1:
         return OneCopy(
             NetworkChoice(
@@ -236,11 +237,9 @@ def make_env(config: TrainConfig, run: dict):
                 scenario_weights=config.scenario_weight_map(),
                 **common,
             ),
-            full_info=config.shield,
+            full_info=full_info,
         )
-    return OneCopy(
-        AbtsEnv(net=nets[0], reward=reward, fast_case_share=config.fast_case_share, **common), full_info=config.shield
-    )
+    return OneCopy(AbtsEnv(net=nets[0], reward=reward, fast_case_share=config.fast_case_share, **common), full_info=full_info)
 
 
 def make_validation_env(config: TrainConfig, run: dict):
@@ -269,8 +268,8 @@ class _EvaluatedPolicy(Policy):
     the module's call (``nn.Sequential`` of 11 modules) costs several times the forward's arithmetic.
     """
 
-    def __init__(self, agent: DDPG, scenario: dict, config: dict):
-        super().__init__(agent.actor, scenario, config)
+    def __init__(self, agent: DDPG, scenario: dict, config: dict, residual: dict | None = None):
+        super().__init__(agent.actor, scenario, config, residual=residual)
         self._act = agent.act
 
     def __call__(self, obs) -> np.ndarray:
@@ -348,9 +347,10 @@ class Trainer:
         single = self.single_env
         mixture = single.scenario_names if getattr(single, "mixture", False) else None
         scenario = describe_scenario(self.scenario, self.config.observe_friction, mixture, self.config.observation)
+        residual = self.config.residual_spec()
         if evaluated:
-            return _EvaluatedPolicy(self.agent, scenario, info)
-        return Policy(self.agent.actor, scenario, info)
+            return _EvaluatedPolicy(self.agent, scenario, info, residual)
+        return Policy(self.agent.actor, scenario, info, residual=residual)
 
     def checkpoint(self) -> dict:
         r = self.rollout
