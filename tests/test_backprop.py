@@ -15,6 +15,8 @@ N = 16  # the paper's minibatch
 SCALE = [30.0, 30.0, 20.0, 20.0] * 10
 PAPER = DDPGConfig()
 TD3 = DDPGConfig(critics=2, target_noise=0.2, target_noise_clip=0.5, policy_delay=2, pre_activation_weight=0.01)
+CAPS = DDPGConfig(critics=2, target_noise=0.2, policy_delay=1, pre_activation_weight=0.01, caps_temporal=0.5, caps_spatial=0.3)
+TEMPORAL = DDPGConfig(caps_temporal=1.0)
 # float32 sums in another order: one update's weights agree to ~1e-8 (actor) and ~1e-6 (critic)
 TOLERANCE = dict(rtol=1e-4, atol=1e-5)
 
@@ -57,7 +59,7 @@ def assert_close(a: DDPG, b: DDPG, **tolerance) -> None:
         )
 
 
-@pytest.mark.parametrize("config", [PAPER, TD3], ids=["paper", "td3"])
+@pytest.mark.parametrize("config", [PAPER, TD3, CAPS, TEMPORAL], ids=["paper", "td3", "caps", "caps-temporal"])
 def test_each_update_matches_autograd_from_the_same_state(config):
     """300 updates; before each, the reference takes the hand-written agent's whole state, so each
     comparison is one update's (free-running, float rounding grows chaotically; see the next test)."""

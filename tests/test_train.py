@@ -814,3 +814,12 @@ def test_eval_shield_judges_the_policy_behind_the_filter(tmp_path):
     done = train([*SMALL, "--shield", "--eval-shield", "--episodes", 2, "--eval-every", 2, "--eval-cases", 4, "--out", run])
     assert done.returncode == 0, done.stderr
     assert json.loads((run / "config.json").read_text())["eval_shield"] is True and len(rows(run, "eval.csv")) == 1
+
+
+def test_caps_weights_are_checked_and_the_paper_has_none():
+    assert not preset("paper").caps and not preset("td3").caps
+    assert preset("td3", caps_temporal=1.0).agent_config().caps
+    with pytest.raises(ConfigError, match="--caps-temporal must be 0 or more"):
+        TrainConfig(caps_temporal=-1.0)
+    with pytest.raises(ConfigError, match="--caps-spatial-std must be a positive number"):
+        TrainConfig(caps_spatial_std=0.0)

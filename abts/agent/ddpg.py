@@ -36,6 +36,12 @@ A saturated tanh (|x| ≫ 1, the pedal pinned at full brake) passes almost no gr
 from the critic back to the actor, so a policy that brakes fully everywhere cannot
 learn where braking less would pay; the penalty keeps x where tanh still responds.
 
+And CAPS's two smoothness terms (Mysore et al., "Regularizing Action Policies for Smooth
+Control with Reinforcement Learning", ICRA 2021): ``caps_temporal=λ_T`` adds
+``λ_T·mean((π(s) − π(s'))²)`` over the minibatch's transitions, ``caps_spatial=λ_S`` adds
+``λ_S·mean((π(s) − π(s̃))²)`` with s̃ the scaled input plus Gaussian noise. CAPS states them
+as distances; the squares here give a gradient that vanishes as the actions meet.
+
 The noise draws from torch's global generator, which the trainer seeds and
 checkpoints, so a run stays reproducible and resumes bit for bit.
 
@@ -89,6 +95,20 @@ class DDPGConfig:
     pre_activation_weight: float = 0.0
     """Weight of the actor's pre-activation penalty (paper: 0). Adds w·mean(x²) of the pre-tanh output to the actor
     loss, which keeps tanh out of saturation."""
+    caps_temporal: float = 0.0
+    """Weight λ_T of CAPS's temporal smoothness term (Mysore et al. 2021; paper: 0). Adds λ_T·mean((π(s) − π(s'))²)
+    over the minibatch's transitions to the actor loss: the action changes little from one step to the next."""
+    caps_spatial: float = 0.0
+    """Weight λ_S of CAPS's spatial smoothness term (paper: 0). Adds λ_S·mean((π(s) − π(s̃))²), s̃ the scaled input
+    plus Gaussian noise of std caps_spatial_std: nearby states get nearby actions."""
+    caps_spatial_std: float = 0.05
+    """Std of the spatial term's input noise, in the scaled inputs' units (ours: 0.05, a few percent of their
+    range of about 1, as CAPS's σ on normalised observations)."""
+
+    @property
+    def caps(self) -> bool:
+        """Whether the actor loss has a CAPS smoothness term."""
+        return bool(self.caps_temporal or self.caps_spatial)
 
     @property
     def action_dim(self) -> int:
@@ -98,6 +118,8 @@ class DDPGConfig:
     def __post_init__(self) -> None:
         if self.critics not in (1, 2):
             raise ValueError(f"critics must be 1 (DDPG) or 2 (TD3), got {self.critics}")
+        if min(self.caps_temporal, self.caps_spatial) < 0 or self.caps_spatial_std <= 0:
+            raise ValueError("caps_temporal and caps_spatial must be ≥ 0 and caps_spatial_std > 0")
 
 
 def soft_update(targets: list[torch.Tensor], sources: list[torch.Tensor], tau: float) -> None:
@@ -162,6 +184,11 @@ class DDPG:
         self._next_obs_in = self._next_input[:, self._obs_columns]
         self._next_action_in = self._next_input[:, self._action_columns]
         self._actor_pass = Layers(self._actor_flat, 0, layers, self._obs_in)
+        if self.config.caps:  # CAPS: the actor on [s; s'; s + noise] in one pass, its gradients summed over all rows
+            self._caps_in = torch.empty(3 * n, obs_dim)
+            self._caps_pass = Layers(self._actor_flat, 0, layers, self._caps_in)
+            self._caps_grad = torch.empty(3 * n, self.config.action_dim)
+            self._caps_pre_grad = torch.empty(3 * n, self.config.action_dim)
         self._target_actor_pass = Layers(self._target_actor_flat, 0, layers, self._next_obs_in)
         self._critic_passes = [Layers(self._critic_flat, i * layers, layers, self._input) for i in range(self.config.critics)]
         self._target_critic_passes = [
@@ -237,22 +264,58 @@ class DDPG:
         if self.updates_done % c.policy_delay:
             return
         # 3. the actor step on −mean(critic(s, actor(s))), through the (updated) first critic
-        pre = self._actor_pass.forward()
-        action = torch.tanh(pre, out=self._action_in)
-        critic = self._critic_passes[0]
-        self._actor_loss_sum.sub_(critic.forward().sum(), alpha=1.0 / n)
-        action_grad = critic.backward(self._mean_grad, weights=False, input_columns=self._action_columns)
-        pre_grad = tanh_backward(action_grad, action, self._pre_grad)
-        if c.pre_activation_weight:
-            flat = self._pre_flat
-            self._actor_loss_sum.add_(torch.dot(flat, flat), alpha=c.pre_activation_weight / pre.numel())
-            pre_grad.add_(pre, alpha=2.0 * c.pre_activation_weight / pre.numel())
-        self._actor_pass.backward(pre_grad)
+        if c.caps:
+            self._caps_actor_step(n)
+        else:
+            pre = self._actor_pass.forward()
+            action = torch.tanh(pre, out=self._action_in)
+            critic = self._critic_passes[0]
+            self._actor_loss_sum.sub_(critic.forward().sum(), alpha=1.0 / n)
+            action_grad = critic.backward(self._mean_grad, weights=False, input_columns=self._action_columns)
+            pre_grad = tanh_backward(action_grad, action, self._pre_grad)
+            self._add_pre_activation_term(pre, pre_grad, self._pre_flat)
+            self._actor_pass.backward(pre_grad)
         adam_step(self.actor_optimizer)
         # 4. the soft updates of both targets
         self._target_actor_flat.data.lerp_(self._actor_flat.data, c.tau)
         self._target_critic_flat.data.lerp_(self._critic_flat.data, c.tau)
         self.actor_updates_since_read += 1
+
+    def _add_pre_activation_term(self, pre: torch.Tensor, pre_grad: torch.Tensor, flat: torch.Tensor) -> None:
+        """w·mean(x²) of the pre-tanh outputs ``pre`` into the loss sum, and its gradient into ``pre_grad``."""
+        w = self.config.pre_activation_weight
+        if w:
+            self._actor_loss_sum.add_(torch.dot(flat, flat), alpha=w / pre.numel())
+            pre_grad.add_(pre, alpha=2.0 * w / pre.numel())
+
+    def _caps_actor_step(self, n: int) -> None:
+        """The actor's gradient with CAPS's terms: one pass over the rows [s; s'; s̃] (s̃ = s + noise), then the
+        critic's gradient on the first n rows and each term's ±2λ·(π(s) − π(·))/n on its pair of row blocks."""
+        c = self.config
+        rows = self._caps_in
+        rows[:n].copy_(self._obs_in)
+        rows[n : 2 * n].copy_(self._next_obs_in)
+        if c.caps_spatial:
+            torch.randn(self._obs_in.shape, out=rows[2 * n :]).mul_(c.caps_spatial_std).add_(self._obs_in)
+        else:
+            rows[2 * n :].copy_(self._obs_in)  # unused: its term has weight 0
+        pre_all = self._caps_pass.forward()
+        action_all = torch.tanh(pre_all)
+        self._action_in.copy_(action_all[:n])
+        critic = self._critic_passes[0]
+        self._actor_loss_sum.sub_(critic.forward().sum(), alpha=1.0 / n)
+        grad = self._caps_grad
+        grad[:n] = critic.backward(self._mean_grad, weights=False, input_columns=self._action_columns)
+        grad[n:].zero_()
+        for weight, block in ((c.caps_temporal, slice(n, 2 * n)), (c.caps_spatial, slice(2 * n, 3 * n))):
+            if weight:
+                gap = action_all[:n] - action_all[block]
+                self._actor_loss_sum.add_(torch.dot(gap.view(-1), gap.view(-1)), alpha=weight / gap.numel())
+                grad[:n].add_(gap, alpha=2.0 * weight / gap.numel())
+                grad[block].sub_(gap, alpha=2.0 * weight / gap.numel())
+        pre_grad = tanh_backward(grad, action_all, self._caps_pre_grad)
+        self._add_pre_activation_term(pre_all[:n], pre_grad[:n], pre_all[:n].reshape(-1))
+        self._caps_pass.backward(pre_grad)
 
     # -- the same update through autograd (the reference the hand-written one is tested against) --
 
@@ -292,7 +355,13 @@ class DDPG:
             return
 
         pre = self.actor.pre_activation(batch.obs)
-        actor_loss = -self.critic(batch.obs, torch.tanh(pre)).mean()
+        action = torch.tanh(pre)
+        actor_loss = -self.critic(batch.obs, action).mean()
+        if c.caps_temporal:
+            actor_loss = actor_loss + c.caps_temporal * (action - self.actor(batch.next_obs)).square().mean()
+        if c.caps_spatial:
+            noise = torch.randn_like(batch.obs) * c.caps_spatial_std * self.actor.obs_scale  # σ in the scaled inputs
+            actor_loss = actor_loss + c.caps_spatial * (action - self.actor(batch.obs + noise)).square().mean()
         if c.pre_activation_weight:
             actor_loss = actor_loss + c.pre_activation_weight * pre.square().mean()
         self._gradients_into(self._actor_flat, actor_loss, (self.actor,))

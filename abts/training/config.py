@@ -227,7 +227,7 @@ class TrainConfig(DDPGConfig):
             need(getattr(self, name) >= 1, name, "must be at least 1")
         for name in ("learning_starts", "random_steps", "eval_every", "seed", "eval_seed"):
             need(getattr(self, name) >= 0, name, "must be 0 or more")
-        for name in ("actor_lr", "critic_lr", "obs_scale_position_m", "obs_scale_velocity_mps", "ou_dt"):
+        for name in ("actor_lr", "critic_lr", "obs_scale_position_m", "obs_scale_velocity_mps", "ou_dt", "caps_spatial_std"):
             need(math.isfinite(getattr(self, name)) and getattr(self, name) > 0, name, "must be a positive number")
         for name in (
             "ou_theta",
@@ -236,6 +236,8 @@ class TrainConfig(DDPGConfig):
             "target_noise",
             "target_noise_clip",
             "pre_activation_weight",
+            "caps_temporal",
+            "caps_spatial",
             "noise_scale_min",
             *REWARD_FIELDS,
         ):
@@ -292,6 +294,22 @@ class TrainConfig(DDPGConfig):
         return cls(**values)
 
 
+# The paper's hyperparameters with TD3's three fixes (Fujimoto et al. 2018) and milder comfort terms:
+_TD3 = {
+    "zone": "conflict",  # paper: the safety box, which grows with the junction; the two paths' conflict zone does not
+    "observation": "invariant",  # paper: 4 inputs per step; + the ego's speed and where the conflict is
+    "critics": 2,  # paper: one critic; the smaller of two target critics' values curbs overestimation
+    "target_noise": 0.2,  # paper: none; TD3's target policy smoothing (σ 0.2, clipped at ±0.5): no bang-bang
+    "policy_delay": 2,  # paper: 1; the actor and targets follow every second critic step (TD3's value)
+    "pre_activation_weight": 0.01,  # paper: none; keeps the actor's tanh responsive (a pedal pinned at −1 learns nothing)
+    "reward_brake_effort": 0.5,  # paper: no comfort term; its aim "apply control smoothly": brake early and gently
+    "reward_jerk": 0.5,  # paper: no comfort term; penalises sudden pedal changes
+    "reward_hard_brake": 2.0,  # paper: no comfort term; braking harder than 3.4 m/s² costs quadratically more,
+    # so a stop spreads its braking more evenly over its length
+    "eval_cases": 200,  # ours, not the paper's (trainer default 50): on 50 cases good checkpoints all reach
+    # 100 % safe and best.pt cannot tell them apart; 200 separate them
+}
+
 PRESETS: dict[str, dict] = {
     # The paper's table (docs/design.md); the open choices are TrainConfig's defaults.
     "paper": {},
@@ -310,20 +328,15 @@ PRESETS: dict[str, dict] = {
         "reward_brake_effort": 0.2,  # paper: no comfort term; its aim "apply control smoothly": brake early and gently
         "reward_jerk": 1.0,  # paper: no comfort term; penalises sudden pedal changes
     },
-    # The paper's hyperparameters with TD3's three fixes (Fujimoto et al. 2018) and milder comfort terms:
-    "td3": {
-        "zone": "conflict",  # paper: the safety box, which grows with the junction; the two paths' conflict zone does not
-        "observation": "invariant",  # paper: 4 inputs per step; + the ego's speed and where the conflict is
-        "critics": 2,  # paper: one critic; the smaller of two target critics' values curbs overestimation
-        "target_noise": 0.2,  # paper: none; TD3's target policy smoothing (σ 0.2, clipped at ±0.5): no bang-bang
-        "policy_delay": 2,  # paper: 1; the actor and targets follow every second critic step (TD3's value)
-        "pre_activation_weight": 0.01,  # paper: none; keeps the actor's tanh responsive (a pedal pinned at −1 learns nothing)
-        "reward_brake_effort": 0.5,  # paper: no comfort term; its aim "apply control smoothly": brake early and gently
-        "reward_jerk": 0.5,  # paper: no comfort term; penalises sudden pedal changes
-        "reward_hard_brake": 2.0,  # paper: no comfort term; braking harder than 3.4 m/s² costs quadratically more,
-        # so a stop spreads its braking more evenly over its length
-        "eval_cases": 200,  # ours, not the paper's (trainer default 50): on 50 cases good checkpoints all reach
-        # 100 % safe and best.pt cannot tell them apart; 200 separate them
+    "td3": _TD3,
+    # td3 as a residual on idm with CAPS's smoothness terms: behind the filter, two of three seeds ride safer than the
+    # better rule and smoother than both at abts's junction and SUMO's cross, A10KW and DRT (docs/experiments.md)
+    "residual": {
+        **_TD3,
+        "residual": "idm",  # ours: the learned part corrects idm's command (residual policy learning)
+        "residual_scale": 0.25,  # ours: at most a quarter of the pedal; 0.5 lost idm's distance-keeping alone
+        "caps_temporal": 10.0,  # ours: CAPS's λ_T; 1 moved nothing, 10 cut seed 0's jerk on every set
+        "caps_spatial": 10.0,  # ours: CAPS's λ_S, as λ_T
     },
 }
 
@@ -369,6 +382,9 @@ GROUPS = {
         "target_noise_clip",
         "policy_delay",
         "pre_activation_weight",
+        "caps_temporal",
+        "caps_spatial",
+        "caps_spatial_std",
         "obs_scale_position_m",
         "obs_scale_velocity_mps",
         "observe_friction",
