@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 from abts.world.conflict import centre_segments, rectangle_segment_distance, stretch
-from abts.world.sites import _Polyline
+from abts.world.geometry import Polyline
 
 LENGTH_M, WIDTH_M, MARGIN_M = 5.0, 1.8, 5.0
 
 
 def _straight(x0, y0, x1, y1):
     length = math.hypot(x1 - x0, y1 - y0)
-    return _Polyline([(0.0, length, [(x0, y0), (x1, y1)])])
+    return Polyline([(0.0, length, [(x0, y0), (x1, y1)])])
 
 
 def test_a_right_angle_crossing_is_the_body_the_margins_and_the_corridor_long():
@@ -47,7 +47,7 @@ def test_parallel_lanes_side_by_side_never_conflict():
 
 
 def test_the_corridor_follows_a_bend_without_a_gap():
-    bend = _Polyline([(0.0, 20.0, [(0.0, 0.0), (10.0, 0.0), (10.0, 10.0)])])
+    bend = Polyline([(0.0, 20.0, [(0.0, 0.0), (10.0, 0.0), (10.0, 10.0)])])
     segments = centre_segments(bend, 0.0, 20.0)
 
     def probe(x, y):  # a tiny square at (x, y)

@@ -357,7 +357,8 @@ def parse_with(parse: Callable, argv) -> object:
 
 
 def check_train(world: World, command: Command, index: int, argv) -> None:
-    from abts.envs.env import load_world, network_files
+    from abts.envs.env import load_world
+    from abts.envs.network_choice import network_files
     from abts.training import train
 
     args = parse_with(train.build_parser().parse_args, argv[1:])

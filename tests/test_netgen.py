@@ -10,9 +10,9 @@ import pytest
 import sumolib
 from conftest import NAMES, NETS, ROOT, SCENARIOS, net_path
 
-from abts.world.generate import netconvert_binary
 from abts.world.network import NetworkError, read_network, scenario_path_for
 from abts.world.scenario import load_scenario
+from abts.world.sumo_programs import netconvert_binary
 
 
 def test_committed_networks_match_a_fresh_build():

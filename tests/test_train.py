@@ -744,7 +744,7 @@ def test_a_friction_range_needs_both_ends():
 
 
 def test_a_mixture_draws_each_scenario_as_often_however_many_networks_it_has():
-    from abts.envs.env import NetworkChoice
+    from abts.envs.network_choice import NetworkChoice
 
     family = sorted((ROOT / "sumo_nets" / "family").glob("*.net.xml"))[:3]
     env = NetworkChoice([*family, ROOT / "sumo_nets" / "pedestrian.net.xml"])
@@ -759,7 +759,7 @@ def test_a_mixture_draws_each_scenario_as_often_however_many_networks_it_has():
 def test_scenario_weights_make_a_scenario_more_frequent_and_name_what_is_wrong(tmp_path):
     """--scenario-weights intersection=3: three intersection episodes for each pedestrian one; a name the mixture
     does not play, or a weight that is not positive, is refused in one line."""
-    from abts.envs.env import NetworkChoice
+    from abts.envs.network_choice import NetworkChoice
     from abts.world.network import NetworkError
 
     family = sorted((ROOT / "sumo_nets" / "family").glob("*.net.xml"))[:3]

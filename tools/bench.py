@@ -15,7 +15,7 @@ getters against subscriptions; the update of each preset (``paper``'s DDPG, ``td
 ``invariant`` observation of 110 inputs and on the paper's 40; by hand and through autograd) beside
 its floors, the matrix products' FLOPs at the measured matmul rate and the memory-bound kernels
 (Adam, soft update) timed alone; what a new episode costs when it switches networks (a SUMO restart,
-as :class:`abts.envs.env.NetworkChoice` does) against one on the same network; a critic pass for
+as :class:`abts.envs.network_choice.NetworkChoice` does) against one on the same network; a critic pass for
 three seeds stacked (``baddbmm``) against three separate ones; real ``abts-train`` runs at one and
 two torch threads; whole runs of ``--peer-episodes`` episodes of ``abts-train`` and of
 Stable-Baselines3's DDPG on the same environment, networks, buffer and minibatch, interleaved;
@@ -306,7 +306,7 @@ def _switch_net(name: str) -> str:
 
 def _switch_cost(name: str, episodes: int = 40, steps: int = 20) -> str:
     """What a new episode costs on one network (JSON, milliseconds per episode): a reset on the network the
-    simulation already runs, against a reset that switches to it, as :class:`abts.envs.env.NetworkChoice` does
+    simulation already runs, against a reset that switches to it, as :class:`abts.envs.network_choice.NetworkChoice` does
     when it draws another network (each network's :class:`abts.envs.env.AbtsEnv` owns a simulation; libsumo runs
     one per process, so the switch closes the running one and starts SUMO on the drawn network).  Two
     environments on the same network, reset in turn, make every reset a switch without mixing in a second
@@ -317,7 +317,8 @@ def _switch_cost(name: str, episodes: int = 40, steps: int = 20) -> str:
     import numpy as np
 
     import abts.world.stepper as stepper
-    from abts.envs.env import AbtsEnv, NetworkChoice
+    from abts.envs.env import AbtsEnv
+    from abts.envs.network_choice import NetworkChoice
 
     net = _switch_net(name)
     action = np.zeros(1, np.float32)

@@ -199,7 +199,7 @@ def check_gui_case_count(count: int) -> None:
 def check_gui_runs() -> None:
     """sumo-gui is there and can open a window (its toolkit would end the process without a word of ours)."""
     from abts.evaluate.view import display_problem
-    from abts.world.generate import sumo_binary
+    from abts.world.sumo_programs import sumo_binary
 
     if shutil.which(sumo_binary("sumo-gui")) is None:
         raise InputError(f"--gui: sumo-gui not found ({sumo_binary('sumo-gui')}); it comes with the eclipse-sumo package")

@@ -459,7 +459,7 @@ def _run_ray(spec, chunks, workers, progress):
 def play_cases(env, cases: list[Case], policy, shield: bool = False) -> list[tuple[str, Trace]]:
     """Greedy episodes of a learned ``policy`` (a batched callable, :class:`abts.control.policy.Policy`) on ``cases``.
 
-    ``env``: an :class:`abts.envs.env.AbtsEnv` or a :class:`abts.envs.env.NetworkChoice`, or an
+    ``env``: an :class:`abts.envs.env.AbtsEnv` or a :class:`abts.envs.network_choice.NetworkChoice`, or an
     :class:`abts.envs.vector.AbtsVectorEnv` whose K copies play K cases at a time.  ``shield``: the policy plays
     behind the safety filter (``P+shield``; one environment copy only).  Returns (outcome, trace) per case, in
     order; the environment's case generators are left as they were.
@@ -481,7 +481,7 @@ def play_cases(env, cases: list[Case], policy, shield: bool = False) -> list[tup
             controllers[scenario.name] = wrappers.Shielded(inner, scenario) if shield else inner
         return controllers[scenario.name]
 
-    # Over several networks (abts.envs.env.NetworkChoice), a network at a time: switching reloads SUMO.
+    # Over several networks (abts.envs.network_choice.NetworkChoice), a network at a time: switching reloads SUMO.
     order = sorted(range(len(cases)), key=lambda i: str(cases[i].net or ""))
     played = {i: play(env, cases[i], controller(cases[i])) for i in order}
     return [played[i] for i in range(len(cases))]

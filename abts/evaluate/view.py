@@ -32,7 +32,8 @@ from pathlib import Path
 
 from lxml import etree
 
-from abts.world.generate import GUI_WINDOW_SIZE, REAL_TIME_DELAY_MS, sibling, sumo_binary
+from abts.world.generate import GUI_WINDOW_SIZE, REAL_TIME_DELAY_MS
+from abts.world.sumo_programs import sibling, sumo_binary
 
 _RECORDED_NET = re.compile(r'<net-file value="([^"]+)"')
 _RECORDED_ROUTES = re.compile(r'<route-files value="([^"]+)"')

@@ -108,7 +108,7 @@ class TrainConfig(DDPGConfig):
     """Highest road friction μ of training and evaluation cases (see friction_min)."""
     scenario_weights: str | None = None
     """How often a mixture's episodes play each scenario, as name=weight pairs (e.g. intersection=2); a scenario not
-    named weighs 1. Unset: each scenario as often, whatever its number of networks (abts.envs.env.NetworkChoice)."""
+    named weighs 1. Unset: each scenario as often, whatever its number of networks (abts.envs.network_choice.NetworkChoice)."""
     residual: str | None = None
     """Learn a residual on a rule (residual policy learning, Silver et al. 2018; Johannink et al. 2019; ours): idm,
     the Intelligent Driver Model (abts.control.baselines.Idm). The environment applies clip(idm + residual_scale ·

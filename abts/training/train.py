@@ -45,7 +45,7 @@ from abts.agent.replay_buffer import ReplayBuffer
 from abts.control.policy import UNIFIED, Policy, PolicyError, describe_scenario
 from abts.control.policy import save as save_policy
 from abts.envs.cases import check_fast_share, sample_cases
-from abts.envs.env import network_files
+from abts.envs.network_choice import network_files
 from abts.envs.rules import OUTCOMES
 from abts.evaluate.metrics import episode_metrics
 from abts.evaluate.runner import play_cases
@@ -213,7 +213,7 @@ def _env_options(config: TrainConfig) -> dict:
 
 def make_env(config: TrainConfig, run: dict):
     """The training environment: one :class:`abts.envs.env.AbtsEnv` (as one copy), K copies in one simulation,
-    or several networks drawn per episode (:class:`abts.envs.env.NetworkChoice`)."""
+    or several networks drawn per episode (:class:`abts.envs.network_choice.NetworkChoice`)."""
     reward = config.reward_overrides()
     common = {"scenario": run["scenario"], "junctions": run.get("junctions"), **_env_options(config)}
     nets = run_nets(run)
@@ -225,7 +225,8 @@ def make_env(config: TrainConfig, run: dict):
         return AbtsVectorEnv(
             num_envs=config.envs, net=nets[0], reward=reward, fast_case_share=config.fast_case_share, **common
         )
-    from abts.envs.env import AbtsEnv, NetworkChoice
+    from abts.envs.env import AbtsEnv
+    from abts.envs.network_choice import NetworkChoice
 
     full_info = config.shield or config.residual is not None  # the filter and the rule read the state
     if len(nets) > 1:
@@ -247,7 +248,7 @@ def make_validation_env(config: TrainConfig, run: dict):
     play where training does)."""
     if not run.get("val_net"):
         return None
-    from abts.envs.env import NetworkChoice
+    from abts.envs.network_choice import NetworkChoice
 
     return NetworkChoice(run["val_net"], reward=config.reward_overrides(), **_env_options(config))
 

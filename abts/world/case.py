@@ -72,7 +72,7 @@ class Case:
     foe_from: str | None = None
     foe_to: str | None = None
     net: str | None = None
-    """With several networks (:class:`abts.envs.env.NetworkChoice`): the network file the case plays on."""
+    """With several networks (:class:`abts.envs.network_choice.NetworkChoice`): the network file the case plays on."""
     friction: float | None = None
     """The road's friction coefficient μ (None: the scenario's, when it is fixed)."""
     pedestrian_speed: float | None = None

@@ -44,7 +44,7 @@ from pathlib import Path
 
 from lxml import etree
 
-from abts.world.generate import sumo_binary
+from abts.world.sumo_programs import sumo_binary
 
 GENERATOR = "abts.world.family (tools/make_family.py)"
 ANGLES_DEG = (45, 60, 75, 90, 105, 120, 135)

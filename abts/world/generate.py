@@ -39,7 +39,6 @@ import functools
 import math
 import os
 import re
-import subprocess
 import tempfile
 from dataclasses import asdict
 from pathlib import Path
@@ -50,6 +49,7 @@ from abts.world import lead
 from abts.world.case import Case
 from abts.world.pedestrian import CROSSING_WIDTH_M, impact_lateral_m, layout, start_on_footpath_m
 from abts.world.scenario import Scenario
+from abts.world.sumo_programs import run_netconvert
 
 COPY_SPACING_M = 10_000.0
 GENERATOR = "abts.world.generate (tools/make_nets.py)"
@@ -635,53 +635,6 @@ def write_sumocfg(
     etree.SubElement(gui, "gui-settings-file", value=view.name)
     etree.SubElement(gui, "window-size", value=GUI_WINDOW_SIZE)
     _write(root, path, _header(scenario, source, copies))
-
-
-def sibling(net: str | Path, suffix: str) -> Path:
-    """A file generated beside a network: ``sibling("x/a.net.xml", ".view.xml")`` is ``x/a.view.xml``."""
-    net = Path(net)
-    stem = net.name[: -len(".net.xml")] if net.name.endswith(".net.xml") else net.stem
-    return net.with_name(stem + suffix)
-
-
-def sumo_binary(name: str) -> str:
-    """A SUMO program (netconvert, sumo, sumo-gui) from the eclipse-sumo wheel (or $SUMO_HOME), not whatever is on PATH."""
-    try:
-        import sumo
-
-        home = sumo.SUMO_HOME
-    except ImportError:
-        home = os.environ.get("SUMO_HOME", "")
-    candidate = Path(home) / "bin" / name
-    return str(candidate) if candidate.exists() else name
-
-
-def netconvert_binary() -> str:
-    return sumo_binary("netconvert")
-
-
-def run_netconvert(nod: Path, edg: Path, net: Path, con: Path | None = None) -> None:
-    cmd = [
-        netconvert_binary(),
-        "--node-files",
-        nod.name,
-        "--edge-files",
-        edg.name,
-        "--output-file",
-        net.name,
-        "--offset.disable-normalization",
-        "--no-turnarounds",
-        "--junctions.corner-detail",
-        "0",
-        "--default.junctions.radius",
-        "0",
-        "--no-warnings",
-    ]
-    if con is not None:
-        cmd += ["--connection-files", con.name]
-    result = subprocess.run(cmd, cwd=net.parent, capture_output=True, text=True)
-    if result.returncode != 0:
-        raise RuntimeError(f"netconvert failed for {net}: {result.stderr.strip() or result.stdout.strip()}")
 
 
 _STAMP = re.compile(r"<!-- generated on \S+ by Eclipse SUMO netconvert")

@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from abts.world.conflict import conflict_stretches
-from abts.world.geometry import bodies, cross, first_and_last, segment_distance
+from abts.world.geometry import Polyline, bodies, distance_to_polygon, first_and_last, segment_distance
 
 #: Passenger cars only: sidewalks, rails and bus lanes are no approach for the ego.
 VCLASS = "passenger"
@@ -169,71 +169,16 @@ def site_columns(kind: str) -> tuple[str, ...]:
 # -- geometry --------------------------------------------------------------------------------
 
 
-def _cumulative(points) -> np.ndarray:
-    p = np.asarray(points, float)
-    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
-
-
-class _Polyline:
-    """A path's centre line as a function of route coordinate: (x, y, heading) of the front bumper."""
-
-    def __init__(self, pieces):
-        """``pieces``: (route start, lane length, shape points) per lane, in order."""
-        xs, ys, ss = [], [], []
-        for start, length, shape in pieces:
-            arc = _cumulative(shape)
-            scale = length / arc[-1] if arc[-1] > 0 else 0.0  # SUMO maps lane positions onto the shape linearly
-            pts = np.asarray(shape, float)
-            xs.append(pts[:, 0]), ys.append(pts[:, 1]), ss.append(start + arc * scale)
-        self.s, self.x, self.y = (np.concatenate(v) for v in (ss, xs, ys))
-        keep = np.concatenate([[True], np.diff(self.s) > 1e-9])
-        self.s, self.x, self.y = self.s[keep], self.x[keep], self.y[keep]
-        self.heading = np.arctan2(np.diff(self.y), np.diff(self.x))
-
-    def at(self, s):
-        s = np.atleast_1d(np.asarray(s, float))
-        segment = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.heading) - 1)
-        return np.interp(s, self.s, self.x), np.interp(s, self.s, self.y), self.heading[segment]
-
-
-def _inside(px, py, poly):
-    """Point-in-polygon (even-odd rule) for arrays of points against one polygon."""
-    x1, y1 = poly[:, 0], poly[:, 1]
-    x2, y2 = np.roll(x1, -1), np.roll(y1, -1)
-    px, py = np.asarray(px)[..., None], np.asarray(py)[..., None]
-    crosses = (y1 > py) != (y2 > py)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x_at = x1 + (py - y1) * (x2 - x1) / (y2 - y1)
-    return (np.count_nonzero(crosses & (px < x_at), axis=-1) % 2).astype(bool)
-
-
-def _distance_to_polygon(rects: np.ndarray, poly) -> np.ndarray:
-    """Distance from each rectangle to the polygon (0 where they overlap)."""
-    poly = np.asarray(poly, float)
-    corners_in = _inside(rects[..., 0], rects[..., 1], poly).any(axis=1)
-    # A polygon vertex inside a (convex) rectangle: on the inner side of all four edges.
-    a, b = rects, np.roll(rects, -1, axis=1)
-    ex, ey = (b - a)[..., 0][:, :, None], (b - a)[..., 1][:, :, None]
-    side = cross(ex, ey, poly[None, None, :, 0] - a[..., 0][:, :, None], poly[None, None, :, 1] - a[..., 1][:, :, None])
-    vertex_in = ((side >= 0).all(axis=1) | (side <= 0).all(axis=1)).any(axis=1)
-    # Segment pairs: rectangle edges (N, 4) × polygon edges (M).
-    p, q = poly, np.roll(poly, -1, axis=0)
-    ax, ay, bx, by = (v[:, :, None] for v in (a[..., 0], a[..., 1], b[..., 0], b[..., 1]))
-    px, py, qx, qy = (v[None, None, :] for v in (p[:, 0], p[:, 1], q[:, 0], q[:, 1]))
-    gap = segment_distance(ax, ay, bx, by, px, py, qx, qy).min(axis=(1, 2))
-    return np.where(corners_in | vertex_in, 0.0, gap)
-
-
 def _overlap_interval(
-    line: _Polyline, poly, margin_m: float, length_m: float, width_m: float, lo: float, hi: float
+    line: Polyline, poly, margin_m: float, length_m: float, width_m: float, lo: float, hi: float
 ) -> tuple[float, float]:
     """Front coordinates (first, last) at which the body is within ``margin_m`` of the polygon, to ~1e-5 m."""
 
     def touches(s):
         return (
-            _distance_to_polygon(bodies(line, s, length_m, width_m), poly) < margin_m + 1e-12
+            distance_to_polygon(bodies(line, s, length_m, width_m), poly) < margin_m + 1e-12
             if margin_m > 0
-            else _distance_to_polygon(bodies(line, s, length_m, width_m), poly) <= 0.0
+            else distance_to_polygon(bodies(line, s, length_m, width_m), poly) <= 0.0
         )
 
     return first_and_last(touches, lo, hi, _SAMPLE_STEP_M)
@@ -351,7 +296,7 @@ def _build_path(net, connection, run_up_m: float, exit_m: float):
                 s += via.getLength()
     approach = len(before)
     path = CarPath(tuple(edges), tuple(indices), tuple(starts), tuple(lengths), starts[approach] + lengths[approach], approach)
-    return path, _Polyline(pieces), junctions
+    return path, Polyline(pieces), junctions
 
 
 def _outline(net, node, connections) -> list:
@@ -370,7 +315,7 @@ def _outline(net, node, connections) -> list:
     ]
 
 
-def _with_geometry(path: CarPath, line: _Polyline, outline, margin_m: float, length_m: float, width_m: float) -> CarPath:
+def _with_geometry(path: CarPath, line: Polyline, outline, margin_m: float, length_m: float, width_m: float) -> CarPath:
     lo = max(path.stop_m - margin_m - 10.0, 0.0)  # a junction's outline starts at its stop lines
     hi = min(path.edge_start_m[path.approach + 1] + length_m + margin_m + 10.0, path.edge_start_m[-1] + path.edge_length_m[-1])
     box = _overlap_interval(line, outline, margin_m, length_m, width_m, lo, hi)
@@ -378,7 +323,7 @@ def _with_geometry(path: CarPath, line: _Polyline, outline, margin_m: float, len
     return CarPath(**{**asdict(path), "box_m": box, "crossing_m": crossing})
 
 
-def _conflict(line_a: _Polyline, path_a: CarPath, line_b: _Polyline, path_b: CarPath) -> tuple[float, float]:
+def _conflict(line_a: Polyline, path_a: CarPath, line_b: Polyline, path_b: CarPath) -> tuple[float, float]:
     """Route coordinates on each path where their centre lines first come closest inside the junction."""
 
     def inner(line, path):
