@@ -300,10 +300,14 @@ def target_speed_family(scenario: Scenario, speed_step_mps: float = 0.5) -> list
     return [TargetSpeed(scenario, float(u), resume) for u in np.arange(0.0, limit - 0.25, speed_step_mps)]
 
 
+#: The rule-based controllers :func:`drivable_plans` begins with, by their built-in names.
+PLAN_RULES = ("ttc-aeb", "idm")
+
+
 def drivable_plans(scenario: Scenario) -> list:
     """The plans beside the oracle that may show a case can be driven safely: the rule-based controllers,
     and where the crossing has a speed rule, the target-speed family (:func:`target_speed_family`)."""
-    plans = [TtcAeb(scenario), Idm(scenario)]
+    plans = [make_builtin(name, scenario) for name in PLAN_RULES]
     if scenario.has_box and scenario.episode.intersection_speed_limit_mps is not None:
         plans += target_speed_family(scenario)
     return plans

@@ -152,7 +152,8 @@ class Worker:
         self.scenario = self.env.scenario
         self.policies = {label: make_policy(source, self.scenario) for label, source in spec.policies}
         self.oracle = {name: baselines.make_builtin(name, self.scenario) for name in baselines.ORACLE}
-        self.plans = baselines.drivable_plans(self.scenario)
+        self.plans = self._plans()
+        self._replays: dict[tuple[str, str], tuple[str, Trace]] = {}  # (case, label): a requested rule's episode
         self._pending: tuple[Path, Path] | None = None  # FCD written to tmp, complete after the next reload
 
     def _new_env(self):
@@ -200,19 +201,56 @@ class Worker:
             return "collision"
         return outcome
 
+    def _plans(self) -> list[tuple[str | None, object]]:
+        """:func:`abts.control.baselines.drivable_plans` as (label, plan): a plan that is also a requested rule
+        (``ttc-aeb``, ``idm`` without a filter) is that policy, labelled and first, so its episode is played once."""
+        requested = {source: label for label, source in self.spec.policies if source in baselines.PLAN_RULES}
+        plans = baselines.drivable_plans(self.scenario)
+        names = [*baselines.PLAN_RULES, *[None] * (len(plans) - len(baselines.PLAN_RULES))]
+        labelled = [
+            (requested[name], self.policies[requested[name]]) if name in requested else (None, plan)
+            for name, plan in zip(names, plans)
+        ]
+        return sorted(labelled, key=lambda entry: entry[0] is None)  # the requested rules first (stable)
+
+    def _play_plan(self, case: Case, index: int) -> str:
+        """Plan ``index``'s outcome on the case; a requested rule's whole episode is kept for :meth:`play_policies`."""
+        label, plan = self.plans[index]
+        if label is None:
+            return play(self.env, case, plan, trace=_LastInfo())[0]
+        self._replays[case.case, label] = played = play(self.env, case, plan)
+        return played[0]
+
     def classify(self, case: Case) -> tuple[bool, bool]:
         """(avoidable, drivable), from episodes that are not recorded.
 
         *Avoidable*: one of the oracle's constant escapes avoids the collision.  *Drivable*: some plan drives
         the case safely (outcome ``safe``: no collision, early stop or high speed); one of the oracle's, else
-        the first of :func:`abts.control.baselines.drivable_plans` that does.
+        one of :func:`abts.control.baselines.drivable_plans`.
+
+        Each episode is a function of its case alone, so the search plays as few as answer the question: the
+        escapes until one avoids the collision (the case is then avoidable), then the requested rules (played
+        anyway, and kept for :meth:`play_policies`), the escapes left, and the other plans, the one that last
+        succeeded first, each until one is safe.  The answer is the exhaustive search's.
         """
-        outcomes = [self._oracle_outcome(case, name) for name in baselines.ORACLE]
-        avoidable = any(outcome != "collision" for outcome in outcomes)
-        drivable = avoidable and (
-            "safe" in outcomes or any(play(self.env, case, plan, trace=_LastInfo())[0] == "safe" for plan in self.plans)
-        )
-        return avoidable, drivable
+        escapes, avoidable = list(baselines.ORACLE), False
+        while escapes and not avoidable:
+            outcome = self._oracle_outcome(case, escapes.pop(0))
+            if outcome == "safe":
+                return True, True
+            avoidable = outcome != "collision"
+        if not avoidable:
+            return False, False
+        free = sum(label is not None for label, _ in self.plans)  # the requested rules, first in self.plans
+        if any(self._play_plan(case, k) == "safe" for k in range(free)):
+            return True, True
+        if any(self._oracle_outcome(case, name) == "safe" for name in escapes):
+            return True, True
+        for k in range(free, len(self.plans)):
+            if self._play_plan(case, k) == "safe":
+                self.plans.insert(free, self.plans.pop(k))
+                return True, True
+        return True, False
 
     def run_case(self, index: int, case: Case, classes: tuple[bool, bool]):
         """The requested policies on one case; ``classes``: its (avoidable, drivable)."""
@@ -228,8 +266,12 @@ class Worker:
                 final = Path(self.spec.fcd_dir) / fcd_name(case.case, label)
                 fcd = final.with_name(f".{final.name}.{os.getpid()}.tmp")
             policy = self.policies[label]
-            outcome, trace = play(self.env, case, policy, None if fcd is None else str(fcd))
-            self._finish_fcd()  # this reset completed the previous recording
+            replay = None if fcd is not None else self._replays.pop((case.case, label), None)
+            if replay is not None:  # the drivability search played this rule on this case already
+                outcome, trace = replay
+            else:
+                outcome, trace = play(self.env, case, policy, None if fcd is None else str(fcd))
+                self._finish_fcd()  # this reset completed the previous recording
             if fcd is not None:
                 self._pending = (fcd, final)
             metrics[label] = episode_metrics(self.scenario, trace, outcome) | {
@@ -262,6 +304,7 @@ class Worker:
                 results.append((index, failed[index], None))
             return results
         finally:
+            self._replays.clear()  # a case that raised leaves its rules' episodes behind
             if self._pending is not None:
                 self.env.flush_fcd()
                 self._finish_fcd()
