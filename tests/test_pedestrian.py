@@ -292,6 +292,8 @@ def test_a_short_real_training_run_on_the_pedestrian_street(tmp_path):
             "abts.training.train",
             "--net",
             str(net_path("pedestrian")),
+            "--preset",
+            "td3",
             "--episodes",
             "12",
             "--envs",

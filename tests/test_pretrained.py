@@ -12,7 +12,7 @@ from conftest import NAMES, net_path
 
 from abts.control import policy as policies
 from abts.control.baselines import Constant, HoldSpeed
-from abts.control.wrappers import Learned
+from abts.control.wrappers import learned
 from abts.data import POLICIES_DIR
 from abts.envs.env import AbtsEnv
 from abts.envs.observation import RICHEST
@@ -60,7 +60,7 @@ def test_shipped_policy_avoids_avoidable_collisions_and_early_stops(name):
         oracle = [Constant(-1.0), Constant(1.0), HoldSpeed(env.scenario)]
         for values in cases(name):
             case = case_from_mapping(env.scenario, values)
-            outcome, _ = play(env, case, Learned(shipped))
+            outcome, _ = play(env, case, learned(shipped, env.scenario))  # a residual drives as its rule plus it
             avoidable = any(play(env, case, p)[0] != "collision" for p in oracle)
             if avoidable:
                 assert outcome != "collision", (name, case)
@@ -76,8 +76,8 @@ def test_policies_refuse_another_scenario():
 
     with pytest.raises(policies.PolicyError, match="trained for intersection"):
         policies.load(POLICIES_DIR / "intersection.pt", load_scenario(SCENARIOS / "static_obstacle.toml"))
-    batch = np.zeros((3, 40), np.float32)
-    assert policies.load(POLICIES_DIR / "intersection.pt")(batch).shape == (3, 1)
+    shipped = policies.load(POLICIES_DIR / "intersection.pt")
+    assert shipped(np.zeros((3, shipped.obs_dim), np.float32)).shape == (3, 1)
 
 
 @pytest.mark.parametrize("name", NAMES)

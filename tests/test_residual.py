@@ -91,7 +91,9 @@ def test_refusal_on_the_command_line_is_one_line(tmp_path, capsys):
     argv = ["--net", str(net_path("intersection")), "--residual", "idm", "--envs", "2", "--out", str(out)]
     assert train(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["abts-train: error: --residual plays its rule one copy at a time: it needs --envs 1"]
+    assert err == [
+        "abts-train: error: --residual plays its rule one copy at a time: it needs --envs 1 (--preset td3 runs K copies)"
+    ]
     assert not out.exists()
 
 

@@ -97,7 +97,8 @@ def work(tmp_path) -> Path:
         {SCENARIO: stats(), LABEL: stats(), "ttc-aeb": stats(jerk_rms=6.6, max_decel_p95=6.8)},
     )
     (work / "eval" / SCENARIO / "validation").mkdir(parents=True)
-    (work / "eval" / SCENARIO / "validation" / "summary.json").write_text(json.dumps({"policies": {LABEL: stats()}}))
+    validation = {"policies": {LABEL: stats(), f"{LABEL}+shield": stats()}}
+    (work / "eval" / SCENARIO / "validation" / "summary.json").write_text(json.dumps(validation))
     return work
 
 
@@ -128,7 +129,7 @@ def snapshot(folder: Path) -> dict:
 @pytest.fixture
 def validated(monkeypatch):
     """The ship stage without abts-eval: every candidate scores the same on validation."""
-    monkeypatch.setattr(shipping, "validation", lambda options, scenario, files: dict.fromkeys(files, stats()))
+    monkeypatch.setattr(shipping, "validation", lambda options, scenario, files: dict.fromkeys(files, (stats(), 0)))
 
 
 def test_publish_targets_default_to_the_checkouts_folders():
@@ -175,7 +176,9 @@ def test_ship_with_publish_writes_the_same_policy_into_policies(work, project, v
 def test_the_report_bolds_the_run_the_ship_stage_chose(work, project, validated):
     assert cli.main(options(work, project, "--stage", "ship")) == 0
     assert cli.main(options(work, project, "--stage", "report")) == 0
-    assert f"| **{LABEL}** | 0.0% | 100.0% | 4.00 |" in (work / "report" / "results.md").read_text()
+    report = (work / "report" / "results.md").read_text()
+    assert f"| **{LABEL}** | 0.0% | 0.0% | 100.0% | 4.00 |" in report
+    assert f"| **{LABEL}+shield** | 0.0% | 0.0% | 100.0% | 4.00 |" in report
 
 
 def test_a_work_folder_without_finished_runs_is_a_one_line_error(tmp_path, project, capsys):

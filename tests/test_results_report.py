@@ -12,10 +12,11 @@ def stats(safe, jerk, collisions=0.0, **more):
 
 
 def shipped(runs):
-    return bar.choose(runs)
+    """The shipped candidate of ``{candidate: summary behind the filter}`` (no bar point met), or of (summary, points)."""
+    return bar.choose({name: run if isinstance(run, tuple) else (run, 0) for name, run in runs.items()})
 
 
-def test_the_safest_run_is_shipped_and_jerk_breaks_ties():
+def test_the_safest_run_behind_the_filter_is_shipped_and_jerk_breaks_ties():
     assert shipped({"a": stats(0.95, 5.0), "b": stats(0.98, 9.0), "c": stats(0.98, 7.0)}) == "c"
 
 
@@ -24,6 +25,11 @@ def test_fewer_avoidable_collisions_outrank_a_higher_success_rate():
     assert shipped({"a": stats(0.94, 6.0, collisions=0.005), "b": stats(0.95, 6.8, collisions=0.01)}) == "a"
     # no avoidable case among the validation cases: abts-eval reports None, which counts as no avoidable collision
     assert shipped({"a": stats(0.90, 6.0, collisions=None), "b": stats(0.95, 6.8, collisions=0.01)}) == "a"
+
+
+def test_more_points_of_the_bar_outrank_success_but_not_collisions():
+    assert shipped({"a": (stats(0.90, 6.0), 5), "b": (stats(0.95, 5.0), 4)}) == "a"
+    assert shipped({"a": (stats(0.90, 6.0, collisions=0.001), 6), "b": (stats(0.85, 5.0), 1)}) == "b"
 
 
 def test_spread_gives_each_presets_range_over_its_seeds():
@@ -47,25 +53,79 @@ def test_time_to_clear_is_compared_on_the_cases_both_policies_cleared():
     from abts.evaluate.metrics import paired_time_to_clear
 
     rows = [
-        {"case": "c1", "policy": "intersection", "time_to_clear_s": "6.0"},
-        {"case": "c1", "policy": "ttc-aeb", "time_to_clear_s": "5.0"},
+        episode("c1", "intersection", time_to_clear_s="6.0"),
+        episode("c1", "ttc-aeb", time_to_clear_s="5.0"),
         # ttc-aeb never cleared c2 (it sped, or the time ran out): c2 says nothing about who is quicker
-        {"case": "c2", "policy": "intersection", "time_to_clear_s": "7.0"},
-        {"case": "c2", "policy": "ttc-aeb", "time_to_clear_s": ""},
-        {"case": "c3", "policy": "intersection", "time_to_clear_s": "4.0"},
-        {"case": "c3", "policy": "ttc-aeb", "time_to_clear_s": "4.5"},
-        {"case": "c3", "policy": "idm", "time_to_clear_s": "1.0"},
+        episode("c2", "intersection", time_to_clear_s="7.0"),
+        episode("c2", "ttc-aeb", time_to_clear_s=""),
+        episode("c3", "intersection", time_to_clear_s="4.0"),
+        episode("c3", "ttc-aeb", time_to_clear_s="4.5"),
+        episode("c3", "idm", time_to_clear_s="1.0"),
     ]
     assert paired_time_to_clear(rows, "intersection", "ttc-aeb") == {"cases": 2, "intersection": 5.0, "ttc-aeb": 4.75}
     summary = {"policies": {name: policy_stats() for name in ("intersection", "intersection+shield", "ttc-aeb")}}
     checks = {name: (ok, value) for name, ok, value in bar.quality_bar("intersection", summary, rows)}
-    assert checks["median time to clear at most 0.3 s behind ttc-aeb's, on the cases both cleared"] == (
+    assert checks["alone, median time to clear at most 0.3 s behind ttc-aeb's, on the cases both cleared"] == (
         True,
         "5.00 vs 4.75 s on 2 cases",
     )
     rows[0]["time_to_clear_s"] = "7.0"
     checks = {name: ok for name, ok, _ in bar.quality_bar("intersection", summary, rows)}
-    assert not checks["median time to clear at most 0.3 s behind ttc-aeb's, on the cases both cleared"]
+    assert not checks["alone, median time to clear at most 0.3 s behind ttc-aeb's, on the cases both cleared"]
+
+
+def episode(case, policy, outcome="safe", jerk="2.0", drivable="True", **more) -> dict:
+    """One row of episodes.csv as the report reads it (strings)."""
+    return {"case": case, "policy": policy, "outcome": outcome, "jerk_rms_mps3": jerk, "drivable": drivable, **more}
+
+
+def test_the_filter_bar_pairs_jerk_on_cases_both_end_safe_and_compares_safety_with_the_better_rule():
+    rows = [
+        episode("c1", "intersection+shield", jerk="5.0"),
+        episode("c1", "idm+shield", jerk="6.0"),
+        episode("c1", "ttc-aeb", outcome="high_speed", jerk="1.0"),  # drove through: its low jerk is not compared
+        episode("c2", "intersection+shield", jerk="3.0"),
+        episode("c2", "idm+shield", outcome="early_stop", jerk="9.0"),
+        episode("c2", "ttc-aeb", jerk="4.0"),
+        episode("c3", "intersection+shield", outcome="collision", drivable="False"),  # no plan was safe: not counted
+        episode("c3", "idm+shield", outcome="collision", drivable="False"),
+        episode("c3", "ttc-aeb", outcome="collision", drivable="False"),
+    ]
+    names = ("intersection", "intersection+shield", "idm+shield", "ttc-aeb")
+    summary = {"policies": {name: policy_stats() for name in names}}
+    checks = {name: (ok, value) for name, ok, value in bar.filter_bar("intersection", summary, rows, junction=True)}
+    assert checks["with the safety filter, RMS jerk at most idm+shield's on the cases both end safe"] == (
+        True,
+        "5.00 vs 6.00 on 1 cases",
+    )
+    assert checks["with the safety filter, RMS jerk at most ttc-aeb's on the cases both end safe"] == (
+        True,
+        "3.00 vs 4.00 on 1 cases",
+    )
+    safe_share = "with the safety filter, safe on a share of the drivable cases at least the better rule's"
+    assert checks[safe_share] == (True, "100.0% vs 50.0% (idm+shield)")
+    assert checks["alone, ≤ 1 % collisions on avoidable cases"] == (True, "0.0%")
+    rows[3] = episode("c2", "intersection+shield", jerk="4.5")
+    rows[0] = episode("c1", "intersection+shield", outcome="early_stop")
+    checks = {name: (ok, value) for name, ok, value in bar.filter_bar("intersection", summary, rows, junction=False)}
+    assert checks[safe_share] == (True, "50.0% vs 50.0% (idm+shield)")
+    assert checks["with the safety filter, RMS jerk at most ttc-aeb's on the cases both end safe"][0] is False
+    assert checks["with the safety filter, RMS jerk at most idm+shield's on the cases both end safe"] == (
+        False,
+        "– vs – on 0 cases",
+    )
+    assert "alone, ≤ 1 % collisions on avoidable cases" not in checks
+
+
+def test_the_filter_bar_without_the_rules_fails_the_points_that_need_them():
+    summary = {"policies": {name: policy_stats() for name in ("intersection", "intersection+shield", "ttc-aeb")}}
+    checks = {name: (ok, value) for name, ok, value in bar.filter_bar("intersection", summary, [], junction=True)}
+    assert checks["with the safety filter, RMS jerk at most idm+shield's on the cases both end safe"] == (
+        False,
+        "not evaluated",
+    )
+    safe_share = "with the safety filter, safe on a share of the drivable cases at least the better rule's"
+    assert checks[safe_share] == (False, "not evaluated (idm+shield)")
 
 
 def policy_stats(**changes) -> dict:
@@ -122,29 +182,29 @@ def test_the_revised_bar_checks_every_seed_and_reports_them_all():
     checks = bar_checks(
         "intersection", seeds={"td3-s1.intersection": 0.0, "td3-s2.intersection": 0.005, "td3-s3.intersection": 0.006}
     )
-    assert checks["every seed alone ≤ 0.5 % collisions on avoidable cases"] == (False, "0.0%, 0.5%, 0.6% (3 of 3 seeds)")
+    assert checks["alone, every seed ≤ 0.5 % collisions on avoidable cases"] == (False, "0.0%, 0.5%, 0.6% (3 of 3 seeds)")
     checks = bar_checks("intersection", seeds={"td3-s1.intersection": 0.0, "td3-s2.intersection": 0.005})
-    assert checks["every seed alone ≤ 0.5 % collisions on avoidable cases"][0]
+    assert checks["alone, every seed ≤ 0.5 % collisions on avoidable cases"][0]
 
 
 def test_the_revised_bar_counts_high_speed_on_the_drivable_cases_and_its_comfort_points():
     checks = bar_checks("intersection", me={"high_speed_rate": 0.05, "high_speed_rate_drivable": 0.01, "max_decel_p95": 7.3})
-    assert checks["high speed ≤ 1 % of the safely drivable cases"] == (True, "1.0% of 90")
-    assert checks["p95 peak deceleration at most 0.5 m/s² above ttc-aeb's"] == (True, "7.30 vs 6.80")
-    assert checks["(stretch) p95 peak deceleration no harsher than ttc-aeb's"] == (False, "7.30 vs 6.80")
-    assert checks["median peak deceleration below ttc-aeb's"] == (True, "4.00 vs 4.50")
-    assert checks["RMS jerk below ttc-aeb's"] == (True, "2.00 vs 3.00")
+    assert checks["alone, high speed ≤ 1 % of the safely drivable cases"] == (True, "1.0% of 90")
+    assert checks["alone, p95 peak deceleration at most 0.5 m/s² above ttc-aeb's"] == (True, "7.30 vs 6.80")
+    assert checks["alone (stretch), p95 peak deceleration no harsher than ttc-aeb's"] == (False, "7.30 vs 6.80")
+    assert checks["alone, median peak deceleration below ttc-aeb's"] == (True, "4.00 vs 4.50")
+    assert checks["alone, RMS jerk below ttc-aeb's"] == (True, "2.00 vs 3.00")
     checks = bar_checks("intersection", me={"high_speed_rate_drivable": 0.011, "max_decel_p95": 7.31})
-    assert not checks["high speed ≤ 1 % of the safely drivable cases"][0]
-    assert not checks["p95 peak deceleration at most 0.5 m/s² above ttc-aeb's"][0]
+    assert not checks["alone, high speed ≤ 1 % of the safely drivable cases"][0]
+    assert not checks["alone, p95 peak deceleration at most 0.5 m/s² above ttc-aeb's"][0]
 
 
 def test_the_revised_bar_of_scenario_1_keeps_the_stop_between_the_safety_distance_and_15_m():
-    assert bar_checks("stop_sign", me={"final_gap_median": 5.0})["median final gap in [5, 15] m"][0]
-    assert not bar_checks("stop_sign", me={"final_gap_median": 4.9})["median final gap in [5, 15] m"][0]
-    assert not bar_checks("stop_sign", me={"final_gap_median": None})["median final gap in [5, 15] m"][0]
+    assert bar_checks("stop_sign", me={"final_gap_median": 5.0})["alone, median final gap in [5, 15] m"][0]
+    assert not bar_checks("stop_sign", me={"final_gap_median": 4.9})["alone, median final gap in [5, 15] m"][0]
+    assert not bar_checks("stop_sign", me={"final_gap_median": None})["alone, median final gap in [5, 15] m"][0]
     checks = bar_checks("stop_sign", me={"final_gap_median": 15.0, "early_stop_rate": 0.012})
-    assert not checks["early stops ≤ 1 %"][0] and checks["median final gap in [5, 15] m"][0]
+    assert not checks["alone, early stops ≤ 1 %"][0] and checks["alone, median final gap in [5, 15] m"][0]
 
 
 def test_a_bar_without_the_shielded_evaluation_fails_its_first_point():
@@ -249,14 +309,11 @@ def test_a_scenario_without_runs_keeps_its_published_section(tmp_path):
 
 
 def test_the_pedestrian_bar_asks_for_progress_and_no_final_gap():
-    rows = [
-        {"case": "c1", "policy": "pedestrian", "time_to_clear_s": "6.0"},
-        {"case": "c1", "policy": "ttc-aeb", "time_to_clear_s": "6.5"},
-    ]
+    rows = [episode("c1", "pedestrian", time_to_clear_s="6.0"), episode("c1", "ttc-aeb", time_to_clear_s="6.5")]
     summary = {"policies": {name: policy_stats() for name in ("pedestrian", "pedestrian+shield", "ttc-aeb")}}
     names = [check.name for check in bar.quality_bar("pedestrian", summary, rows)]
     assert not any("final gap" in name for name in names)
-    assert "median time to clear at most 0.3 s behind ttc-aeb's, on the cases both cleared" in names
+    assert "alone, median time to clear at most 0.3 s behind ttc-aeb's, on the cases both cleared" in names
 
 
 def test_the_beyond_sections_come_from_their_evaluations_or_the_published_report(tmp_path):

@@ -133,11 +133,11 @@ def test_paper_preset_is_the_papers_table():
 def test_the_default_preset_is_td3_and_help_shows_the_papers_values_as_the_papers():
     from abts.training.config import DEFAULT_PRESET, GROUPS, defaults_text
 
-    assert DEFAULT_PRESET == "td3" and build_parser().parse_args(["--net", "x"]).preset == "td3"
+    assert DEFAULT_PRESET == "residual" and build_parser().parse_args(["--net", "x"]).preset == "residual"
     assert sorted(sum(GROUPS.values(), ())) == sorted(TrainConfig.__dataclass_fields__)  # each field in one group
-    assert defaults_text("critics") == "default 2 (td3); paper 1"
-    assert defaults_text("eval_cases") == "default 200 (td3)"  # the paper gives no evaluation set: no "paper" value
-    assert defaults_text("reward_jerk") == "default 0.5 (td3); paper 0"
+    assert defaults_text("critics") == "default 2 (residual); paper 1"
+    assert defaults_text("eval_cases") == "default 200 (residual)"  # the paper gives no evaluation set: no "paper" value
+    assert defaults_text("reward_jerk") == "default 0.5 (residual); paper 0"
     text = build_parser().format_help()
     for group in GROUPS:
         assert f"\n{group}:\n" in text
@@ -648,6 +648,8 @@ def test_shield_explores_behind_the_filter(tmp_path, envs):
         [
             "--net",
             "sumo_nets/intersection.net.xml",
+            "--preset",
+            "td3",
             "--episodes",
             30,
             "--envs",
@@ -667,7 +669,10 @@ def test_shield_explores_behind_the_filter(tmp_path, envs):
     plain = tmp_path / f"plain{envs}"
     assert (
         train(
-            ["--net", "sumo_nets/intersection.net.xml", "--episodes", 30, "--envs", envs, "--eval-every", 0, "--out", plain]
+            [
+                *("--net", "sumo_nets/intersection.net.xml", "--preset", "td3", "--episodes", 30),
+                *("--envs", envs, "--eval-every", 0, "--out", plain),
+            ]
         ).returncode
         == 0
     )

@@ -722,9 +722,9 @@ def train_jobs(options) -> dict:
             ),
             _fastest(f"trainer_K{envs}_t{threads}_env_steps_per_s"),
         )
-    jobs["abts-train td3 K1 t1"] = (  # the default preset, as `make train` runs it (without its evaluations)
-        lambda: _in_subprocess("_trainer_rate", options.net, options.train_episodes, 1, 1, "td3"),
-        _fastest("trainer_td3_K1_t1_env_steps_per_s"),
+    jobs["abts-train residual K1 t1"] = (  # the default preset, as `make train` runs it (without its evaluations)
+        lambda: _in_subprocess("_trainer_rate", options.net, options.train_episodes, 1, 1, "residual"),
+        _fastest("trainer_residual_K1_t1_env_steps_per_s"),
     )
     return jobs
 

@@ -621,6 +621,7 @@ def write_tables(out: Path, argv, options, scenario, network, spec, source: str,
     errors = [{"case": r["case"], "error": r["error"]} for r in rows if r["policy"] == labels[0] and r["outcome"] == ERROR]
     report = {
         "scenario": scenario.name,
+        "kind": scenario.kind,
         "net": spec.net,
         "scenario_file": str(scenario.path) if scenario.path else None,
         "zone": options.zone or scenario.episode.zone if scenario.kind == "intersection" else None,

@@ -256,6 +256,30 @@ def paired_time_to_clear(rows: list[dict], policy: str, reference: str) -> dict:
     return {"cases": len(both), policy: _median([t[policy] for t in both]), reference: _median([t[reference] for t in both])}
 
 
+def _truth(value) -> bool:
+    """A flag as the runner holds it (bool) or as episodes.csv spells it ("True")."""
+    return value is True or value == "True"
+
+
+def safe_share_drivable(rows: list[dict], policy: str) -> float | None:
+    """The share of the safely drivable cases on which ``policy`` ends safe (None: no drivable case)."""
+    mine = [r for r in rows if r["policy"] == policy and r["outcome"] != ERROR and _truth(r.get("drivable"))]
+    return sum(r["outcome"] == "safe" for r in mine) / len(mine) if mine else None
+
+
+def paired_jerk(rows: list[dict], policy: str, reference: str) -> dict:
+    """Mean RMS jerk (m/s³) of ``policy`` and ``reference`` on the cases where both end safe.
+
+    A rule that drives through at speed does nothing and so has little jerk: unpaired means would favour it.
+    """
+    safe = {}
+    for r in rows:
+        if r["policy"] in (policy, reference) and r["outcome"] == "safe":
+            safe.setdefault(r["case"], {})[r["policy"]] = float(r["jerk_rms_mps3"])
+    both = [jerks for jerks in safe.values() if len(jerks) == 2]
+    return {"cases": len(both), policy: _mean([j[policy] for j in both]), reference: _mean([j[reference] for j in both])}
+
+
 SHOWN_IF_ANY = {"errors"}
 """compare.md's rows shown only where some policy has a non-zero value."""
 

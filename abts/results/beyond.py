@@ -11,6 +11,8 @@ controllers, under ``<work>/eval/beyond/``:
 * ``sumo_networks``: every network the SUMO wheel ships with a usable intersection site
   (:func:`abts.envs.sumo_wheel.networks_with_sites`), ``--network-episodes`` cases each.
 
+They play ``pretrained``, the published ``policies/<scenario>.pt`` (a test spans several networks, each its kind's
+policy): after a ship stage without ``--publish`` the stage says so, since it then plays the policies of before.
 The report (:func:`sections`) shows each from its evaluation, or carries the published one over.
 """
 
@@ -45,6 +47,15 @@ def folder(options, name: str) -> Path:
 
 def beyond(options) -> None:
     """Stage 5: the three evaluations (each skipped when its folder holds a finished one)."""
+    folders = options.folders
+    unpublished = [
+        path.stem
+        for path in sorted(folders.shipped.glob("*.pt"))
+        if not (folders.policies / path.name).exists() or (folders.policies / path.name).read_bytes() != path.read_bytes()
+    ]
+    if unpublished:
+        names = ", ".join(unpublished)
+        print(f"beyond: plays the published policies; {names} shipped in {folders.shipped} differ (--publish)")
     ncap = folder(options, "ncap")
     if not (ncap / "summary.json").exists():
         protocols = [arg for name in CAR_TO_CAR for arg in ("--protocol", name)]

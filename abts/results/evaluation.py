@@ -22,7 +22,8 @@ import numpy as np
 from abts.envs.protocols import ALL_PROTOCOLS, PROTOCOLS
 from abts.results.shipping import abts_eval, seed_policies
 
-BASELINES = ("full-brake", "hold-speed", "ttc-aeb", "idm", "rss")
+#: The rule-based controllers beside the shipped policy; idm+shield is one of the two rules the bar judges it against.
+BASELINES = ("full-brake", "hold-speed", "ttc-aeb", "idm", "idm+shield", "rss")
 #: The Figure-4 episode: arrival times matched, so the ego must yield and then go.
 VALLEY_CASE = {"case": "valley", "ego_speed": 15.0, "foe_speed": 15.0, "ego_distance": 45.0, "foe_distance": 45.0}
 #: The paper's speed range, m/s.

@@ -28,7 +28,9 @@ REPORT = "results.md"
 FRICTION_HEADING = "Road friction"
 
 NOT_TRAINED = Template("Not trained (no finished run in the work folder): $runs.")
-VALIDATION_TITLE = Template("Validation ($episodes cases, seed $seed; the shipped run is in bold):")
+VALIDATION_TITLE = Template(
+    "Validation ($episodes cases, seed $seed; each run alone and behind the filter, `+shield`; the shipped run is in bold):"
+)
 EVALUATION_TITLE = Template("### $title ($cases cases, $avoidable avoidable, $drivable safely drivable)")
 EVALUATION_KINDS = {"test": "Held-out sampled cases", "grid": "Speed × distance grid"}
 #: The pedestrian's grid evaluation is Euro NCAP's crossing tests.
@@ -63,7 +65,10 @@ LEARNING_HEAD = (
     "| run | episodes | mean return, last 100 | training time (s) | best training-time evaluation: safe, mean return |",
     "|---|---:|---:|---:|---:|",
 )
-VALIDATION_HEAD = ("| run | collisions on avoidable cases | safe | RMS jerk (m/s³) |", "|---|---:|---:|---:|")
+VALIDATION_HEAD = (
+    "| run | collisions on avoidable cases | early stop | safe | RMS jerk (m/s³) |",
+    "|---|---:|---:|---:|---:|",
+)
 
 #: The evaluation tables' columns: (summary key, header, format).
 METRICS = (
@@ -190,9 +195,10 @@ def validation_lines(options, scenario: str) -> list[str]:
         *VALIDATION_HEAD,
     ]
     for name, s in json.loads(path.read_text())["policies"].items():
-        label = f"**{name}**" if name == chosen else name
+        label = f"**{name}**" if name in (chosen, f"{chosen}{SHIELDED}") else name
         lines.append(
-            f"| {label} | {s['avoidable_collision_rate'] or 0.0:.1%} | {s['success_rate']:.1%} | {s['jerk_rms']:.2f} |"
+            f"| {label} | {s['avoidable_collision_rate'] or 0.0:.1%} | {s['early_stop_rate']:.1%} | {s['success_rate']:.1%} |"
+            f" {s['jerk_rms']:.2f} |"
         )
     return [*lines, ""]
 

@@ -2,8 +2,9 @@
 
 Per scenario, every finished run offers its ``best.pt`` (or, with ``--ship-candidates
 K``, its K best training-time evaluations, from the policies abts-train keeps in
-``evals/``).  All are evaluated on validation cases (``--validation-episodes`` sampled
-with the trainer's evaluation seed, never the test cases) and the best by
+``evals/``).  All are evaluated, alone and behind the safety filter, beside the rules
+the bar compares them with, on validation cases (``--validation-episodes`` sampled with
+the trainer's evaluation seed, never the test cases), and the best by
 :data:`abts.results.bar.SELECTION` is written to ``<work>/shipped/<scenario>.pt``, and
 with ``--publish`` to ``policies/<scenario>.pt``.
 """
@@ -14,7 +15,7 @@ import json
 import subprocess
 from pathlib import Path
 
-from abts.results.bar import SELECTION, choose
+from abts.results.bar import RULES, SELECTION, SHIELDED, choose, filter_bar
 from abts.results.folders import ROOT, Folders, bin_path, net
 from abts.results.runs import checkpoint_entry, finished_runs, read_csv
 
@@ -83,16 +84,23 @@ def run_eval(policies, out: Path, extra: list[str], quiet: bool = False) -> None
 
 
 def validation(options, scenario: str, files: dict) -> dict:
-    """abts-eval of every candidate's policy file on the validation cases: {candidate: its summary}."""
+    """abts-eval of every candidate's policy file, alone and behind the safety filter, beside the rules the bar
+    compares it with, on the validation cases: {candidate: (its summary behind the filter, the bar's points it
+    meets there, :func:`abts.results.bar.filter_bar`)}."""
     out = options.folders.evaluation(scenario, "validation")
     abts_eval(
         scenario,
-        [str(p) for p in files.values()],
+        [*(name for p in files.values() for name in (str(p), str(p) + SHIELDED)), *RULES],
         out,
         ["--episodes", str(options.validation_episodes), "--seed", str(options.validation_seed), "--plots", "0"],
     )
-    summary = json.loads((out / "summary.json").read_text())["policies"]
-    return {candidate: summary[path.stem] for candidate, path in files.items()}
+    summary = json.loads((out / "summary.json").read_text())
+    rows = read_csv(out / "episodes.csv")
+    scores = {}
+    for candidate, path in files.items():
+        checks = filter_bar(path.stem, summary, rows, junction=scenario == "intersection")
+        scores[candidate] = (summary["policies"][path.stem + SHIELDED], sum(check.passed for check in checks))
+    return scores
 
 
 def selection_note(options) -> str:
@@ -134,9 +142,9 @@ def ship(options) -> None:
         scores = validation(options, scenario, files)
         run, episode = chosen = choose(scores)
         path = write_shipped(options, scenario, files[chosen], run, episode)
-        best = scores[chosen]
+        shielded, passed = scores[chosen]
         print(
-            f"ship: {path} from {run.name}, episode {episode} (validation:"
-            f" avoidable collisions {best['avoidable_collision_rate'] or 0.0:.1%}, safe {best['success_rate']:.1%},"
-            f" RMS jerk {best['jerk_rms']:.2f})"
+            f"ship: {path} from {run.name}, episode {episode} (validation behind the filter: avoidable collisions"
+            f" {shielded['avoidable_collision_rate'] or 0.0:.1%}, early stops {shielded['early_stop_rate']:.1%},"
+            f" safe {shielded['success_rate']:.1%}, RMS jerk {shielded['jerk_rms']:.2f}; {passed} points of the bar)"
         )

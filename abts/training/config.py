@@ -271,7 +271,9 @@ class TrainConfig(DDPGConfig):
 
             need(self.residual in RESIDUAL_BASES, "residual", f"must be one of {', '.join(RESIDUAL_BASES)}")
             if self.envs > 1:
-                raise ConfigError("--residual plays its rule one copy at a time: it needs --envs 1")
+                raise ConfigError(
+                    "--residual plays its rule one copy at a time: it needs --envs 1 (--preset td3 runs K copies)"
+                )
         if self.eval_shield and self.envs > 1:
             raise ConfigError("--eval-shield plays the evaluations one copy at a time: it needs --envs 1")
         if self.batch_size > self.buffer_size:
@@ -329,8 +331,8 @@ PRESETS: dict[str, dict] = {
         "reward_jerk": 1.0,  # paper: no comfort term; penalises sudden pedal changes
     },
     "td3": _TD3,
-    # td3 as a residual on idm with CAPS's smoothness terms: behind the filter, two of three seeds ride safer than the
-    # better rule and smoother than both at abts's junction and SUMO's cross, A10KW and DRT (docs/experiments.md)
+    # td3 as a residual on idm with CAPS's smoothness terms, the shipped recipe: behind the filter, two of three seeds
+    # ride safer than the better rule and smoother than both at abts's junction and SUMO's cross, A10KW and DRT
     "residual": {
         **_TD3,
         "residual": "idm",  # ours: the learned part corrects idm's command (residual policy learning)
@@ -341,8 +343,8 @@ PRESETS: dict[str, dict] = {
 }
 
 
-DEFAULT_PRESET = "td3"
-"""abts-train's default: the preset that made every shipped policy (docs/results.md)."""
+DEFAULT_PRESET = "residual"
+"""abts-train's default: the shipped recipe (docs/results.md)."""
 
 PAPER_FIELDS = (
     "episodes",
