@@ -64,3 +64,11 @@ def test_the_env_ratios_keep_rates_and_round_times_apart():
     assert out["env_K1 ceiling (stepper alone) / bare"] == 1 / 50e-6 / 100_000
     assert out["reads K32: subscriptions / getters"] == 1.25
     assert not any("round_us" in key or "stepper_us /" in key for key in out)
+
+
+def test_the_filter_measurement_drives_the_shipped_policy_in_its_own_layout():
+    """The shipped intersection policy reads the invariant layout: the measurement's environment must give it."""
+    from conftest import net_path
+
+    figures = json.loads(bench._shield_cost(str(net_path("intersection")), 60, "shield", "pretrained"))
+    assert figures["policy_us_per_step"] > 0 and 0.0 <= figures["shield_rate"] <= 1.0

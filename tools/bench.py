@@ -392,16 +392,18 @@ def _shield_cost(net: str, steps: int, name: str = "shield", proposer: str = "pr
 
     from abts.control.wrappers import behind_filter
     from abts.envs.env import AbtsEnv
+    from abts.envs.observation import RICHEST
     from abts.evaluate.cli import shipped_policy
     from abts.evaluate.runner import make_policy
 
-    env = AbtsEnv(net=net)
+    env = AbtsEnv(net=net, observation=RICHEST)  # as abts-eval: each policy takes its own layout's features
     source = str(shipped_policy(env.scenario)) if proposer == "pretrained" else proposer
     policy = make_policy(source, env.scenario)
     shield = behind_filter(policy, name, env.scenario).shield
     spent = {"env": 0.0, "policy": 0.0, "shield": 0.0}
     overridden_s = []
     obs, info = env.reset(seed=0)
+    policy.reset(None, info)  # a residual policy's rule starts each episode afresh
     action, overrides = np.zeros(1), 0
     for _ in range(steps):
         t0 = time.perf_counter()
@@ -419,6 +421,7 @@ def _shield_cost(net: str, steps: int, name: str = "shield", proposer: str = "pr
             overridden_s.append(t2 - t1)
         if terminated or truncated:
             obs, info = env.reset()
+            policy.reset(None, info)
     env.close()
     worst = {
         "shield_us_per_overridden_step": float(np.mean(overridden_s)) * 1e6 if overridden_s else 0.0,
