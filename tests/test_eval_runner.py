@@ -5,19 +5,16 @@ from __future__ import annotations
 import pytest
 from conftest import net_path
 
-from abts.control import baselines
 from abts.envs.cases import sample_cases
 from abts.evaluate import runner
 from abts.evaluate.metrics import episode_metrics
+from tools import bench_eval
 
 
 def exhaustive(worker: runner.Worker, case) -> tuple[bool, bool]:
-    """(avoidable, drivable) the way abts-eval found them before: every escape, then every plan until a safe one."""
-    outcomes = [worker._oracle_outcome(case, name) for name in baselines.ORACLE]
-    avoidable = any(outcome != "collision" for outcome in outcomes)
-    plans = baselines.drivable_plans(worker.scenario)
-    drivable = avoidable and ("safe" in outcomes or any(runner.play(worker.env, case, plan)[0] == "safe" for plan in plans))
-    return avoidable, drivable
+    """(avoidable, drivable) the way abts-eval found them before (the bench's reference search), on ``worker``'s
+    simulation: every escape, then every plan until a safe one."""
+    return bench_eval.exhaustive_worker().classify(worker, case)
 
 
 @pytest.fixture(scope="module", params=["intersection", "pedestrian"])
