@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 NET ?= sumo_nets/intersection.net.xml
 ARGS ?=
 
-.PHONY: install train test test-fast lint format bench nets check-nets results clean
+.PHONY: install train train-full test test-fast lint format bench nets check-nets results clean
 
 install: $(STAMP)
 
@@ -19,7 +19,12 @@ $(STAMP): pyproject.toml requirements.lock
 	$(BIN)/pip install --quiet --no-deps -e .
 	touch $(STAMP)
 
+# `make train`: the shipped recipe on smaller networks (preset residual-fast, minutes); `make train-full`: the
+# shipped recipe itself (preset residual, the networks of the paper's size). ARGS come last, so they override.
 train: $(STAMP)
+	$(BIN)/abts-train --net $(NET) --preset residual-fast $(ARGS)
+
+train-full: $(STAMP)
 	$(BIN)/abts-train --net $(NET) $(ARGS)
 
 test: $(STAMP)

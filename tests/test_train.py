@@ -8,6 +8,7 @@ runs in well under a minute; the paper's networks are covered by the smoke run.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import signal
 import subprocess
@@ -141,6 +142,15 @@ def test_the_default_preset_is_td3_and_help_shows_the_papers_values_as_the_paper
     text = build_parser().format_help()
     for group in GROUPS:
         assert f"\n{group}:\n" in text
+
+
+def test_make_train_runs_the_shipped_recipe_on_smaller_networks_and_train_full_the_recipe_itself():
+    fast, shipped = preset("residual-fast"), preset("residual")
+    assert fast.hidden == (128, 128) and shipped.hidden == (400, 200, 100, 200, 400)
+    assert fast.best_by == "collisions" and dataclasses.replace(fast, hidden=shipped.hidden, best_by="success") == shipped
+    makefile = (ROOT / "Makefile").read_text()
+    assert "abts-train --net $(NET) --preset residual-fast $(ARGS)" in makefile.split("\ntrain-full:")[0]
+    assert "abts-train --net $(NET) $(ARGS)" in makefile.split("\ntrain-full:")[1].split("\n\n")[0]
 
 
 def test_configuration_doc_is_current():

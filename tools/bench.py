@@ -502,7 +502,8 @@ def switch_jobs(options) -> dict:
 
 def update_flops(config, obs_dim: int, batch_size: int) -> float:
     """FLOPs (2 per multiply-add) of the matrix products in one update, the actor's share averaged over the
-    policy delay: the target pass, each critic's forward and backward, and the actor step through critic 0."""
+    policy delay: the target pass, each critic's forward and backward, and the actor step through critic 0 (with
+    CAPS's terms the actor's passes run on three row blocks, s, s' and s̃)."""
 
     def layers(in_dim):
         dims = [in_dim, *config.hidden, config.action_dim]
@@ -515,9 +516,8 @@ def update_flops(config, obs_dim: int, batch_size: int) -> float:
     forward = {"actor": products(actor, obs_dim), "critic": products(critic, obs_dim + config.action_dim)}
     target = forward["actor"] + config.critics * forward["critic"]
     critic_step = config.critics * (2 * forward["critic"] + products(critic))  # forward, dW, d input (not layer 0)
-    actor_step = (
-        forward["actor"] + forward["critic"] + products(critic, config.action_dim) + forward["actor"] + products(actor)
-    )
+    rows = 3 if config.caps else 1
+    actor_step = rows * (2 * forward["actor"] + products(actor)) + forward["critic"] + products(critic, config.action_dim)
     return target + critic_step + actor_step / config.policy_delay
 
 
@@ -699,12 +699,15 @@ def _highway_rate(seconds: float) -> float:
 
 #: The updates measured: figure prefix, preset, torch threads, observation layout (None: the preset's).  ``td3`` is
 #: the preset as shipped (the ``invariant`` layout, 110 inputs); ``td3_obs40`` the same agent on the paper's 40
-#: inputs (the ``td3`` row of the bench before the preset changed layout).
+#: inputs (the ``td3`` row of the bench before the preset changed layout); ``residual`` the shipped recipe (``td3``
+#: with CAPS's terms) and ``residual_fast`` the same on `make train`'s 128 × 128 networks.
 UPDATES = (
     ("paper", "paper", 1, None),
     ("td3", "td3", 1, None),
     ("td3_obs40", "td3", 1, "paper"),
     ("paper_t2", "paper", 2, None),
+    ("residual", "residual", 1, None),
+    ("residual_fast", "residual-fast", 1, None),
 )
 
 
@@ -725,10 +728,11 @@ def train_jobs(options) -> dict:
             ),
             _fastest(f"trainer_K{envs}_t{threads}_env_steps_per_s"),
         )
-    jobs["abts-train residual K1 t1"] = (  # the default preset, as `make train` runs it (without its evaluations)
-        lambda: _in_subprocess("_trainer_rate", options.net, options.train_episodes, 1, 1, "residual"),
-        _fastest("trainer_residual_K1_t1_env_steps_per_s"),
-    )
+    for name in ("residual", "residual-fast"):  # as `make train-full` and `make train` run them (without evaluations)
+        jobs[f"abts-train {name} K1 t1"] = (
+            lambda name=name: _in_subprocess("_trainer_rate", options.net, options.train_episodes, 1, 1, name),
+            _fastest(f"trainer_{name.replace('-', '_')}_K1_t1_env_steps_per_s"),
+        )
     return jobs
 
 

@@ -317,6 +317,16 @@ _TD3 = {
     # 100 % safe and best.pt cannot tell them apart; 200 separate them
 }
 
+# td3 as a residual on idm with CAPS's smoothness terms, the shipped recipe: behind the filter, two of three seeds
+# ride safer than the better rule and smoother than both at abts's junction and SUMO's cross, A10KW and DRT
+_RESIDUAL = {
+    **_TD3,
+    "residual": "idm",  # ours: the learned part corrects idm's command (residual policy learning)
+    "residual_scale": 0.25,  # ours: at most a quarter of the pedal; 0.5 lost idm's distance-keeping alone
+    "caps_temporal": 10.0,  # ours: CAPS's λ_T; 1 moved nothing, 10 cut seed 0's jerk on every set
+    "caps_spatial": 10.0,  # ours: CAPS's λ_S, as λ_T
+}
+
 PRESETS: dict[str, dict] = {
     # The paper's table (docs/design.md); the open choices are TrainConfig's defaults.
     "paper": {},
@@ -336,15 +346,11 @@ PRESETS: dict[str, dict] = {
         "reward_jerk": 1.0,  # paper: no comfort term; penalises sudden pedal changes
     },
     "td3": _TD3,
-    # td3 as a residual on idm with CAPS's smoothness terms, the shipped recipe: behind the filter, two of three seeds
-    # ride safer than the better rule and smoother than both at abts's junction and SUMO's cross, A10KW and DRT
-    "residual": {
-        **_TD3,
-        "residual": "idm",  # ours: the learned part corrects idm's command (residual policy learning)
-        "residual_scale": 0.25,  # ours: at most a quarter of the pedal; 0.5 lost idm's distance-keeping alone
-        "caps_temporal": 10.0,  # ours: CAPS's λ_T; 1 moved nothing, 10 cut seed 0's jerk on every set
-        "caps_spatial": 10.0,  # ours: CAPS's λ_S, as λ_T
-    },
+    "residual": _RESIDUAL,
+    # `make train`'s: the shipped recipe on two hidden layers of 128 (paper: 400, 200, 100, 200, 400), whose update
+    # costs a seventh as much, so 2000 episodes take minutes, not ten; best.pt the evaluation with the fewest
+    # collisions (by success, two of three seeds kept one that collided alone on 1.2–1.4 % of the avoidable cases)
+    "residual-fast": {**_RESIDUAL, "hidden": (128, 128), "best_by": "collisions"},
 }
 
 
