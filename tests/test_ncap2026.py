@@ -131,6 +131,48 @@ def test_a_target_that_is_not_a_car_stands_where_a_cars_rear_would(env_id, case)
     assert len({round(g, 6) for g in gaps.values()}) == 1  # the rules read the rear: the same gap for every target
 
 
+@pytest.mark.parametrize(
+    "env_id, case",
+    [
+        ("abts/StaticObstacle-v0", {"ego_speed": 13.9, "obstacle_distance": 50.0, "target": "motorcycle"}),
+        (
+            "abts/LeadVehicle-v0",
+            {"ego_speed": 13.9, "lead_speed": 5.0, "lead_gap": 50.0, "lead_decel": 0.0, "lead_brake_at_s": 0.0},
+        ),
+    ],
+)
+def test_a_target_off_the_lane_centre_is_seen_there_and_judged_along_the_path(env_id, case):
+    import gymnasium as gym
+
+    import abts  # noqa: F401  (registers the environments)
+
+    runs = {}
+    for offset in (None, 1.2, -0.8):
+        env = gym.make(env_id)  # the paper's observation: per step the object's x (forward), y (left), vx, vy
+        obs, _ = env.reset(seed=0, options={"case": {**case, "target_offset_m": offset}})
+        lateral, gaps = [obs[-3]], []
+        for _ in range(20):
+            obs, _, _, _, info = env.step([0.2])
+            lateral.append(obs[-3])
+            gaps.append(info["gap_m"])
+        env.close()
+        runs[offset] = lateral, gaps
+    assert runs[None][0] == pytest.approx([0.0] * 21, abs=1e-6)
+    for offset in (1.2, -0.8):
+        assert runs[offset][0] == pytest.approx([offset] * 21, abs=1e-6)  # a straight road: the offset, every step
+        assert runs[offset][1] == runs[None][1]  # the gap is judged along the path: the same, bit for bit
+
+
+def test_rear_test_points_stand_at_their_impact_location():
+    scenario, network = load_world(net_path("static_obstacle"))
+    offsets = {case.case: case.target_offset_m for case in protocol_cases(scenario, "euro-ncap-2026-ccrs", network)}
+    cells = {cell.name: cell.impact for cell in ncap2026.blocks()["CCRs"]}
+    assert offsets.keys() == cells.keys()
+    for name, impact in cells.items():  # from the ego's left edge (0) to its right (1): 0.5 is the centre
+        assert (offsets[name] or 0.0) == pytest.approx((0.5 - impact) * scenario.vehicle.width_m)
+    assert max(offsets.values(), key=lambda v: abs(v or 0.0)) == pytest.approx(-1.35)  # 1.25: a quarter overlaps
+
+
 def test_a_target_is_checked_in_one_line():
     from abts.envs.env import load_world as world
     from abts.world.case import CaseError, case_from_mapping
@@ -142,3 +184,12 @@ def test_a_target_is_checked_in_one_line():
     with pytest.raises(CaseError, match="only a static_obstacle or lead_vehicle case has a target"):
         case = {"ego_speed": 10.0, "foe_speed": 10.0, "ego_distance": 40.0, "foe_distance": 40.0, "target": "bicycle"}
         case_from_mapping(scenario, case)
+    with pytest.raises(CaseError, match="target_offset_m=0.3: only a static_obstacle or lead_vehicle case"):
+        case_from_mapping(scenario, {**case, "target": "", "target_offset_m": 0.3})
+    scenario, _ = world(net_path("static_obstacle"))
+    stopped = {"ego_speed": 10.0, "obstacle_distance": 40.0}
+    with pytest.raises(CaseError, match=r"target_offset_m='-1.4': the target \(motorcycle\) must overlap .* < 1.35 m"):
+        case_from_mapping(scenario, {**stopped, "target": "motorcycle", "target_offset_m": "-1.4"})
+    with pytest.raises(CaseError, match="target_offset_m='left' is not a number"):
+        case_from_mapping(scenario, {**stopped, "target_offset_m": "left"})
+    assert case_from_mapping(scenario, {**stopped, "target_offset_m": "1.7"}).target_offset_m == 1.7  # a car: < 1.8

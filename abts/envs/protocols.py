@@ -54,9 +54,11 @@ test protocols (euroncap.com) and the notes the lead merges into docs; the score
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from abts.world import targets
 from abts.world.case import Case
 from abts.world.pedestrian import impact_lateral_m, layout
 from abts.world.scenario import DRY_FRICTION
@@ -296,17 +298,27 @@ def _case_2026(scenario, network, protocol: Protocol, cell) -> Case:
     ``impact_offset`` from the pedestrian's side: a near-side (right) pedestrian's offset is 1 − the location."""
     test, kmh, name = protocol.test, cell.vut_kmh, cell.name
     if test in ("CCRs", "CMRs"):
-        return stopped_car_case(kmh, name, protocol.target)
+        return _at_impact_location(scenario, cell, stopped_car_case(kmh, name, protocol.target))
     if test in ("CCRm", "CPLA", "CBLA"):
-        return car_ahead_case(kmh, cell.target_kmh, name, protocol.target, night=cell.night)
+        return _at_impact_location(
+            scenario, cell, car_ahead_case(kmh, cell.target_kmh, name, protocol.target, night=cell.night)
+        )
     if test in ("CCRb", "CMRb"):
-        return braking_car_case(kmh, CCRB_2026_DECEL_MPS2, kmh * KMH * CCRB_2026_HEADWAY_S, name, protocol.target)
+        case = braking_car_case(kmh, CCRB_2026_DECEL_MPS2, kmh * KMH * CCRB_2026_HEADWAY_S, name, protocol.target)
+        return _at_impact_location(scenario, cell, case)
     if test in ("CCCscp", "CCFtap"):
         return crossing_case(scenario, network, protocol, kmh, cell.target_kmh, name)
     side = _FAR if test == "CPFA" else _NEAR
     walker = Test(side.side, cell.target_kmh, (), occluded=test == "CPNCO")
     offset = cell.impact if side is _FAR else 1.0 - cell.impact
     return pedestrian_case(scenario, walker, offset, kmh, name, night=cell.night)
+
+
+def _at_impact_location(scenario, cell, case: Case) -> Case:
+    """A rear test point with its target standing at the cell's impact location across the ego's front
+    (:func:`abts.world.targets.offset_of_impact_location`; the centre, 0.5, is no offset)."""
+    offset = round(targets.offset_of_impact_location(scenario, cell.impact), 4)
+    return dataclasses.replace(case, target_offset_m=offset or None)
 
 
 def _part(test: str, kind: str, network: str, *blocks: str, site=None, target=None) -> Protocol:

@@ -6,7 +6,8 @@ Column names are the case keys users rely on and carry SI units: ``ego_speed`` (
 that names the row, an optional ``friction`` (the road's μ; default the scenario's) and an optional ``night``
 (true/false, default false: the case plays at night, where the sensor sees as far as its ``night_range_m``,
 :mod:`abts.world.sensor`); a static-obstacle or lead-vehicle case an optional ``target`` (``car``, the default,
-``motorcycle``, ``bicycle`` or ``pedestrian``: :mod:`abts.world.targets`).
+``motorcycle``, ``bicycle`` or ``pedestrian``: :mod:`abts.world.targets`) and an optional ``target_offset_m`` (m,
++ to the ego's left: the target stands off the lane centre, still overlapping the ego's front).
 The intersection's optional ``foe_accel`` (m/s², from the start; below 0 it brakes) makes the crossing car
 speed up or brake: it stops at 0 and drives at most :func:`foe_top_speed_mps`; without it (or at 0) it keeps
 its speed, as before.
@@ -33,7 +34,7 @@ from abts.world.sites import SITE_COLUMNS, SiteError, site_columns
 
 STATIC_COLUMNS = ("ego_speed", "obstacle_distance")
 #: Keys a case may carry besides its site and physical columns.
-OPTIONAL_KEYS = ("case", "net", "friction", "night", "target")
+OPTIONAL_KEYS = ("case", "net", "friction", "night", "target", "target_offset_m")
 INTERSECTION_COLUMNS = ("ego_speed", "foe_speed", "ego_distance", "foe_distance")
 LEAD_COLUMNS = ("ego_speed", "lead_speed", "lead_gap", "lead_decel", "lead_brake_at_s")
 #: 1 g: a car ahead braking harder is a typo, not a car.
@@ -83,6 +84,8 @@ class Case:
     target: str | None = None
     """The static obstacle or the car ahead is a motorcycle, a bicycle or a person (:mod:`abts.world.targets`);
     None: a car."""
+    target_offset_m: float | None = None
+    """The target's centre stands this far off the ego's lane centre (m, + to the ego's left; None or 0: on it)."""
     pedestrian_speed: float | None = None
     pedestrian_side: str | None = None
     impact_offset: float | None = None
@@ -188,6 +191,7 @@ def case_from_mapping(scenario: Scenario, mapping: dict, where: str = "case") ->
     _check_physical(scenario, values, where, road=not named)
     name = mapping.get("case")
     net = mapping.get("net")
+    target = case_target(scenario, mapping.get("target"), where)
     return Case(
         **values,
         case=None if name in (None, "") else str(name),
@@ -196,7 +200,8 @@ def case_from_mapping(scenario: Scenario, mapping: dict, where: str = "case") ->
         friction=case_friction(scenario, mapping.get("friction"), where),
         foe_accel=case_foe_accel(mapping.get(FOE_ACCEL_KEY), where),
         night=case_night(mapping.get("night"), where),
-        target=case_target(scenario, mapping.get("target"), where),
+        target=target,
+        target_offset_m=case_target_offset(scenario, mapping.get("target_offset_m"), target, where),
     )
 
 
@@ -224,14 +229,37 @@ def case_target(scenario: Scenario, given, where: str = "case") -> str | None:
     return None if text == targets.CAR else text
 
 
-def case_step_out(scenario: Scenario, given, where: str = "case") -> float | None:
-    """A pedestrian case's ``step_out_ttc_s`` (s): None when absent or empty (it walks from the start)."""
-    if given in (None, "") or scenario.kind != "pedestrian":
+def _number(given, key: str, where: str) -> float | None:
+    """An optional numeric case key's value: None when absent or empty, else its float (or a one-line error)."""
+    if given in (None, ""):
         return None
     try:
-        value = float(given)
+        return float(given)
     except (TypeError, ValueError):
-        raise CaseError(f"{where}: {STEP_OUT_KEY}={given!r} is not a number") from None
+        raise CaseError(f"{where}: {key}={given!r} is not a number") from None
+
+
+def case_target_offset(scenario: Scenario, given, target: str | None, where: str = "case") -> float | None:
+    """A case's ``target_offset_m`` (m): None when absent, empty or 0; the target must still overlap the ego's front."""
+    offset = _number(given, "target_offset_m", where)
+    if offset is None:
+        return None
+    if scenario.kind not in targets.KINDS:
+        raise CaseError(f"{where}: target_offset_m={given!r}: only a {' or '.join(targets.KINDS)} case has a target")
+    limit = targets.max_offset_m(scenario, target)
+    if not abs(offset) < limit:
+        raise CaseError(
+            f"{where}: target_offset_m={given!r}: the target ({target or targets.CAR}) must overlap the ego's front, "
+            f"|offset| < {limit:g} m"
+        )
+    return offset or None
+
+
+def case_step_out(scenario: Scenario, given, where: str = "case") -> float | None:
+    """A pedestrian case's ``step_out_ttc_s`` (s): None when absent or empty (it walks from the start)."""
+    value = _number(given, STEP_OUT_KEY, where) if scenario.kind == "pedestrian" else None
+    if value is None:
+        return None
     if not 0.0 < value <= scenario.episode.time_limit_s:
         raise CaseError(f"{where}: {STEP_OUT_KEY}={given!r} s is outside (0, {scenario.episode.time_limit_s:g}]")
     return value
@@ -239,12 +267,9 @@ def case_step_out(scenario: Scenario, given, where: str = "case") -> float | Non
 
 def case_foe_accel(given, where: str = "case") -> float | None:
     """An intersection case's ``foe_accel`` (m/s²): None when absent or empty (the crossing car keeps its speed)."""
-    if given in (None, ""):
+    value = _number(given, FOE_ACCEL_KEY, where)
+    if value is None:
         return None
-    try:
-        value = float(given)
-    except (TypeError, ValueError):
-        raise CaseError(f"{where}: {FOE_ACCEL_KEY}={given!r} is not a number") from None
     if not abs(value) <= MAX_FOE_ACCEL_MPS2:
         raise CaseError(f"{where}: {FOE_ACCEL_KEY}={given!r} m/s² is outside [-{MAX_FOE_ACCEL_MPS2}, {MAX_FOE_ACCEL_MPS2}]")
     return value

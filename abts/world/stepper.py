@@ -178,7 +178,7 @@ class SumoStepper:
         self._foes = self._other if scenario.kind in ("intersection", "lead_vehicle") else []
         self._leads: dict[int, list] = {}
         """The lead vehicle's copies: [case, steps driven, the speed commanded last] of each car ahead
-        (:meth:`_drive_leads`); its readings are its rear bumper's (:meth:`_lead_rears`)."""
+        (:meth:`_drive_leads`); its readings are its rear bumper's (:func:`abts.world.targets.rear_centre`)."""
         self.sites = [network.sites[min(copy, len(network.sites) - 1)] for copy in range(k)]
         """The site each copy plays at (its current episode's)."""
         self._obstacle_xy = [site.target_xy for site in self.sites]
@@ -188,6 +188,8 @@ class SumoStepper:
         self._foe_end_m = np.full(k, np.inf)
         self._target_length_m = np.full(k, scenario.vehicle.length_m)
         """Each copy's stopped or leading target's length (:mod:`abts.world.targets`; a car: the scenario's)."""
+        self._target_offset_m = np.zeros(k)
+        """... and its centre's offset to the left of the lane centre (m; the case's ``target_offset_m``)."""
         self._foe_held = [False] * k
         self._foe_accel: dict[int, tuple[Case, float]] = {}
         """Copies whose crossing car has a ``foe_accel``: (case, the speed commanded last); the others hold theirs."""
@@ -332,11 +334,12 @@ class SumoStepper:
         elif self.scenario.follows_lead:
             self._place_lead(copy, case, site)
         else:
-            self._obstacle_xy[copy] = site.target_xy
-            self.readings.foe_x[copy], self.readings.foe_y[copy] = site.target_xy
+            before_m = self._place_target(copy, case)
+            self._obstacle_xy[copy] = xy = self._target_xy(site, self._target_offset_m[copy])
+            self.readings.foe_x[copy], self.readings.foe_y[copy] = xy
             self._foe_start_m[copy] = site.target_m
             if self._has_other_vehicle:  # the stopped car (or its target), its rear bumper at the site's target
-                self._add(other, site.ego, self._place_target(copy, case), 0.0, type_id=targets.type_id(case.target))
+                self._add(other, site.ego, before_m, 0.0, type_id=targets.type_id(case.target))
                 libsumo.vehicle.setSpeed(other, 0.0)
         self._ego_start_m[copy] = site.ego.stop_m - ego_m
         self._ego_end_m[copy] = self._add(ego, site.ego, ego_m, case.ego_speed, type_id="ego_type")
@@ -344,10 +347,23 @@ class SumoStepper:
         self._placed[copy] = True
 
     def _place_target(self, copy: int, case: Case) -> float:
-        """Remember the copy's target's length; returns how far before the stop line its front goes (0 for a car: a
-        shorter target's front stands its length ahead of where a car's rear would be)."""
+        """Remember the copy's target's length and lateral offset; returns how far before the stop line its front goes
+        (0 for a car: a shorter target's front stands its length ahead of where a car's rear would be)."""
         length = self._target_length_m[copy] = targets.length_m(self.scenario, case.target)
+        self._target_offset_m[copy] = case.target_offset_m or 0.0
         return self.scenario.vehicle.length_m - length
+
+    @staticmethod
+    def _target_xy(site: Site, offset_m: float) -> tuple[float, float]:
+        """A stopped target's rear centre, ``offset_m`` left of the site's point (the lane's heading from SUMO)."""
+        if not offset_m:
+            return site.target_xy
+        index, pos_m = site.ego.depart(site.ego.stop_m - site.target_m)
+        (x0, y0), (x1, y1) = (
+            libsumo.simulation.convert2D(site.ego.edges[index], p, site.ego.lanes[index])
+            for p in (max(pos_m - 1.0, 0.0), pos_m)
+        )
+        return tuple(float(v) for v in targets.rear_centre(*site.target_xy, math.atan2(y1 - y0, x1 - x0), 0.0, offset_m))
 
     def _place_lead(self, copy: int, case: Case, site: Site) -> None:
         """The car ahead (or its target), its rear bumper at the site's target (a car's front on the path's stop
@@ -374,11 +390,6 @@ class SumoStepper:
             if speed != entry[2]:
                 libsumo.vehicle.setSpeed(self._foes[copy], speed)
                 entry[2] = speed
-
-    @staticmethod
-    def _lead_rears(x, y, heading, length):
-        """A car ahead's rear bumper from its front bumper (SUMO's position), heading and length (floats or arrays)."""
-        return x - length * np.cos(heading), y - length * np.sin(heading)
 
     def _place_pedestrian(self, copy: int, case: Case, site: Site) -> None:
         """The case's pedestrian on its footpath, walking across at its speed; with ``occluded`` the parked car too."""
@@ -552,7 +563,7 @@ class SumoStepper:
                 other_m = float(self._foe_start_m[0]) + _distance(foe)
                 self._hold_at_end(0, other_m, other[2])
                 if self._leads:
-                    rear = self._lead_rears(other[0], other[1], other[3], float(self._target_length_m[0]))
+                    rear = targets.rear_centre(*other[:2], other[3], self._target_length_m[0], self._target_offset_m[0])
                     other = (*(float(v) for v in rear), *other[2:])
             elif self._walker:
                 person = self._persons[0]
@@ -589,7 +600,9 @@ class SumoStepper:
             r.foe_heading[:] = _heading_from_sumo(np.array([_angle(v) for v in self._foes]))
             r.foe_route_m[:] = self._foe_start_m + np.array([_distance(v) for v in self._foes])
             if self._leads:
-                r.foe_x[:], r.foe_y[:] = self._lead_rears(r.foe_x, r.foe_y, r.foe_heading, self._target_length_m)
+                r.foe_x[:], r.foe_y[:] = targets.rear_centre(
+                    r.foe_x, r.foe_y, r.foe_heading, self._target_length_m, self._target_offset_m
+                )
             for copy in np.flatnonzero(self._foe_end_m - r.foe_route_m < self._end_margin_m(r.foe_speed)):
                 self._hold_at_end(copy, r.foe_route_m[copy], r.foe_speed[copy])
         elif self._walker:

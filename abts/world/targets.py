@@ -7,11 +7,20 @@ names only its vClass): the route files of abts's static-obstacle and car-ahead 
 (:func:`abts.world.generate.write_vtypes`), so FCD replays show them.  The target's rear stands where a car's would
 (the site's ``target_m``): its front is placed its length ahead of that point.  The rules read the rear, so a
 target's kind changes what is seen and shown, not the gap.
+
+A case's ``target_offset_m`` stands the target off the ego's lane centre (m, + to the ego's left): Euro NCAP 2026's
+impact locations, where the ego's front would strike the target's centre line.  The offset moves the point the
+sensor sees, the observation and the rules read (the target's rear centre), so it decides when the target leaves a
+narrow field of view close ahead.  SUMO keeps the target itself on the lane centre (abts runs SUMO without its
+sublane model), so FCD shows it there; that changes nothing judged, because an offset must leave the target
+overlapping the ego's front (:func:`max_offset_m`) and the gap is judged along the ego's path.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+import numpy as np
 
 
 @dataclass(frozen=True)
@@ -40,3 +49,27 @@ def type_id(target: str | None) -> str:
 def length_m(scenario, target: str | None) -> float:
     """A target's length: a car is the scenario's vehicle."""
     return scenario.vehicle.length_m if target in (None, CAR) else TARGETS[target].length_m
+
+
+def width_m(scenario, target: str | None) -> float:
+    """A target's width: a car is the scenario's vehicle."""
+    return scenario.vehicle.width_m if target in (None, CAR) else TARGETS[target].width_m
+
+
+def max_offset_m(scenario, target: str | None) -> float:
+    """The largest lateral offset (m, either side) at which the target still overlaps the ego's front: half the
+    sum of both widths."""
+    return (scenario.vehicle.width_m + width_m(scenario, target)) / 2.0
+
+
+def offset_of_impact_location(scenario, location: float) -> float:
+    """The target's offset from the ego's centre line (m, + left) for an impact location across the ego's front,
+    from its left edge (0) to its right edge (1): Euro NCAP 2026's columns (:mod:`abts.envs.ncap2026`)."""
+    return (0.5 - location) * scenario.vehicle.width_m
+
+
+def rear_centre(x, y, heading, length_m, offset_m):
+    """A target's rear centre from a point ``length_m`` ahead of it on the lane centre (the front bumper SUMO reads; 0:
+    the point itself), the lane's heading (rad) and the target's offset to the left (m); floats or arrays."""
+    c, s = np.cos(heading), np.sin(heading)
+    return x - length_m * c - offset_m * s, y - length_m * s + offset_m * c
