@@ -76,6 +76,34 @@ def test_at_abts_junction_the_stretch_stays_within_2_m_of_the_box():
         assert path.zone_m[1] - path.zone_m[0] == pytest.approx(LENGTH_M + 2 * MARGIN_M + WIDTH_M, abs=0.05)
 
 
+@pytest.mark.parametrize("target", ["motorcycle", "bicycle"])
+def test_a_crossing_target_has_its_own_zone_its_body_against_the_cars_corridor(target):
+    """The car's stretch is its body and margins plus the target's width; the target's, its body plus the car's."""
+    import libsumo
+    from conftest import net_path
+
+    from abts.envs.env import AbtsEnv
+    from abts.world.targets import TARGETS
+
+    size = TARGETS[target]
+    env = AbtsEnv(net=net_path("intersection"), zone="conflict")
+    try:
+        case = {"ego_speed": 10.0, "foe_speed": 10.0, "ego_distance": 40.0, "foe_distance": 40.0}
+        env.reset(options={"case": {**case, "target": target}})
+        box = env.core.box
+        assert box.ego_box_out - box.ego_box_in == pytest.approx(LENGTH_M + 2 * MARGIN_M + size.width_m, abs=0.05)
+        assert box.foe_box_out - box.foe_box_in == pytest.approx(size.length_m + 2 * MARGIN_M + WIDTH_M, abs=0.05)
+        foe = next(v for v in libsumo.vehicle.getIDList() if not v.startswith("ego"))
+        assert libsumo.vehicle.getTypeID(foe) == f"target_{target}"
+        assert libsumo.vehicle.getLength(foe) == pytest.approx(size.length_m)
+        assert libsumo.vehicletype.getVehicleClass(f"target_{target}") == size.vclass
+        env.reset(options={"case": case})  # a car again: the car's zone
+        car = env.core.network.sites[0]
+        assert (box.ego_box_in, box.ego_box_out, box.foe_box_in, box.foe_box_out) == (*car.ego.zone_m, *car.foe.zone_m)
+    finally:
+        env.close()
+
+
 @pytest.mark.parametrize("zone", ["box", "conflict"])
 def test_the_environment_judges_on_the_zone_it_is_given(zone):
     from conftest import net_path

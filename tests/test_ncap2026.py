@@ -181,9 +181,14 @@ def test_a_target_is_checked_in_one_line():
     with pytest.raises(CaseError, match="target='tram' is not one of"):
         case_from_mapping(scenario, {"ego_speed": 10.0, "obstacle_distance": 40.0, "target": "tram"})
     scenario, _ = world(net_path("intersection"))
-    with pytest.raises(CaseError, match="only a static_obstacle or lead_vehicle case has a target"):
-        case = {"ego_speed": 10.0, "foe_speed": 10.0, "ego_distance": 40.0, "foe_distance": 40.0, "target": "bicycle"}
+    case = {"ego_speed": 10.0, "foe_speed": 10.0, "ego_distance": 40.0, "foe_distance": 40.0, "target": "pedestrian"}
+    with pytest.raises(CaseError, match=r"target='pedestrian': the intersection kind's targets are \['car', 'motorcycle'"):
         case_from_mapping(scenario, case)
+    assert case_from_mapping(scenario, {**case, "target": "Motorcycle"}).target == "motorcycle"  # a crossing one
+    walker, _ = world(net_path("pedestrian"))
+    with pytest.raises(CaseError, match="only a static_obstacle, lead_vehicle or intersection case has a target"):
+        crossing = {"ego_speed": 10.0, "ego_distance": 40.0, "pedestrian_speed": 1.5, "pedestrian_side": "near"}
+        case_from_mapping(walker, {**crossing, "impact_offset": 0.5, "target": "bicycle"})
     with pytest.raises(CaseError, match="target_offset_m=0.3: only a static_obstacle or lead_vehicle case"):
         case_from_mapping(scenario, {**case, "target": "", "target_offset_m": 0.3})
     scenario, _ = world(net_path("static_obstacle"))

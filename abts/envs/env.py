@@ -132,6 +132,8 @@ class ScenarioCore:
             site = self.network.sites[self.network.site_index(case, copy)]
         except ValueError as err:
             raise CaseError(f"{where}: {err}") from None
+        if case.target is not None and self.scenario.kind == "intersection":  # a crossing motorcycle's own zone
+            site = self.network.target_site(site, case.target)
         check_fits(self.scenario, site, case, where)
         return site
 

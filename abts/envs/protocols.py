@@ -246,9 +246,10 @@ def crossing_case(scenario, network, protocol: Protocol, ego_kmh: float, foe_kmh
     ego_to_conflict = site.ego.conflict_m - site.ego.stop_m
     foe_to_conflict = site.foe.conflict_m - site.foe.stop_m
     ego_extra = foe_extra = 0.0
-    if protocol.test == "CCCscp":
-        ego_extra = scenario.vehicle.width_m / 2  # the ego's front meets the target's near side, half a width early
-        foe_extra = -CCCSCP_IMPACT_SHARE * scenario.vehicle.length_m  # the target's front is a quarter length past
+    if protocol.test in ("CCCscp", "CMCscp"):
+        length, width = targets.length_m(scenario, protocol.target), targets.width_m(scenario, protocol.target)
+        ego_extra = width / 2  # the ego's front meets the target's near side, half its width early
+        foe_extra = -CCCSCP_IMPACT_SHARE * length  # the target's front is a quarter of its length past
     ego_mps, foe_mps = ego_kmh * KMH, foe_kmh * KMH
     return Case(
         ego_speed=round(ego_mps, 4),
@@ -257,6 +258,7 @@ def crossing_case(scenario, network, protocol: Protocol, ego_kmh: float, foe_kmh
         foe_distance=round(foe_mps * T0_S - foe_to_conflict + foe_extra, 4),
         friction=DRY_FRICTION,
         case=name,
+        target=protocol.target,
         **_site_keys(protocol.site),
     )
 
@@ -306,7 +308,7 @@ def _case_2026(scenario, network, protocol: Protocol, cell) -> Case:
     if test in ("CCRb", "CMRb"):
         case = braking_car_case(kmh, CCRB_2026_DECEL_MPS2, kmh * KMH * CCRB_2026_HEADWAY_S, name, protocol.target)
         return _at_impact_location(scenario, cell, case)
-    if test in ("CCCscp", "CCFtap"):
+    if test in ("CCCscp", "CCFtap", "CMCscp", "CMFtap"):
         return crossing_case(scenario, network, protocol, kmh, cell.target_kmh, name)
     side = _FAR if test == "CPFA" else _NEAR
     walker = Test(side.side, cell.target_kmh, (), occluded=test == "CPNCO")
@@ -333,6 +335,8 @@ PROTOCOLS_2026 = {
     "euro-ncap-2026-cmrb": _part("CMRb", "lead_vehicle", "lead_vehicle", target="motorcycle"),
     "euro-ncap-2026-cccscp": _part("CCCscp", "intersection", "intersection"),
     "euro-ncap-2026-ccftap": _part("CCFtap", "intersection", "family/x090_l1_pri", site=CCFTAP_SITE),
+    "euro-ncap-2026-cmcscp": _part("CMCscp", "intersection", "intersection", target="motorcycle"),
+    "euro-ncap-2026-cmftap": _part("CMFtap", "intersection", "family/x090_l1_pri", site=CCFTAP_SITE, target="motorcycle"),
     "euro-ncap-2026-cpla": _part("CPLA", "lead_vehicle", "lead_vehicle", "CPLA day", "CPLA night", target="pedestrian"),
     "euro-ncap-2026-cbla": _part("CBLA", "lead_vehicle", "lead_vehicle", target="bicycle"),
     "euro-ncap-2026-cpna": _part("CPNA", "pedestrian", "pedestrian", "CPNA day", "CPNA night"),

@@ -46,8 +46,6 @@ PARTS = {"Car & PTW": "car_ptw", "Pedestrian & cyclist": "ped_cyc"}
 NOT_PLAYED = {
     "CCFhos": "head-on, the target swerving into the ego's lane: abts's roads carry no car against a lane's direction",
     "CCFhol": "head-on in the ego's lane: abts's roads carry no car against a lane's direction",
-    "CMFtap": "a motorcycle crossing the ego's turn: abts's crossing targets are cars (its conflict zone is a car's)",
-    "CMCscp": "a motorcycle crossing the ego's path: abts's crossing targets are cars (its conflict zone is a car's)",
     "CPTA": "the ego turning across a crossing: abts's pedestrian street has no junction to turn at",
     "CBTA": "the ego turning across a cyclist's path: abts's pedestrian street has no junction to turn at",
     "CBNA": "a cyclist crossing from the near side: abts's crossing road user is a walking SUMO person",

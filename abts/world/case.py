@@ -6,7 +6,8 @@ Column names are the case keys users rely on and carry SI units: ``ego_speed`` (
 that names the row, an optional ``friction`` (the road's μ; default the scenario's) and an optional ``night``
 (true/false, default false: the case plays at night, where the sensor sees as far as its ``night_range_m``,
 :mod:`abts.world.sensor`); a static-obstacle or lead-vehicle case an optional ``target`` (``car``, the default,
-``motorcycle``, ``bicycle`` or ``pedestrian``: :mod:`abts.world.targets`) and an optional ``target_offset_m`` (m,
+``motorcycle``, ``bicycle`` or ``pedestrian``: :mod:`abts.world.targets`; an intersection's crossing road user a
+``motorcycle`` or ``bicycle``) and an optional ``target_offset_m`` (m,
 + to the ego's left: the target stands off the lane centre, still overlapping the ego's front).
 The intersection's optional ``foe_accel`` (m/s², from the start; below 0 it brakes) makes the crossing car
 speed up or brake: it stops at 0 and drives at most :func:`foe_top_speed_mps`; without it (or at 0) it keeps
@@ -224,8 +225,11 @@ def case_target(scenario: Scenario, given, where: str = "case") -> str | None:
     text = str(given).strip().lower()
     if text not in (targets.CAR, *targets.TARGETS):
         raise CaseError(f"{where}: target={given!r} is not one of {[targets.CAR, *targets.TARGETS]}")
-    if scenario.kind not in targets.KINDS:
-        raise CaseError(f"{where}: target={given!r}: only a {' or '.join(targets.KINDS)} case has a target")
+    allowed = targets.of_kind(scenario.kind)
+    if not allowed:
+        raise CaseError(f"{where}: target={given!r}: only a {', '.join(targets.KINDS)} or intersection case has a target")
+    if text != targets.CAR and text not in allowed:
+        raise CaseError(f"{where}: target={given!r}: the {scenario.kind} kind's targets are {[targets.CAR, *allowed]}")
     return None if text == targets.CAR else text
 
 

@@ -6,7 +6,8 @@ the paths themselves (as CommonRoad-RL's conflict zones do on lanelets): the **s
 the range of front-bumper route coordinates at which its body, lengthened by the safety distance at both
 ends, overlaps the other car's **corridor**: every point within half the other car's width of the other
 path's centre line.  Both cars inside their stretches at the same time is a collision.  At a right-angle
-crossing the stretch is the car's length, twice the safety distance and the corridor's width long.
+crossing the stretch is the car's length, twice the safety distance and the corridor's width long (the other
+car's width: a crossing motorcycle's corridor is narrower than a car's, and its own stretch shorter).
 """
 
 from __future__ import annotations
@@ -61,12 +62,17 @@ def _window(path, reach_m: float) -> tuple[float, float]:
     return max(path.stop_m - reach_m, 0.0), path.edge_start_m[path.approach + 1] + reach_m
 
 
-def conflict_stretches(line_a, path_a, line_b, path_b, length_m: float, width_m: float, margin_m: float):
-    """Each path's stretch against the other's corridor: ((a_first, a_last), (b_first, b_last))."""
-    reach = length_m + 2 * margin_m + _REACH_M
-    windows = [_window(path_a, reach), _window(path_b, reach)]
+def conflict_stretches(
+    line_a, path_a, line_b, path_b, size_a: tuple[float, float], size_b: tuple[float, float], margin_m: float
+):
+    """Each path's stretch against the other's corridor: ((a_first, a_last), (b_first, b_last)).  ``size_a``,
+    ``size_b``: each car's (length, width) in m; a car's body is its own, the corridor it meets the other car's."""
+    sizes = (size_a, size_b)
+    windows = [_window(path, length + 2 * margin_m + _REACH_M) for path, (length, _) in zip((path_a, path_b), sizes)]
     centres = [centre_segments(line, *window) for line, window in zip((line_a, line_b), windows)]
     return tuple(
-        stretch(line, *window, other, width_m / 2, length_m, width_m, margin_m)
-        for line, window, other in zip((line_a, line_b), windows, centres[::-1])
+        stretch(line, *window, other, other_width / 2, length, width, margin_m)
+        for line, window, other, (length, width), (_, other_width) in zip(
+            (line_a, line_b), windows, centres[::-1], sizes, sizes[::-1]
+        )
     )

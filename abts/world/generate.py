@@ -271,12 +271,10 @@ def write_vtypes(root, scenario: Scenario, speed_factor: float = 2.0) -> None:
     common = vtype_attributes(scenario, speed_factor)
     etree.SubElement(root, "vType", id="ego_type", color="0,0.6,1", **common)
     etree.SubElement(root, "vType", id="other_type", color="1,0.3,0", **common)
-    if scenario.kind in targets.KINDS:  # a stopped or leading target that is not a car (abts.world.targets)
-        for name, target in targets.TARGETS.items():
-            size = {"length": f"{target.length_m:g}", "width": f"{target.width_m:g}"}
-            etree.SubElement(
-                root, "vType", id=targets.type_id(name), vClass=target.vclass, color="1,0.3,0", **{**common, **size}
-            )
+    for name in targets.of_kind(scenario.kind):  # a stopped, leading or crossing target that is no car
+        target = targets.TARGETS[name]
+        size = {"length": f"{target.length_m:g}", "width": f"{target.width_m:g}"}
+        etree.SubElement(root, "vType", id=targets.type_id(name), vClass=target.vclass, color="1,0.3,0", **{**common, **size})
     if scenario.kind == "pedestrian":
         etree.SubElement(root, "vType", id=PEDESTRIAN_TYPE, **pedestrian_type(scenario))
 

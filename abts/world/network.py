@@ -15,7 +15,8 @@ import functools
 import gzip
 import hashlib
 import re
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from lxml import etree
@@ -73,9 +74,19 @@ class Network:
     """The cars' vTypes (and, on abts's own networks, their routes)."""
     generated: bool
     kind: str
+    derive: Callable[[str], list[Site]] | None = field(default=None, compare=False, repr=False)
+    """The intersection: derives the network's sites again for a crossing target (:meth:`target_site`)."""
 
     def __post_init__(self):
         object.__setattr__(self, "_by_key", {site.key[: len(site_columns(self.kind))]: i for i, site in enumerate(self.sites)})
+        object.__setattr__(self, "_for_target", {})
+
+    def target_site(self, site: Site, target: str) -> Site:
+        """``site`` with its conflict zone and safety box for a crossing ``target`` (a motorcycle or a bicycle,
+        :mod:`abts.world.targets`) instead of a car: the same paths, derived once per target."""
+        if target not in self._for_target:
+            self._for_target[target] = {s.key: s for s in self.derive(target)}
+        return self._for_target[target][site.key]
 
     def site_index(self, case, copy: int) -> int:
         """The site a case plays at: the one it names, else (abts's own network) the copy's own."""
@@ -198,8 +209,9 @@ def _check_vehicle_types(route_file: Path, scenario: Scenario) -> None:
             )
 
 
-def _generated_sites(path: Path, root, scenario: Scenario, copies: int) -> tuple[Site, ...]:
-    """Copy i's site of a network netgen laid out (its edge ids name the roles)."""
+def _generated_sites(path: Path, root, scenario: Scenario, copies: int, target: str | None = None) -> tuple[Site, ...]:
+    """Copy i's site of a network netgen laid out (its edge ids name the roles); ``target``: the intersection's
+    crossing road user when it is no car."""
     if scenario.kind == "pedestrian":
         return tuple(_street_site(path, root, copy) for copy in range(copies))
     if scenario.kind in ("static_obstacle", "lead_vehicle"):  # one straight road; the car ahead's rear bumper at x = 0
@@ -230,7 +242,7 @@ def _generated_sites(path: Path, root, scenario: Scenario, copies: int) -> tuple
                 )
             )
         return tuple(sites)
-    needs = needs_of(scenario)
+    needs = needs_of(scenario, target)
     fixed = []
     for copy in range(copies):
         c = functools.partial(copy_id, copy=copy)
@@ -316,7 +328,9 @@ def _read_generated(path: Path, origin: dict, scenario: Scenario) -> Network:
     if not route_file.is_file():
         raise NetworkError(f"{path}: its route file {route_file.name} is missing beside it")
     _check_vehicle_types(route_file, scenario)
-    return Network(path, copies, _generated_sites(path, root, scenario, copies), route_file, True, scenario.kind)
+    sites = _generated_sites(path, root, scenario, copies)
+    derive = functools.partial(_generated_sites, path, root, scenario, copies) if scenario.kind == "intersection" else None
+    return Network(path, copies, sites, route_file, True, scenario.kind, derive)
 
 
 def _parse(path: Path):
@@ -384,7 +398,13 @@ def _read_foreign(path: Path, scenario: Scenario, copies: int, junctions) -> Net
                 f"{path}: only {len(apart)} of its sites lie far enough apart for {copies} copies "
                 f"(no two copies' cars may meet); use at most {len(apart)}"
             )
-    return Network(path, copies, sites, vtype_file(scenario), False, scenario.kind)
+    derive = functools.partial(_foreign_sites, path, scenario) if scenario.kind == "intersection" else None
+    return Network(path, copies, sites, vtype_file(scenario), False, scenario.kind, derive)
+
+
+def _foreign_sites(path: Path, scenario: Scenario, target: str) -> list[Site]:
+    """Every site of a network abts did not make, for the intersection's crossing ``target``."""
+    return network_sites(path, needs_of(scenario, target))
 
 
 def read_network(path: str | Path, scenario: Scenario, copies: int = 1, junctions=None) -> Network:

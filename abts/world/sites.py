@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from abts.world import targets
 from abts.world.conflict import conflict_stretches
 from abts.world.geometry import Polyline, bodies, distance_to_polygon, first_and_last, segment_distance
 
@@ -358,9 +359,18 @@ class Needs:
     ego_to_stop_m: tuple[float, float] = (0.0, 0.0)
     """The range of the ego's front bumper to its stop line (m) the scenario's cases start at."""
     foe_to_stop_m: tuple[float, float] | None = None
+    foe_size_m: tuple[float, float] | None = None
+    """The crossing road user's (length, width) when it is no car of the ego's size (:mod:`abts.world.targets`)."""
+
+    @property
+    def foe_size(self) -> tuple[float, float]:
+        """The crossing road user's (length, width) (m): a car like the ego's unless ``foe_size_m`` says otherwise."""
+        return self.foe_size_m or (self.length_m, self.width_m)
 
 
-def needs_of(scenario) -> Needs:
+def needs_of(scenario, target: str | None = None) -> Needs:
+    """What ``scenario``'s cases ask of a site; ``target``: the intersection's crossing road user when it is a
+    motorcycle or a bicycle (:data:`abts.world.targets.CROSSING`), whose size shapes the conflict zone."""
     c, e, v = scenario.cases, scenario.episode, scenario.vehicle
     distance = c.obstacle_distance[1] if scenario.is_static else max(c.ego_distance[1], c.foe_distance[1])
     top_speed = c.ego_speed[1] if scenario.is_static else max(c.ego_speed[1], c.foe_speed[1])
@@ -373,8 +383,17 @@ def needs_of(scenario) -> Needs:
         ego_range, foe_range = tuple(d + extra for d in c.obstacle_distance), None
     else:
         ego_range, foe_range = c.ego_distance, c.foe_distance
+    foe_size = None if target is None else (targets.TARGETS[target].length_m, targets.TARGETS[target].width_m)
     return Needs(
-        scenario.kind, distance + v.length_m, exit_m, e.safety_distance_m, v.length_m, v.width_m, ego_range, foe_range
+        scenario.kind,
+        distance + v.length_m,
+        exit_m,
+        e.safety_distance_m,
+        v.length_m,
+        v.width_m,
+        ego_range,
+        foe_range,
+        foe_size,
     )
 
 
@@ -527,7 +546,8 @@ def _site(net, node, connections, pair, needs: Needs, memo: dict) -> Site | None
     ego_conn, foe_conn = pair
     if ego_conn is None or (needs.kind == "intersection" and foe_conn is None):
         return None
-    ego, ego_line, ego_nodes = _path_for(net, node, connections, ego_conn, needs, memo)
+    ego_size = (needs.length_m, needs.width_m)
+    ego, ego_line, ego_nodes = _path_for(net, node, connections, ego_conn, needs, memo, ego_size)
     footprint = set(ego.edges) | ego_nodes | {node.getID()}
     tls = (node.getType().startswith("traffic_light") and ego_conn.getTLSID()) or None
     values = dict(
@@ -543,13 +563,11 @@ def _site(net, node, connections, pair, needs: Needs, memo: dict) -> Site | None
         target = ego.stop_m - (needs.length_m if needs.kind == "static_obstacle" else 0.0)
         x, y, _ = ego_line.at(target)
         return Site(**values, ego=ego, target_m=target, target_xy=(float(x[0]), float(y[0])), footprint=frozenset(footprint))
-    foe, foe_line, foe_nodes = _path_for(net, node, connections, foe_conn, needs, memo)
+    foe, foe_line, foe_nodes = _path_for(net, node, connections, foe_conn, needs, memo, needs.foe_size)
     if math.isnan(ego.box_m[0]) or math.isnan(foe.box_m[0]):
         return None  # a path that never touches the junction's outline: no safety box to judge
     ego_conflict, foe_conflict = _conflict(ego_line, ego, foe_line, foe)
-    ego_zone, foe_zone = conflict_stretches(
-        ego_line, ego, foe_line, foe, needs.length_m, needs.width_m, needs.safety_distance_m
-    )
+    ego_zone, foe_zone = conflict_stretches(ego_line, ego, foe_line, foe, ego_size, needs.foe_size, needs.safety_distance_m)
     ego = CarPath(**{**asdict(ego), "conflict_m": ego_conflict, "zone_m": ego_zone})
     foe = CarPath(**{**asdict(foe), "conflict_m": foe_conflict, "zone_m": foe_zone})
     footprint |= set(foe.edges) | foe_nodes | ({tls} if tls else set())
@@ -564,14 +582,15 @@ def _site(net, node, connections, pair, needs: Needs, memo: dict) -> Site | None
     )
 
 
-def _path_for(net, node, connections, connection, needs: Needs, memo: dict):
-    """A connection's path with its safety-box coordinates, built once per connection."""
-    key = id(connection)
+def _path_for(net, node, connections, connection, needs: Needs, memo: dict, size: tuple[float, float]):
+    """A connection's path with its safety-box coordinates for a road user of ``size`` (length, width; m), built
+    once per connection and size."""
+    key = (id(connection), size)
     if key not in memo:
         path, line, nodes = _build_path(net, connection, needs.run_up_m + SEARCH_EXTRA_M, needs.exit_m)
         if needs.kind == "intersection":
             outline = _outline(net, node, connections)
-            path = _with_geometry(path, line, outline, needs.safety_distance_m, needs.length_m, needs.width_m)
+            path = _with_geometry(path, line, outline, needs.safety_distance_m, *size)
         memo[key] = (path, line, nodes)
     return memo[key]
 

@@ -321,7 +321,7 @@ class SumoStepper:
         if self._walker:
             self._place_pedestrian(copy, case, site)
         elif self.scenario.kind == "intersection":
-            self._foe_end_m[copy] = self._add(other, site.foe, foe_m, case.foe_speed)
+            self._foe_end_m[copy] = self._add(other, site.foe, foe_m, case.foe_speed, type_id=targets.type_id(case.target))
             self._foe_start_m[copy] = site.foe.stop_m - foe_m
             libsumo.vehicle.setSpeed(other, case.foe_speed)  # held every step: it drives through regardless
             self._foe_held[copy] = False

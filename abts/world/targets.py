@@ -8,6 +8,10 @@ names only its vClass): the route files of abts's static-obstacle and car-ahead 
 (the site's ``target_m``): its front is placed its length ahead of that point.  The rules read the rear, so a
 target's kind changes what is seen and shown, not the gap.
 
+At the intersection a case's ``target`` (a motorcycle or a bicycle, :data:`CROSSING`) is the crossing road user
+that ignores the ego's right of way: its size shapes the conflict zone (:func:`abts.world.sites.needs_of`), where a
+car's body meets the narrower one's corridor, and its own stretch is its length long.
+
 A case's ``target_offset_m`` stands the target off the ego's lane centre (m, + to the ego's left): Euro NCAP 2026's
 impact locations, where the ego's front would strike the target's centre line.  The offset moves the point the
 sensor sees, the observation and the rules read (the target's rear centre), so it decides when the target leaves a
@@ -38,7 +42,14 @@ TARGETS = {
 }
 #: The kinds whose obstacle can be one of :data:`TARGETS`.
 KINDS = ("static_obstacle", "lead_vehicle")
+#: The targets that can be the intersection's crossing road user (Euro NCAP 2026's CMFtap and CMCscp: a motorcycle).
+CROSSING = ("motorcycle", "bicycle")
 CAR = "car"
+
+
+def of_kind(kind: str) -> tuple[str, ...]:
+    """The targets a scenario kind's cases may name (its route files carry their vTypes)."""
+    return tuple(TARGETS) if kind in KINDS else CROSSING if kind == "intersection" else ()
 
 
 def type_id(target: str | None) -> str:

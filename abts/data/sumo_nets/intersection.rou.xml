@@ -3,6 +3,8 @@
 <routes>
   <vType id="ego_type" color="0,0.6,1" length="5.00" width="1.80" minGap="0.00" sigma="0" speedDev="0" speedFactor="2" accel="10" decel="10" emergencyDecel="10" maxSpeed="70"/>
   <vType id="other_type" color="1,0.3,0" length="5.00" width="1.80" minGap="0.00" sigma="0" speedDev="0" speedFactor="2" accel="10" decel="10" emergencyDecel="10" maxSpeed="70"/>
+  <vType id="target_motorcycle" vClass="motorcycle" color="1,0.3,0" length="2.2" width="0.9" minGap="0.00" sigma="0" speedDev="0" speedFactor="2" accel="10" decel="10" emergencyDecel="10" maxSpeed="70"/>
+  <vType id="target_bicycle" vClass="bicycle" color="1,0.3,0" length="1.6" width="0.65" minGap="0.00" sigma="0" speedDev="0" speedFactor="2" accel="10" decel="10" emergencyDecel="10" maxSpeed="70"/>
   <route id="ego_route" edges="ego_in ego_out"/>
   <route id="foe_route" edges="foe_in foe_out"/>
 </routes>
