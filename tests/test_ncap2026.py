@@ -189,7 +189,9 @@ def test_a_target_is_checked_in_one_line():
     with pytest.raises(CaseError, match="only a static_obstacle, lead_vehicle or intersection case has a target"):
         crossing = {"ego_speed": 10.0, "ego_distance": 40.0, "pedestrian_speed": 1.5, "pedestrian_side": "near"}
         case_from_mapping(walker, {**crossing, "impact_offset": 0.5, "target": "bicycle"})
-    with pytest.raises(CaseError, match="target_offset_m=0.3: only a static_obstacle or lead_vehicle case"):
+    with pytest.raises(
+        CaseError, match="target_offset_m=0.3: only a static_obstacle or lead_vehicle case's target stands off"
+    ):
         case_from_mapping(scenario, {**case, "target": "", "target_offset_m": 0.3})
     scenario, _ = world(net_path("static_obstacle"))
     stopped = {"ego_speed": 10.0, "obstacle_distance": 40.0}

@@ -249,7 +249,8 @@ def case_target_offset(scenario: Scenario, given, target: str | None, where: str
     if offset is None:
         return None
     if scenario.kind not in targets.KINDS:
-        raise CaseError(f"{where}: target_offset_m={given!r}: only a {' or '.join(targets.KINDS)} case has a target")
+        kinds = " or ".join(targets.KINDS)
+        raise CaseError(f"{where}: target_offset_m={given!r}: only a {kinds} case's target stands off the lane")
     limit = targets.max_offset_m(scenario, target)
     if not abs(offset) < limit:
         raise CaseError(
