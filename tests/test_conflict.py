@@ -104,6 +104,29 @@ def test_a_crossing_target_has_its_own_zone_its_body_against_the_cars_corridor(t
         env.close()
 
 
+def test_a_crossing_target_whose_paths_never_meet_is_refused_in_one_line_and_a_network_pickles():
+    import dataclasses
+    import pickle
+
+    from conftest import net_path
+
+    from abts.envs.env import AbtsEnv
+    from abts.world.case import CaseError
+
+    env = AbtsEnv(net=net_path("intersection"), zone="conflict")
+    try:
+        network = env.core.network
+        pickle.loads(pickle.dumps(network))  # a Network keeps no parsed tree (its target sites are derived afresh)
+        (site,) = network.sites
+        apart = dataclasses.replace(site, foe=dataclasses.replace(site.foe, zone_m=(math.nan, math.nan)))
+        object.__setattr__(network, "_for_target", {"bicycle": {site.key: apart}})
+        case = {"ego_speed": 10.0, "foe_speed": 10.0, "ego_distance": 40.0, "foe_distance": 40.0, "target": "bicycle"}
+        with pytest.raises(CaseError, match="a crossing bicycle never meets the ego's path"):
+            env.reset(options={"case": case})
+    finally:
+        env.close()
+
+
 @pytest.mark.parametrize("zone", ["box", "conflict"])
 def test_the_environment_judges_on_the_zone_it_is_given(zone):
     from conftest import net_path

@@ -130,10 +130,10 @@ class ScenarioCore:
         """The site a case plays at in this copy, checked: its cars can start where the case says."""
         try:
             site = self.network.sites[self.network.site_index(case, copy)]
+            if case.target is not None and self.scenario.kind == "intersection":  # a crossing motorcycle's own zone
+                site = self.network.target_site(site, case.target)
         except ValueError as err:
             raise CaseError(f"{where}: {err}") from None
-        if case.target is not None and self.scenario.kind == "intersection":  # a crossing motorcycle's own zone
-            site = self.network.target_site(site, case.target)
         check_fits(self.scenario, site, case, where)
         return site
 

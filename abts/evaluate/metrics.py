@@ -123,7 +123,9 @@ def _lead_metrics(trace: Trace, outcome: str) -> dict:
 def episode_columns(scenario: Scenario, sites: bool = False) -> list[str]:
     """episodes.csv's header: the case's columns (its case keys; ``sites``: the site's first), then the results.
 
-    With the site columns every row holds its whole case, so a cases CSV of those columns replays it.
+    With the site columns every row holds its whole case, so a cases CSV of those columns replays it, but for the
+    optional ``night``, ``target`` and ``target_offset_m``, which are no columns (the Euro NCAP 2026 case names
+    carry them).
     """
     named = list(site_columns(scenario.kind)) if sites else []
     physical = [*columns_for(scenario), "friction", *optional_columns(scenario)]  # the intersection's foe_accel: empty if none

@@ -83,8 +83,8 @@ class Case:
     night: bool | None = None
     """The case plays at night: the sensor's range is its ``night_range_m`` (None or False: by day)."""
     target: str | None = None
-    """The static obstacle or the car ahead is a motorcycle, a bicycle or a person (:mod:`abts.world.targets`);
-    None: a car."""
+    """The static obstacle or the car ahead is a motorcycle, a bicycle or a person, the intersection's crossing road
+    user a motorcycle or a bicycle (:mod:`abts.world.targets`); None: a car."""
     target_offset_m: float | None = None
     """The target's centre stands this far off the ego's lane centre (m, + to the ego's left; None or 0: on it)."""
     pedestrian_speed: float | None = None
@@ -227,7 +227,8 @@ def case_target(scenario: Scenario, given, where: str = "case") -> str | None:
         raise CaseError(f"{where}: target={given!r} is not one of {[targets.CAR, *targets.TARGETS]}")
     allowed = targets.of_kind(scenario.kind)
     if not allowed:
-        raise CaseError(f"{where}: target={given!r}: only a {', '.join(targets.KINDS)} or intersection case has a target")
+        kinds = [kind for kind in (*targets.KINDS, "intersection") if targets.of_kind(kind)]
+        raise CaseError(f"{where}: target={given!r}: only a {', '.join(kinds[:-1])} or {kinds[-1]} case has a target")
     if text != targets.CAR and text not in allowed:
         raise CaseError(f"{where}: target={given!r}: the {scenario.kind} kind's targets are {[targets.CAR, *allowed]}")
     return None if text == targets.CAR else text
@@ -244,7 +245,8 @@ def _number(given, key: str, where: str) -> float | None:
 
 
 def case_target_offset(scenario: Scenario, given, target: str | None, where: str = "case") -> float | None:
-    """A case's ``target_offset_m`` (m): None when absent, empty or 0; the target must still overlap the ego's front."""
+    """A case's ``target_offset_m`` (m, on the kinds with a stopped or leading target): None when absent or empty (and
+    for 0); the target must still overlap the ego's front."""
     offset = _number(given, "target_offset_m", where)
     if offset is None:
         return None

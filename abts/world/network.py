@@ -14,6 +14,7 @@ from __future__ import annotations
 import functools
 import gzip
 import hashlib
+import math
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -74,7 +75,7 @@ class Network:
     """The cars' vTypes (and, on abts's own networks, their routes)."""
     generated: bool
     kind: str
-    derive: Callable[[str], list[Site]] | None = field(default=None, compare=False, repr=False)
+    derive: Callable[[str], tuple[Site, ...] | list[Site]] | None = field(default=None, compare=False, repr=False)
     """The intersection: derives the network's sites again for a crossing target (:meth:`target_site`)."""
 
     def __post_init__(self):
@@ -83,10 +84,16 @@ class Network:
 
     def target_site(self, site: Site, target: str) -> Site:
         """``site`` with its conflict zone and safety box for a crossing ``target`` (a motorcycle or a bicycle,
-        :mod:`abts.world.targets`) instead of a car: the same paths, derived once per target."""
+        :mod:`abts.world.targets`) instead of a car: the same paths, derived once per target.  Raises
+        :class:`SiteError` where the target's paths do not meet there (its zone would be empty)."""
         if target not in self._for_target:
             self._for_target[target] = {s.key: s for s in self.derive(target)}
-        return self._for_target[target][site.key]
+        found = self._for_target[target].get(site.key)
+        if found is None or any(math.isnan(v) for v in (*found.ego.zone_m, *found.foe.zone_m)):
+            raise SiteError(
+                f"{self.path}: at {site.label()} a crossing {target} never meets the ego's path (no conflict zone)"
+            )
+        return found
 
     def site_index(self, case, copy: int) -> int:
         """The site a case plays at: the one it names, else (abts's own network) the copy's own."""
@@ -329,7 +336,7 @@ def _read_generated(path: Path, origin: dict, scenario: Scenario) -> Network:
         raise NetworkError(f"{path}: its route file {route_file.name} is missing beside it")
     _check_vehicle_types(route_file, scenario)
     sites = _generated_sites(path, root, scenario, copies)
-    derive = functools.partial(_generated_sites, path, root, scenario, copies) if scenario.kind == "intersection" else None
+    derive = functools.partial(_generated_target_sites, path, scenario, copies) if scenario.kind == "intersection" else None
     return Network(path, copies, sites, route_file, True, scenario.kind, derive)
 
 
@@ -400,6 +407,12 @@ def _read_foreign(path: Path, scenario: Scenario, copies: int, junctions) -> Net
             )
     derive = functools.partial(_foreign_sites, path, scenario) if scenario.kind == "intersection" else None
     return Network(path, copies, sites, vtype_file(scenario), False, scenario.kind, derive)
+
+
+def _generated_target_sites(path: Path, scenario: Scenario, copies: int, target: str) -> tuple[Site, ...]:
+    """The sites of a network abts made, for the intersection's crossing ``target`` (the file read again: a Network
+    keeps no parsed tree, so it pickles)."""
+    return _generated_sites(path, _parse(path), scenario, copies, target)
 
 
 def _foreign_sites(path: Path, scenario: Scenario, target: str) -> list[Site]:

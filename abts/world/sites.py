@@ -383,7 +383,7 @@ def needs_of(scenario, target: str | None = None) -> Needs:
         ego_range, foe_range = tuple(d + extra for d in c.obstacle_distance), None
     else:
         ego_range, foe_range = c.ego_distance, c.foe_distance
-    foe_size = None if target is None else (targets.TARGETS[target].length_m, targets.TARGETS[target].width_m)
+    foe_size = None if target is None else (targets.length_m(scenario, target), targets.width_m(scenario, target))
     return Needs(
         scenario.kind,
         distance + v.length_m,

@@ -359,9 +359,9 @@ class SumoStepper:
         if not offset_m:
             return site.target_xy
         index, pos_m = site.ego.depart(site.ego.stop_m - site.target_m)
+        back = pos_m - 1.0 if pos_m >= 1.0 else pos_m  # a rear at the lane's start: its direction from just after
         (x0, y0), (x1, y1) = (
-            libsumo.simulation.convert2D(site.ego.edges[index], p, site.ego.lanes[index])
-            for p in (max(pos_m - 1.0, 0.0), pos_m)
+            libsumo.simulation.convert2D(site.ego.edges[index], p, site.ego.lanes[index]) for p in (back, back + 1.0)
         )
         return tuple(float(v) for v in targets.rear_centre(*site.target_xy, math.atan2(y1 - y0, x1 - x0), 0.0, offset_m))
 

@@ -9,8 +9,9 @@ names only its vClass): the route files of abts's static-obstacle and car-ahead 
 target's kind changes what is seen and shown, not the gap.
 
 At the intersection a case's ``target`` (a motorcycle or a bicycle, :data:`CROSSING`) is the crossing road user
-that ignores the ego's right of way: its size shapes the conflict zone (:func:`abts.world.sites.needs_of`), where a
-car's body meets the narrower one's corridor, and its own stretch is its length long.
+that ignores the ego's right of way: its size shapes the conflict zone (:func:`abts.world.sites.needs_of`): the car's
+stretch is its lengthened body against the narrower one's corridor, the target's its own lengthened body against the
+car's (:mod:`abts.world.conflict`).
 
 A case's ``target_offset_m`` stands the target off the ego's lane centre (m, + to the ego's left): Euro NCAP 2026's
 impact locations, where the ego's front would strike the target's centre line.  The offset moves the point the
@@ -74,8 +75,9 @@ def max_offset_m(scenario, target: str | None) -> float:
 
 
 def offset_of_impact_location(scenario, location: float) -> float:
-    """The target's offset from the ego's centre line (m, + left) for an impact location across the ego's front,
-    from its left edge (0) to its right edge (1): Euro NCAP 2026's columns (:mod:`abts.envs.ncap2026`)."""
+    """The target's offset from the ego's centre line (m, + left) for an impact location across the ego's front:
+    0 at its left edge, 1 at its right, beyond them outside (Euro NCAP 2026's columns run from −0.25 to 1.25,
+    :mod:`abts.envs.ncap2026`)."""
     return (0.5 - location) * scenario.vehicle.width_m
 
 
