@@ -186,10 +186,8 @@ class SumoStepper:
         self._foe_start_m = np.array([site.target_m for site in self.sites], float)
         self._ego_end_m = np.full(k, np.inf)
         self._foe_end_m = np.full(k, np.inf)
-        self._target_length_m = np.full(k, scenario.vehicle.length_m)
-        """Each copy's stopped or leading target's length (:mod:`abts.world.targets`; a car: the scenario's)."""
-        self._target_offset_m = np.zeros(k)
-        """... and its centre's offset to the left of the lane centre (m; the case's ``target_offset_m``)."""
+        self._target_length_m, self._target_offset_m = np.full(k, scenario.vehicle.length_m), np.zeros(k)
+        """Each copy's stopped or leading target's length (:mod:`abts.world.targets`; a car: the scenario's) and offset."""
         self._foe_held = [False] * k
         self._foe_accel: dict[int, tuple[Case, float]] = {}
         """Copies whose crossing car has a ``foe_accel``: (case, the speed commanded last); the others hold theirs."""
@@ -347,8 +345,7 @@ class SumoStepper:
         self._placed[copy] = True
 
     def _place_target(self, copy: int, case: Case) -> float:
-        """Remember the copy's target's length and lateral offset; returns how far before the stop line its front goes
-        (0 for a car: a shorter target's front stands its length ahead of where a car's rear would be)."""
+        """Remember the copy's target's length and offset; how far before the stop line its front goes (0: a car's)."""
         length = self._target_length_m[copy] = targets.length_m(self.scenario, case.target)
         self._target_offset_m[copy] = case.target_offset_m or 0.0
         return self.scenario.vehicle.length_m - length
@@ -360,9 +357,8 @@ class SumoStepper:
             return site.target_xy
         index, pos_m = site.ego.depart(site.ego.stop_m - site.target_m)
         back = pos_m - 1.0 if pos_m >= 1.0 else pos_m  # a rear at the lane's start: its direction from just after
-        (x0, y0), (x1, y1) = (
-            libsumo.simulation.convert2D(site.ego.edges[index], p, site.ego.lanes[index]) for p in (back, back + 1.0)
-        )
+        edge, lane = site.ego.edges[index], site.ego.lanes[index]
+        (x0, y0), (x1, y1) = (libsumo.simulation.convert2D(edge, p, lane) for p in (back, back + 1.0))
         return tuple(float(v) for v in targets.rear_centre(*site.target_xy, math.atan2(y1 - y0, x1 - x0), 0.0, offset_m))
 
     def _place_lead(self, copy: int, case: Case, site: Site) -> None:
