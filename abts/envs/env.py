@@ -256,30 +256,29 @@ class ScenarioCore:
             self._line = {key: np.zeros((self.copies, self.latency + 1)) for key in values}
         out = {}
         for key, value in values.items():
-            line = self._line[key]
-            line[:, :-1] = line[:, 1:]
-            line[:, -1] = value
-            if self.vectorised and fresh is not False:
-                line[fresh] = line[fresh, -1:]
-            elif not self.vectorised and fresh:
-                line[:] = line[:, -1:]
+            line = self._push(self._line[key], value, fresh)
             oldest = line[:, 0].copy()
             if isinstance(value, (bool, np.bool_)) or getattr(value, "dtype", None) == np.bool_:
                 oldest = oldest.astype(bool)
             out[key] = oldest if self.vectorised else oldest[0].item()
         return out
 
-    def _perception_age(self, ego_route_m, fresh) -> dict:
-        """How old the perceived keys are (``perception_age_steps``: the latency, or the steps since the episode
-        began if fewer) and how far the ego has driven since (``perception_travel_m``, its own odometry): the filter
-        rolls its picture forward by them (:mod:`abts.control.shield`)."""
-        line = self._route_line
+    def _push(self, line: np.ndarray, value, fresh) -> np.ndarray:
+        """``value`` into the delay ``line`` (copies × steps, oldest first), whose copies starting an episode are
+        filled with it; returns the line."""
         line[:, :-1] = line[:, 1:]
-        line[:, -1] = ego_route_m
+        line[:, -1] = value
         if self.vectorised and fresh is not False:
             line[fresh] = line[fresh, -1:]
         elif not self.vectorised and fresh:
             line[:] = line[:, -1:]
+        return line
+
+    def _perception_age(self, ego_route_m, fresh) -> dict:
+        """How old the perceived keys are (``perception_age_steps``: the latency, or the steps since the episode
+        began if fewer) and how far the ego has driven since (``perception_travel_m``, its own odometry): the filter
+        rolls its picture forward by them (:mod:`abts.control.shield`)."""
+        line = self._push(self._route_line, ego_route_m, fresh)
         age = np.minimum(self.steps, self.latency)  # the episode's steps so far (0 on its first), up to the latency
         travel = line[:, -1] - line[:, 0]  # from where the perceived reading was taken to now
         if self.vectorised:
