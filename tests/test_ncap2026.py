@@ -12,10 +12,19 @@ from conftest import net_path
 
 from abts.envs import ncap2026
 from abts.envs.env import load_world
-from abts.envs.protocols import EURO_NCAP_2026, PROTOCOLS_2026, T0_S, expand_protocols, protocol_cases, protocol_problem
+from abts.envs.protocols import (
+    EURO_NCAP_2026,
+    PROTOCOLS_2026,
+    T0_S,
+    _site_of,
+    expand_protocols,
+    plays,
+    protocol_cases,
+    protocol_problem,
+)
 from abts.evaluate import workbook2026
 from abts.evaluate.cli import get_options, main
-from abts.world.case import check_fits
+from abts.world.case import CaseError, check_fits
 
 
 def test_the_grids_are_the_calculator_templates_cells():
@@ -41,7 +50,7 @@ def test_every_2026_part_fits_its_network(name):
     scenario, network = load_world(net_path(protocol.network))
     assert protocol_problem(name, scenario, network) is None
     cases = protocol_cases(scenario, name, network)
-    assert len(cases) == sum(len(ncap2026.blocks()[b]) for b in protocol.blocks)
+    assert len(cases) == sum(plays(protocol, c) for b in protocol.blocks for c in ncap2026.blocks()[b])
     for case in cases:
         check_fits(scenario, network.sites[network.site_index(case, 0)], case, case.case)
     if protocol.test == "CCRs":
@@ -55,8 +64,10 @@ def test_euro_ncap_2026_expands_into_its_parts_and_plays_with_a_production_senso
     assert expand_protocols([EURO_NCAP_2026, "euro-ncap-ccrs"]) == [*PROTOCOLS_2026, "euro-ncap-ccrs"]
     options = get_options(["--protocol", EURO_NCAP_2026, "--out", "unused"])
     assert options.protocol == list(PROTOCOLS_2026) and options.sensor == "production"
+    assert options.collision_at == "contact"  # Euro NCAP's impact speed: where the bodies touch
     assert get_options(["--protocol", EURO_NCAP_2026, "--sensor", "ideal", "--out", "unused"]).sensor == "ideal"
-    assert get_options(["--protocol", "euro-ncap-ccrs", "--out", "unused"]).sensor is None  # v4.3.1: the scenario's
+    v431 = get_options(["--protocol", "euro-ncap-ccrs", "--out", "unused"])
+    assert v431.sensor is None and v431.collision_at is None  # v4.3.1: the scenario file's
 
 
 def test_colours_are_the_calculators_bands():
@@ -74,16 +85,24 @@ def test_colours_are_the_calculators_bands():
 
 def test_the_calculator_scores_abts_eval_workbooks(tmp_path):
     out = tmp_path / "out"
-    argv = ["--protocol", "euro-ncap-2026-ccrs", "--policy", "ttc-aeb", "--policy", "hold-speed", "--plots", "0"]
+    parts = ["--protocol", "euro-ncap-2026-ccrs", "--protocol", "euro-ncap-2026-cbta"]
+    argv = [*parts, "--policy", "ttc-aeb", "--policy", "hold-speed", "--plots", "0"]
     assert main([*argv, "--sensor", "ideal", "--workers", "1", "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["sensor"] == summary["ncap2026"]["sensor"] == "ideal"
+    assert summary["ncap2026"]["sensor"] == "ideal" and len(summary["runs"]) == 2  # two networks, one calculator
+    assert summary["ncap2026"]["collision_at"] == "contact"
+    assert {json.loads((out / run["summary"]).read_text())["sensor"] for run in summary["runs"].values()} == {"ideal"}
     points = summary["ncap2026"]["policies"]
     assert "ncap" not in summary  # 2026 tests are scored by the calculator only
     aeb, hold = points["ttc-aeb"], points["hold-speed"]
     assert aeb["tests"]["CCRs"]["colours"]["green"] == 56 and aeb["gate"] == "pass"
     assert aeb["tests"]["CCRs"]["layers"]["standard"] == [1.2, 1.2]  # the calculator's CCRs standard-range points
     assert aeb["tests"]["CCFhos"]["played"] is False and aeb["tests"]["CCFhos"]["points"] == 0
+    # a turning test played in part: its other rows predicted red, scored by the calculator all the same
+    assert aeb["tests"]["CBTA"]["test_points"] == 20 and aeb["tests"]["CBTA"]["unplayed_test_points"] == 13
+    assert 0 < aeb["tests"]["CBTA"]["points"] < aeb["tests"]["CBTA"]["max_points"]
+    assert hold["tests"]["CBTA"]["colours"]["red"] == 20 and hold["tests"]["CBTA"]["points"] == 0
+    assert "CBTA (20 of 33, of 2.5)" in (out / "compare.md").read_text()
     assert hold["car_ptw"] == 0 and hold["gate"].startswith("fail: CCRs ≤ 20 km/h")
     assert hold["tests"]["CCRs"]["colours"]["red"] > 0
     # the workbook is the calculator's: compute-score -i scores it again to the same points
@@ -173,9 +192,98 @@ def test_rear_test_points_stand_at_their_impact_location():
     assert max(offsets.values(), key=lambda v: abs(v or 0.0)) == pytest.approx(-1.35)  # 1.25: a quarter overlaps
 
 
+@pytest.mark.parametrize("name, sign", [("euro-ncap-2026-cbna", -1.0), ("euro-ncap-2026-cbfa", 1.0)])
+def test_a_crossing_cyclist_reaches_its_impact_location_at_t0(name, sign):
+    """At constant speeds, T0 after the start the ego's front touches the cyclist's near side, the cyclist's centre at
+    the cell's impact location across the ego's front (0: its left corner, 1: its right), reached from its side."""
+    from abts.world.targets import TARGETS
+
+    protocol = PROTOCOLS_2026[name]
+    scenario, network = load_world(net_path(protocol.network))
+    site = network.target_site(_site_of(network, protocol.site), "bicycle")
+    bicycle = TARGETS["bicycle"]
+    cells = {cell.name: cell for cell in ncap2026.blocks()[protocol.test]}
+    for case in protocol_cases(scenario, name, network):
+        ego_front = site.ego.stop_m - case.ego_distance + case.ego_speed * T0_S
+        assert ego_front == pytest.approx(site.ego.conflict_m - bicycle.width_m / 2, abs=1e-3)
+        centre = site.foe.stop_m - case.foe_distance + case.foe_speed * T0_S - bicycle.length_m / 2
+        right_of_ego_centre = (cells[case.case].impact - 0.5) * scenario.vehicle.width_m
+        # from the right (CBNA) the cyclist has that far still to ride to the ego's centre line; from the left, past it
+        assert centre - site.foe.conflict_m == pytest.approx(sign * right_of_ego_centre, abs=1e-3)
+
+
+@pytest.mark.parametrize("name, side", [("euro-ncap-2026-cbna", "right"), ("euro-ncap-2026-cbfa", "left")])
+def test_the_crossing_cyclist_comes_from_its_tests_side(name, side):
+    """A real libsumo episode: CBNA's cyclist starts to the ego's right and rides leftwards, CBFA's the other way."""
+    import gymnasium as gym
+    import libsumo
+
+    import abts  # noqa: F401  (registers the environments)
+
+    protocol = PROTOCOLS_2026[name]
+    scenario, network = load_world(net_path(protocol.network))
+    case = protocol_cases(scenario, name, network)[-1]
+    env = gym.make("abts/Intersection-v0", net=str(net_path(protocol.network)), sensor="ideal")
+    env.reset(seed=0, options={"case": case})
+    obs, _, _, _, _ = env.step([0.0])  # the paper's 4 per step: the foe's x (forward), y (left), vx, vy
+    classes = {libsumo.vehicle.getVehicleClass(v) for v in libsumo.vehicle.getIDList()}
+    env.close()
+    y, vy = obs[-3], obs[-1]
+    assert (y < 0 and vy > 0) if side == "right" else (y > 0 and vy < 0)
+    assert classes == {"passenger", "bicycle"}
+
+
+def test_a_turning_test_plays_the_rows_of_its_turn_and_predicts_the_rest_red():
+    played = workbook2026.played_cells(["euro-ncap-2026-cbta"])
+    unplayed = workbook2026.unplayed_cells(["euro-ncap-2026-cbta"])
+    assert {(c.turn, c.target_direction) for c in played} == {("farside", "opposite")}
+    assert len(played) == 20 and len(unplayed) == 13  # 10–25 km/h × 5 locations; the other rows of both blocks
+    assert {c.test for c in unplayed} == {"CBTA"} and all("Red" in c.colours for c in unplayed)
+    assert all(workbook2026.colour(c, c.vut_kmh) == "Red" for c in unplayed)  # an impact at the test speed
+    assert not workbook2026.unplayed_cells(["euro-ncap-2026-cbna", "euro-ncap-2026-ccrs"])
+
+
+def test_a_2026_run_replays_from_its_episodes_csv(tmp_path):
+    """episodes.csv records a case's target (here a crossing bicycle), so its case columns, as a cases CSV, play the
+    same episodes again: real libsumo runs, the calculator in between."""
+    import csv
+
+    net = str(net_path("family/x090_l1_pri"))
+    common = ["--net", net, "--policy", "idm", "--sensor", "production", "--workers", "1", "--plots", "0"]
+    assert main([*common, "--protocol", "euro-ncap-2026-cbfa", "--out", str(tmp_path / "first")]) == 0
+    rows = list(csv.DictReader((tmp_path / "first" / "episodes.csv").open(newline="")))
+    assert {row["target"] for row in rows} == {"bicycle"}
+    keys = list(rows[0])[: list(rows[0]).index("case") + 1]
+    assert "night" not in keys and "target_offset_m" not in keys  # only what the run's cases set
+    replay = tmp_path / "replay.csv"
+    with replay.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=keys)
+        writer.writeheader()
+        writer.writerows({key: row[key] for key in keys} for row in rows)
+    again_argv = [*common, "--collision-at", "contact", "--cases", str(replay), "--out", str(tmp_path / "again")]
+    assert main(again_argv) == 0  # the protocol's sensor and judge, which a cases CSV does not imply
+    again = list(csv.DictReader((tmp_path / "again" / "episodes.csv").open(newline="")))
+    results = ("case", "target", "outcome", "min_gap_m", "impact_speed_mps")
+    assert [[row[k] for k in results] for row in again] == [[row[k] for k in results] for row in rows]
+
+
+def test_a_cases_csv_sets_the_scene_keys(tmp_path):
+    from abts.envs.cases import read_cases_csv
+
+    scenario, _ = load_world(net_path("static_obstacle"))
+    path = tmp_path / "cases.csv"
+    path.write_text("ego_speed,obstacle_distance,night,target,target_offset_m\n10,40,True,motorcycle,-0.72\n10,40,,,\n")
+    night, day = read_cases_csv(scenario, path)
+    assert (night.night, night.target, night.target_offset_m) == (True, "motorcycle", -0.72)
+    assert (day.night, day.target, day.target_offset_m) == (None, None, None)
+    path.write_text("ego_speed,obstacle_distance,target\n10,40,tram\n")
+    with pytest.raises(CaseError, match="row 2.*target='tram' is not one of"):
+        read_cases_csv(scenario, path)
+
+
 def test_a_target_is_checked_in_one_line():
     from abts.envs.env import load_world as world
-    from abts.world.case import CaseError, case_from_mapping
+    from abts.world.case import case_from_mapping
 
     scenario, _ = world(net_path("static_obstacle"))
     with pytest.raises(CaseError, match="target='tram' is not one of"):

@@ -87,8 +87,11 @@ under the assumptions:
    build-up are in the forward model, with the commands in flight.
 
 A case that no escape avoids from the start (an *unavoidable* case for this set of foes) is outside the
-guarantee: there the policy drives alone.  Against the bounded set fewer cases are avoidable than against the
-one foe the world plays (the oracle's ``avoidable`` plays that foe).
+guarantee: there the filter tries weaker certificates in turn (the foe keeping its speed; where the scenario judges
+collisions at contact, ``[episode] collision_at = "contact"``, the same against the bodies themselves, without the
+safety distance and without a phantom), and where none has an escape either the policy drives alone.  Against the
+bounded set fewer cases are avoidable than against the one foe the world plays (the oracle's ``avoidable`` plays
+that foe).
 """
 
 from __future__ import annotations
@@ -98,6 +101,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from abts.envs.rules import CONTACT_KEYS
 from abts.world.case import foe_top_speed_mps
 from abts.world.scenario import Scenario
 from abts.world.sensor import delay_steps
@@ -179,11 +183,13 @@ BOX_KEYS = ("ego_to_clear_m", "foe_to_box_m", "foe_to_clear_m", "foe_speed")
 PHANTOM_KEYS = ("phantom_gap_m", "phantom_ego_to_clear_m", "phantom_to_box_m", "phantom_to_clear_m", "phantom_speed")
 
 
-def state_keys(scenario: Scenario) -> tuple[str, ...]:
-    """The ``info`` keys the filter reads in ``scenario``."""
+def state_keys(scenario: Scenario, contact: bool = False) -> tuple[str, ...]:
+    """The ``info`` keys the filter reads in ``scenario`` (``contact``: its tier at contact, :func:`filter_state`)."""
     if scenario.follows_lead:  # scenario 1's, and the car ahead's speed
         return EGO_KEYS + ("foe_speed",)
     keys = EGO_KEYS if scenario.is_static else EGO_KEYS + BOX_KEYS
+    if contact and not scenario.is_static:
+        keys = EGO_KEYS[:-1] + _box_keys(True) + ("foe_speed",)
     return keys + ("visible",) if scenario.kind == "pedestrian" or not scenario.sensor.is_ideal else keys
 
 
@@ -199,14 +205,15 @@ def _pending(scenario: Scenario, info: dict, i: int | None) -> tuple:
     return tuple(map(float, np.asarray(pending)[i] if i is not None else pending))
 
 
-def filter_state(scenario: Scenario, info: dict, i: int | None = None) -> FilterState:
-    """The :class:`FilterState` in an environment's ``info`` (``i``: a vector environment's copy).
+def filter_state(scenario: Scenario, info: dict, i: int | None = None, contact: bool = False) -> FilterState:
+    """The :class:`FilterState` in an environment's ``info`` (``i``: a vector environment's copy; ``contact``: the
+    box of the bodies themselves, without the safety distance, :data:`abts.envs.rules.CONTACT_KEYS`).
 
     Every key of :func:`state_keys` must be there, with a number: a missing key is a KeyError and a NaN a
     ValueError, each naming the key, never a default (a renamed key would otherwise read as 0 and the
     filter certify a state that is not the environment's).
     """
-    keys = state_keys(scenario)
+    keys = state_keys(scenario, contact)
     try:
         raw = [info[key] if i is None else np.asarray(info[key])[i] for key in keys]
     except KeyError:
@@ -223,14 +230,20 @@ def filter_state(scenario: Scenario, info: dict, i: int | None = None) -> Filter
     ego = (value["ego_speed"], value["actuator_mps2"], value["friction"])
     pending = _pending(scenario, info, i)
     age, travel = _perception_age(scenario, info, i)
+    room = 0.0 if contact else scenario.episode.safety_distance_m
     if scenario.is_static:
-        near = value["gap_m"] - travel - scenario.episode.safety_distance_m
+        near = value["gap_m"] - travel - room
         return FilterState(*ego, near, math.inf, -math.inf, math.inf, 0.0, visible, pending, age)
     if scenario.follows_lead:  # as scenario 1's obstacle, at the car ahead's speed
-        near = value["gap_m"] - travel - scenario.episode.safety_distance_m
+        near = value["gap_m"] - travel - room
         return FilterState(*ego, near, math.inf, -math.inf, math.inf, value["foe_speed"], visible, pending, age)
-    ego_near, ego_far, *foe = (value[key] for key in ("gap_m", *BOX_KEYS))
+    ego_near, ego_far, *foe = (value[key] for key in (*_box_keys(contact), "foe_speed"))
     return FilterState(*ego, ego_near - travel, ego_far - travel, *foe, visible, pending, age)
+
+
+def _box_keys(contact: bool) -> tuple[str, ...]:
+    """The box's four distances in ``info``: the safety box's, or (``contact``) the bodies' own."""
+    return CONTACT_KEYS if contact else ("gap_m", *BOX_KEYS[:3])
 
 
 def _perception_age(scenario: Scenario, info: dict, i: int | None) -> tuple[int, float]:
@@ -327,6 +340,7 @@ class Shield:
         jerk_mps3: float | None = JERK_MPS3,
         search: bool = True,
         fallback: bool = True,
+        contact: bool = False,
     ):
         if foe not in FOE_MODELS:
             raise ValueError(f"foe must be one of {list(FOE_MODELS)}, got {foe!r}")
@@ -343,13 +357,20 @@ class Shield:
         self._slow_brake = not scenario.actuator.is_ideal  # a dead time or a build-up: no closed-form bound
         self.jerk_mps3 = None if self._lagged else jerk_mps3
         self.search = search
+        self.contact = contact
+        """Certify against the bodies themselves, without the safety distance (the last tier where the scenario
+        judges collisions at contact)."""
         self.fallbacks: tuple[Shield, ...] = ()
         """Weaker certificates, tried in order where this one has no escape left at all (:meth:`filter`)."""
         if fallback and foe == "bounded":
-            constant = {"horizon_s": horizon_s, "friction": friction, "foe": "constant", "search": search, "fallback": False}
-            self.fallbacks = tuple(
-                Shield(scenario, jerk_mps3=jerk, **constant) for jerk in dict.fromkeys((self.jerk_mps3, None))
-            )
+            common = {"horizon_s": horizon_s, "friction": friction, "search": search, "fallback": False}
+            jerks = dict.fromkeys((self.jerk_mps3, None))
+            self.fallbacks = tuple(Shield(scenario, jerk_mps3=jerk, foe="constant", **common) for jerk in jerks)
+            if scenario.episode.collision_at == "contact" and not contact:  # then no escape keeps the safety distance
+                bounds = {"foe_accel_mps2": self.foe_accel_mps2, "pedestrian_speed_mps": self.pedestrian_speed_mps}
+                bounded = Shield(scenario, jerk_mps3=self.jerk_mps3, contact=True, **bounds, **common)
+                constant = (Shield(scenario, jerk_mps3=jerk, foe="constant", contact=True, **common) for jerk in jerks)
+                self.fallbacks += (bounded, *constant)
         self._current: list | None = None  # [the last state, its movers, their reach (computed when first needed)]
 
     @classmethod
@@ -405,7 +426,7 @@ class Shield:
         stands, or walks in at any speed up to the bound from now or any later step.  Its body starts at the edge
         of the band the ego sweeps (a person pressed against the parked car's flank, already inside the band, is
         not modelled: the ego could never pass a parked car).  The constant-speed filter has none, as before."""
-        if self.scenario.kind != "pedestrian" or self.foe == "constant" or info is None:
+        if self.scenario.kind != "pedestrian" or self.foe == "constant" or self.contact or info is None:
             return ()
         keys = ("phantom", *PHANTOM_KEYS)
         try:
@@ -422,7 +443,7 @@ class Shield:
     def threat(self, info: dict, i: int | None = None) -> FilterState | None:
         """The state in ``info`` (:func:`filter_state`); None when nothing is to be avoided: no mover seen, the ego
         past the box, or no future of any mover in it."""
-        state = filter_state(self.scenario, info, i)
+        state = filter_state(self.scenario, info, i, self.contact)
         if state.ego_far_m <= 0.0:
             return None
         movers = self.movers(state, info, i)
@@ -586,8 +607,9 @@ class Shield:
         """(the action to apply, whether it overrode ``action``) for the state in ``info``.
 
         The strongest certificate left decides: this filter's (the bounded foe); where it has no escape at all, each
-        of :attr:`fallbacks` in turn (the foe keeping its speed, with the ramp, then without), so a case the set
-        makes hopeless is still guarded as the constant-speed filter guards it.  Once an escape for the set exists it
+        of :attr:`fallbacks` in turn (the foe keeping its speed, with the ramp, then without; judged at contact, then
+        the same three against the bodies themselves), so a case the set makes hopeless is still guarded as the
+        constant-speed filter guards it.  Once an escape for the set exists it
         stays (the guarantee), and this filter alone decides from then on."""
         action = float(min(1.0, max(-1.0, action)))
         for level in (self, *self.fallbacks):
@@ -617,11 +639,13 @@ class Shield:
 def escape_collides(scenario: Scenario, info: dict, escape: str) -> bool:
     """Whether the constant ``escape``, played on from the state in ``info``, runs into a collision (the forward
     model against the one foe the case plays: its ``foe_accel`` from ``info["case"]``, else its constant speed; the
-    oracle asks this where an episode ended at high speed before the collision it was heading for)."""
+    oracle asks this where an episode ended at high speed before the collision it was heading for; a collision as the
+    scenario judges it, within the safety distance or at contact)."""
     accel = (info.get("case") or {}).get("foe_accel")
+    contact = scenario.episode.collision_at == "contact"
     if accel:
-        shield = Shield(scenario, foe_accel_mps2=(accel, accel), jerk_mps3=None, search=False)
+        shield = Shield(scenario, foe_accel_mps2=(accel, accel), jerk_mps3=None, search=False, contact=contact)
     else:
-        shield = Shield.constant_speed(scenario)
+        shield = Shield.constant_speed(scenario, contact=contact)
     threat = shield.threat(info)
     return threat is not None and shield.rollout(threat, None, escape)[0]

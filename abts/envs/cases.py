@@ -14,6 +14,7 @@ import numpy as np
 from abts.world import pedestrian
 from abts.world.case import (
     OPTIONAL_COLUMNS,
+    OPTIONAL_KEYS,
     Case,
     CaseError,
     case_from_mapping,
@@ -180,9 +181,9 @@ def read_cases_csv(scenario: Scenario, path: str | Path) -> list[Case]:
         if reader.fieldnames is None:
             raise CaseError(f"{path}: empty cases file (expected a header with {list(columns_for(scenario))})")
         header = [name.strip() for name in reader.fieldnames]
-        known = [*site_columns(scenario.kind), *columns_for(scenario), *optional_columns(scenario), "net", "friction"]
+        known = [*site_columns(scenario.kind), *columns_for(scenario), *optional_columns(scenario), *OPTIONAL_KEYS]
         for column in header:
-            if column not in known and column != "case":
+            if column not in known:
                 raise CaseError(f"{path}: unknown column '{column}' for {scenario.kind} (expected {known})")
         for column in columns_for(scenario):
             if column not in header and column not in OPTIONAL_COLUMNS:

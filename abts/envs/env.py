@@ -22,7 +22,7 @@ from abts.world import pedestrian
 from abts.world.case import Case, CaseError, case_friction, case_from_mapping, check_fits
 from abts.world.generate import REAL_TIME_DELAY_MS
 from abts.world.network import read_network, scenario_path_for
-from abts.world.scenario import MAX_FRICTION, Scenario, load_scenario, with_reward, with_zone
+from abts.world.scenario import MAX_FRICTION, Scenario, load_scenario, with_collision_at, with_reward, with_zone
 from abts.world.sensor import delay_steps, in_envelope, with_sensor
 from abts.world.stepper import SumoStepper
 from abts.world.vehicle import LongitudinalModel, split_action
@@ -44,11 +44,14 @@ def with_friction(scenario: Scenario, friction: tuple[float, float] | None) -> S
     return dataclasses.replace(scenario, cases=dataclasses.replace(scenario.cases, friction=tuple(friction)))
 
 
-def load_world(net: str | Path, scenario: str | Path | None = None, copies: int = 1, junctions=None):
+def load_world(
+    net: str | Path, scenario: str | Path | None = None, copies: int = 1, junctions=None, collision_at: str | None = None
+):
     """(scenario, network) for a network file; the scenario is found from the network unless given
-    (``scenarios/intersection.toml`` for a network abts did not make)."""
+    (``scenarios/intersection.toml`` for a network abts did not make); ``collision_at``: where the scenario judges a
+    collision instead of its file's (the network's sites then hold the contact stretches it needs)."""
     scenario_path = Path(scenario) if scenario is not None else scenario_path_for(net)
-    spec = load_scenario(scenario_path)
+    spec = with_collision_at(load_scenario(scenario_path), collision_at)
     return spec, read_network(net, spec, copies=copies, junctions=junctions)
 
 
@@ -75,9 +78,10 @@ class ScenarioCore:
         layout: str = PAPER,
         friction: tuple[float, float] | None = None,
         sensor: str | None = None,
+        collision_at: str | None = None,
     ):
         self.features = features_per_step(layout)
-        spec, self.network = load_world(net, scenario, copies=copies, junctions=junctions)
+        spec, self.network = load_world(net, scenario, copies=copies, junctions=junctions, collision_at=collision_at)
         self.observe_friction, self.layout = observe_friction, layout
         self.scenario = with_sensor(with_friction(with_zone(with_reward(spec, reward), zone), friction), sensor)
         k, e = self.network.copies, self.scenario.episode
@@ -116,7 +120,8 @@ class ScenarioCore:
                 *(np.full(k, np.nan) if vectorised else np.nan for _ in range(6)), np.zeros(k, bool) if vectorised else False
             )
         elif self.scenario.has_box:
-            self.box = rules.BoxCoordinates(*(np.full(k, np.nan) if vectorised else np.nan for _ in range(6)))
+            fields = rules.BoxCoordinates.__dataclass_fields__
+            self.box = rules.BoxCoordinates(*(np.full(k, np.nan) if vectorised else np.nan for _ in fields))
         nothing_m = self.scenario.street.sensor_range_m if self.scenario.kind == "pedestrian" else RANGE_M
         self._nothing = np.array([nothing_m, 0.0, 0.0, 0.0], np.float32)
         """What the sensor reports when it sees nothing: something at its range, straight ahead, moving with the ego."""
@@ -157,8 +162,8 @@ class ScenarioCore:
         else:
             conflict = self.scenario.episode.zone == "conflict"
             ego_box, foe_box = (site.ego.zone_m, site.foe.zone_m) if conflict else (site.ego.box_m, site.foe.box_m)
-            values = (*ego_box, *site.ego.crossing_m, *foe_box)
-            names = ("ego_box_in", "ego_box_out", "ego_crossing_in", "ego_crossing_out", "foe_box_in", "foe_box_out")
+            values = (*ego_box, *site.ego.crossing_m, *foe_box, *site.ego.contact_m, *site.foe.contact_m)
+            names = rules.BoxCoordinates.__dataclass_fields__
         for name, value in zip(names, values):
             if self.vectorised:
                 getattr(self.box, name)[copy] = value
@@ -424,6 +429,8 @@ def perception(core: ScenarioCore, sit: rules.Situation) -> dict:
         keys["visible"] = flag(sit.visible)
     if scenario.kind == "pedestrian":
         keys |= _phantom_info(core)
+    if sit.contact is not None:  # judged at contact: the filter's last tier reads them
+        keys |= dict(zip(rules.CONTACT_KEYS, sit.contact))
     return keys
 
 
@@ -568,6 +575,7 @@ class AbtsEnv(gym.Env):
     | ``phantom_gap_m``, ``phantom_ego_to_clear_m`` | ego to the box around the phantom, and past it (inf: no car) | 3 |
     | ``phantom_to_box_m``, ``phantom_to_clear_m`` | phantom to the band the ego sweeps, across it (inf: no car) | 3 |
     | ``phantom_speed`` | the phantom's walking speed: the scenario's highest (0: no parked car) | 3 |
+    | ``contact_gap_m`` … ``contact_foe_to_clear_m`` | ``collision_at="contact"``: the four box keys to the bodies | 2, 3 |
 
     The safety filter (:mod:`abts.control.shield`) reads its state from these keys, and
     refuses an ``info`` that lacks one.
@@ -588,7 +596,9 @@ class AbtsEnv(gym.Env):
     ``paper`` or ``invariant`` (above); ``friction``: (low, high), sampled cases draw μ from it instead of the
     scenario file's range; ``sensor``: a preset's name (``ideal``, ``production``: :mod:`abts.world.sensor`)
     replacing the scenario file's ``[sensor]`` and ``[actuator]``; ``zone``: judge the intersection's collision
-    on ``box`` or ``conflict`` instead of the scenario file's (:mod:`abts.world.conflict`); ``gui``: run in sumo-gui,
+    on ``box`` or ``conflict`` instead of the scenario file's (:mod:`abts.world.conflict`); ``collision_at``:
+    ``contact`` judges a collision where the bodies touch instead of within the safety distance (the scenario file's
+    ``[episode] collision_at``); ``gui``: run in sumo-gui,
     drawn live, ``gui_delay_ms`` of wall time per simulated second (1000: real time; no FCD
     recording then).
 
@@ -614,6 +624,7 @@ class AbtsEnv(gym.Env):
         observation: str = PAPER,
         friction: tuple[float, float] | None = None,
         sensor: str | None = None,
+        collision_at: str | None = None,
     ):
         if net is None:
             if default_name is None:
@@ -633,6 +644,7 @@ class AbtsEnv(gym.Env):
             layout=observation,
             friction=friction,
             sensor=sensor,
+            collision_at=collision_at,
         )
         self.scenario = self.core.scenario
         self.fast_case_share = check_fast_share(self.scenario, fast_case_share)

@@ -55,6 +55,12 @@ class Cell:
     """The colours the template allows here (``Green``, ``Red``, ...; without ``N/A``)."""
     tag: str = ""
     """Tells apart two rows of a block with the same speeds (CPLA's warning-choice rows, CPTA's near side)."""
+    turn: str | None = None
+    """The turning tests (CPTA, CBTA): the side the ego turns to, ``farside`` (across the oncoming lane) or
+    ``nearside``."""
+    target_direction: str | None = None
+    """The turning tests: whether the target travels the ``same`` way as the ego before its turn or the
+    ``opposite`` way."""
 
     @property
     def test(self) -> str:
@@ -119,6 +125,11 @@ def _allowed_colours(ws) -> dict[str, tuple[str, ...]]:
     return allowed
 
 
+def _word(ws, row: int, col: int | None) -> str | None:
+    """A row's label in column ``col`` in lower case (None without the column)."""
+    return str(ws.cell(row, col).value).strip().lower() if col else None
+
+
 def _block_cells(ws, block: str, top: int, start_col: int, n_cols: int, allowed) -> list[Cell]:
     """The test points of one block whose label is in column A of row ``top``."""
     from openpyxl.utils.cell import get_column_letter
@@ -126,10 +137,14 @@ def _block_cells(ws, block: str, top: int, start_col: int, n_cols: int, allowed)
     headers = {c: ws.cell(top, c).value for c in range(1, ws.max_column + 1)}
     target_col = next((c for c, h in headers.items() if h == "Target speed" and c < start_col + 1), None)
     night_col = next((c for c, h in headers.items() if h in ("Day/Night",)), None)
+    turn_col = next((c for c, h in headers.items() if h == "Turn"), None)
+    direction_col = next((c for c, h in headers.items() if h == "Target direction"), None)
     cells, r = [], top + 2
     while _kmh(ws.cell(r, 1).value) is not None:
         vut = _kmh(ws.cell(r, 1).value)
         night = bool(night_col and str(ws.cell(r, night_col).value).strip().lower() == "night") or block.endswith("night")
+        turn = _word(ws, r, turn_col)
+        direction = _word(ws, r, direction_col)
         for j in range(n_cols):
             c = start_col + 1 + j  # MATRIX_INDICES counts columns from 0
             if (r, c) not in allowed:
@@ -138,11 +153,10 @@ def _block_cells(ws, block: str, top: int, start_col: int, n_cols: int, allowed)
             column_kmh = _kmh(header)
             target = column_kmh if column_kmh is not None else _kmh(ws.cell(r, target_col).value) if target_col else None
             impact = None if column_kmh is not None else float(header)
-            cells.append(
-                Cell(
-                    block, ws.title, f"{get_column_letter(c)}{r}", r - top - 2, j, vut, target, impact, night, allowed[(r, c)]
-                )
-            )
+            where = {"sheet": ws.title, "coordinate": f"{get_column_letter(c)}{r}", "row": r - top - 2, "col": j}
+            speeds = {"vut_kmh": vut, "target_kmh": target, "impact": impact, "night": night}
+            labels = {"turn": turn, "target_direction": direction}
+            cells.append(Cell(block, **where, **speeds, colours=allowed[(r, c)], **labels))
         r += 1
     seen: dict[tuple, int] = {}
     for cell in cells:

@@ -84,6 +84,15 @@ CCRB_BRAKE_AT_S = 1.0
 CCCSCP_IMPACT_SHARE = 0.25
 #: CCFtap's site on the family's crossroads: (junction, ego_from, ego_to, foe_from, foe_to), the ego turning left.
 CCFTAP_SITE = ("center", "ego_in", "foe_opp_out", "ego_opp_in", "ego_opp_out")
+#: Euro NCAP 2026's crossing cyclist on the family's crossroads, the ego straight on: CBNA's from the ego's right (the
+#: near side, the crossing road's far lane), CBFA's from its left (the far side, its near lane).
+CBNA_SITE = ("center", "ego_in", "ego_out", "foe_opp_in", "foe_opp_out")
+CBFA_SITE = ("center", "ego_in", "ego_out", "foe_in", "foe_out")
+_SITE_WORDS = {
+    CCFTAP_SITE: "a left turn across an oncoming straight path, the site",
+    CBNA_SITE: "a straight path across a road user from the right, the site",
+    CBFA_SITE: "a straight path across a road user from the left, the site",
+}
 
 
 @dataclass(frozen=True)
@@ -115,6 +124,17 @@ class Protocol:
     """Euro NCAP 2026: the calculator template's blocks the protocol plays (:mod:`abts.envs.ncap2026`)."""
     target: str | None = None
     """Euro NCAP 2026: the stopped or leading target when it is not a car (:mod:`abts.world.targets`)."""
+    crossing_from: str | None = None
+    """Euro NCAP 2026's crossing and turning tests with impact locations: the side of the ego's front (``right`` or
+    ``left``) the crossing road user comes from at the impact."""
+    turn: tuple[str, str] | None = None
+    """Euro NCAP 2026's turning tests: the template rows' (turn, target direction) the part plays, the block's other
+    rows being no site's of abts (:func:`plays`)."""
+
+
+def plays(protocol: Protocol, cell) -> bool:
+    """Whether a 2026 part plays this cell of its blocks (a turning test plays the rows of its turn only)."""
+    return protocol.turn is None or (cell.turn, cell.target_direction) == protocol.turn
 
 
 def _pedestrian_grid(scenario, network, name: str) -> list[Case]:
@@ -237,19 +257,18 @@ def _crossing_grid(scenario, network, name: str) -> list[Case]:
     ]
 
 
-def crossing_case(scenario, network, protocol: Protocol, ego_kmh: float, foe_kmh: float, name: str) -> Case:
+def crossing_case(
+    scenario, network, protocol: Protocol, ego_kmh: float, foe_kmh: float, name: str, impact: float | None = None
+) -> Case:
     """A crossing or turning test point: each car's stop-line distance such that, at constant speeds, the impact of
     the protocol happens :data:`T0_S` after the start (both cars' lane centre lines meet at their paths'
     ``conflict_m``; CCCscp: the ego's front centre strikes the target's side :data:`CCCSCP_IMPACT_SHARE` of its
-    length from its front; the turning test: both front bumpers reach the crossing point together)."""
+    length from its front; the turning test: both front bumpers reach the crossing point together; a test point
+    with an ``impact`` location: :func:`_impact_shifts`)."""
     site = _site_of(network, protocol.site)
     ego_to_conflict = site.ego.conflict_m - site.ego.stop_m
     foe_to_conflict = site.foe.conflict_m - site.foe.stop_m
-    ego_extra = foe_extra = 0.0
-    if protocol.test in ("CCCscp", "CMCscp"):
-        length, width = targets.length_m(scenario, protocol.target), targets.width_m(scenario, protocol.target)
-        ego_extra = width / 2  # the ego's front meets the target's near side, half its width early
-        foe_extra = -CCCSCP_IMPACT_SHARE * length  # the target's front is a quarter of its length past
+    ego_extra, foe_extra = _impact_shifts(scenario, protocol, impact)
     ego_mps, foe_mps = ego_kmh * KMH, foe_kmh * KMH
     return Case(
         ego_speed=round(ego_mps, 4),
@@ -261,6 +280,25 @@ def crossing_case(scenario, network, protocol: Protocol, ego_kmh: float, foe_kmh
         target=protocol.target,
         **_site_keys(protocol.site),
     )
+
+
+def _impact_shifts(scenario, protocol: Protocol, impact: float | None) -> tuple[float, float]:
+    """How much farther back (m) the ego and the target start than with both fronts meeting at the crossing point.
+
+    CCCscp and CMCscp: the ego's front meets the target's near side (half its width early) and the target's front is
+    :data:`CCCSCP_IMPACT_SHARE` of its length past the ego's centre line.  A test point with an impact location
+    (0: the ego's left front corner, 1: its right one; CBNA, CBFA, CBTA): the ego's front meets the target's near
+    side, and the target's centre is then at that point across the ego's front, reached from
+    :attr:`Protocol.crossing_from` (the protocol's own reference point on a cyclist was not available; abts reads
+    its centre, as a pedestrian's).  Turning tests read the ego's front as square to the cyclist's path there."""
+    length, width = targets.length_m(scenario, protocol.target), targets.width_m(scenario, protocol.target)
+    if protocol.test in ("CCCscp", "CMCscp"):
+        return width / 2, -CCCSCP_IMPACT_SHARE * length
+    if impact is None:
+        return 0.0, 0.0
+    right_of_centre_m = (impact - 0.5) * scenario.vehicle.width_m
+    past_centre_line_m = -right_of_centre_m if protocol.crossing_from == "right" else right_of_centre_m
+    return width / 2, -(past_centre_line_m + length / 2)
 
 
 ALL_PROTOCOLS = {
@@ -292,7 +330,12 @@ def _grid_2026(scenario, network, name: str) -> list[Case]:
     from abts.envs.ncap2026 import blocks
 
     protocol = PROTOCOLS_2026[name]
-    return [_case_2026(scenario, network, protocol, cell) for block in protocol.blocks for cell in blocks()[block]]
+    return [
+        _case_2026(scenario, network, protocol, cell)
+        for block in protocol.blocks
+        for cell in blocks()[block]
+        if plays(protocol, cell)
+    ]
 
 
 def _case_2026(scenario, network, protocol: Protocol, cell) -> Case:
@@ -308,8 +351,8 @@ def _case_2026(scenario, network, protocol: Protocol, cell) -> Case:
     if test in ("CCRb", "CMRb"):
         case = braking_car_case(kmh, CCRB_2026_DECEL_MPS2, kmh * KMH * CCRB_2026_HEADWAY_S, name, protocol.target)
         return _at_impact_location(scenario, cell, case)
-    if test in ("CCCscp", "CCFtap", "CMCscp", "CMFtap"):
-        return crossing_case(scenario, network, protocol, kmh, cell.target_kmh, name)
+    if protocol.kind == "intersection":
+        return crossing_case(scenario, network, protocol, kmh, cell.target_kmh, name, impact=cell.impact)
     side = _FAR if test == "CPFA" else _NEAR
     walker = Test(side.side, cell.target_kmh, (), occluded=test == "CPNCO")
     offset = cell.impact if side is _FAR else 1.0 - cell.impact
@@ -323,10 +366,12 @@ def _at_impact_location(scenario, cell, case: Case) -> Case:
     return dataclasses.replace(case, target_offset_m=offset or None)
 
 
-def _part(test: str, kind: str, network: str, *blocks: str, site=None, target=None) -> Protocol:
-    return Protocol(test, kind, network, _grid_2026, site=site, blocks=blocks or (test,), target=target)
+def _part(test: str, kind: str, network: str, *blocks: str, **keys) -> Protocol:
+    return Protocol(test, kind, network, _grid_2026, blocks=blocks or (test,), **keys)
 
 
+#: The kind and network of the 2026 tests at the family's 90° crossroads (turning, and the crossing cyclist).
+_X090 = ("intersection", "family/x090_l1_pri")
 PROTOCOLS_2026 = {
     "euro-ncap-2026-ccrs": _part("CCRs", "static_obstacle", "static_obstacle"),
     "euro-ncap-2026-ccrm": _part("CCRm", "lead_vehicle", "lead_vehicle"),
@@ -334,14 +379,26 @@ PROTOCOLS_2026 = {
     "euro-ncap-2026-cmrs": _part("CMRs", "static_obstacle", "static_obstacle", target="motorcycle"),
     "euro-ncap-2026-cmrb": _part("CMRb", "lead_vehicle", "lead_vehicle", target="motorcycle"),
     "euro-ncap-2026-cccscp": _part("CCCscp", "intersection", "intersection"),
-    "euro-ncap-2026-ccftap": _part("CCFtap", "intersection", "family/x090_l1_pri", site=CCFTAP_SITE),
+    "euro-ncap-2026-ccftap": _part("CCFtap", *_X090, site=CCFTAP_SITE),
     "euro-ncap-2026-cmcscp": _part("CMCscp", "intersection", "intersection", target="motorcycle"),
-    "euro-ncap-2026-cmftap": _part("CMFtap", "intersection", "family/x090_l1_pri", site=CCFTAP_SITE, target="motorcycle"),
+    "euro-ncap-2026-cmftap": _part("CMFtap", *_X090, site=CCFTAP_SITE, target="motorcycle"),
     "euro-ncap-2026-cpla": _part("CPLA", "lead_vehicle", "lead_vehicle", "CPLA day", "CPLA night", target="pedestrian"),
     "euro-ncap-2026-cbla": _part("CBLA", "lead_vehicle", "lead_vehicle", target="bicycle"),
     "euro-ncap-2026-cpna": _part("CPNA", "pedestrian", "pedestrian", "CPNA day", "CPNA night"),
     "euro-ncap-2026-cpfa": _part("CPFA", "pedestrian", "pedestrian", "CPFA day", "CPFA night"),
     "euro-ncap-2026-cpnco": _part("CPNCO", "pedestrian", "pedestrian", "CPNCO day", "CPNCO night"),
+    "euro-ncap-2026-cbna": _part("CBNA", *_X090, site=CBNA_SITE, target="bicycle", crossing_from="right"),
+    "euro-ncap-2026-cbfa": _part("CBFA", *_X090, site=CBFA_SITE, target="bicycle", crossing_from="left"),
+    "euro-ncap-2026-cbta": _part(
+        "CBTA",
+        *_X090,
+        "CBTAfs & CBTAns",
+        "CBTAfo & CBTAno",
+        site=CCFTAP_SITE,
+        target="bicycle",
+        crossing_from="right",
+        turn=("farside", "opposite"),
+    ),
 }
 """Euro NCAP 2026's Frontal Collisions tests abts plays, each on its kind's network; scored together by Euro NCAP's
 calculator (:mod:`abts.evaluate.workbook2026`), not by :mod:`abts.evaluate.ncap`."""
@@ -372,7 +429,7 @@ def protocol_problem(name: str, scenario, network) -> str | None:
         except SiteError:
             junction, ego_from, ego_to, foe_from, foe_to = protocol.site
             return (
-                f"--protocol {name} needs a left turn across an oncoming straight path, the site {junction}: "
+                f"--protocol {name} needs {_SITE_WORDS.get(protocol.site, 'the site')} {junction}: "
                 f"{ego_from}→{ego_to} against {foe_from}→{foe_to} of {wanted}; {network.path.name} has none"
             )
     return None

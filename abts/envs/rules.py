@@ -91,6 +91,9 @@ OUTCOMES = ("collision", "early_stop", "high_speed", "safe")
 #: The paper's four terms (one per outcome), then the optional ones: comfort, progress (0 in the paper's reward).
 REWARD_TERMS = (*OUTCOMES, "brake_effort", "jerk", "hard_brake", "peak_decel", "progress")
 _COLLISION, _EARLY, _HIGH, _SAFE = range(4)
+#: ``info``'s box distances to the contact stretches (:attr:`Situation.contact`), where collisions are judged at
+#: contact: ``gap_m``, ``ego_to_clear_m``, ``foe_to_box_m`` and ``foe_to_clear_m`` of the bodies themselves.
+CONTACT_KEYS = ("contact_gap_m", "contact_ego_to_clear_m", "contact_foe_to_box_m", "contact_foe_to_clear_m")
 
 
 @dataclass(slots=True)
@@ -121,6 +124,24 @@ class Situation:
     """Whether the ego's sensor sees the foe (the pedestrian behind a parked car: not until it steps out)."""
     foe_speed: object = None
     """The lead vehicle: the car ahead's speed (m/s); None for the other kinds."""
+    touching: object = False
+    """Whether the bodies touch: the ego's front at or past the obstacle's or the car ahead's rear, both bodies in
+    their contact stretches (not lengthened by the safety distance), the person's body in the band the car's body
+    sweeps (``[episode] collision_at = "contact"`` judges a collision on it)."""
+    contact: tuple | None = None
+    """Scenario 2 and the pedestrian, where collisions are judged at contact: the four box distances (``gap_m``,
+    ``ego_to_clear_m``, ``foe_to_box_m``, ``foe_to_clear_m``) to the contact stretches, the bodies without the safety
+    distance (the filter's last tier); None otherwise and for the kinds judged on the gap."""
+
+
+def _at_contact(scenario: Scenario) -> bool:
+    """Whether the scenario judges collisions at contact: only then is the contact geometry computed, each step."""
+    return scenario.episode.collision_at == "contact"
+
+
+def _inside(ego_near, ego_far, foe_near, foe_far):
+    """Both bodies inside their stretches at once (distances to each stretch's start and end, m)."""
+    return (ego_near < 0) & (ego_far > 0) & (foe_near < 0) & (foe_far > 0)
 
 
 def _time_to(xp, distance, speed, already):
@@ -140,6 +161,11 @@ class BoxCoordinates:
     ego_crossing_out: object
     foe_box_in: object
     foe_box_out: object
+    ego_contact_in: object = float("nan")
+    """Where the ego's body itself (not lengthened) is in the foe's corridor (:attr:`abts.world.sites.CarPath.contact_m`)."""
+    ego_contact_out: object = float("nan")
+    foe_contact_in: object = float("nan")
+    foe_contact_out: object = float("nan")
 
 
 def _relative(r, xp):
@@ -190,6 +216,7 @@ def pedestrian_situation(scenario: Scenario, r, frame: WalkFrame, xp) -> Situati
     visible = xp.logical_not(hidden) & (distance <= street.sensor_range_m)
     half = pedestrian.CROSSING_WIDTH_M / 2
     on_crossing = (front > -half) & (front - v.length_m < half)  # the ego's body over the crossing
+    contact = (ego_near + s, ego_far - s, foe_near + s, foe_far - s) if _at_contact(scenario) else None  # without s
     return Situation(
         rel_x,
         rel_y,
@@ -205,6 +232,8 @@ def pedestrian_situation(scenario: Scenario, r, frame: WalkFrame, xp) -> Situati
         foe_near,
         foe_far,
         visible,
+        touching=_inside(*contact) if contact else False,
+        contact=contact,
     )
 
 
@@ -243,7 +272,7 @@ def lead_situation(scenario: Scenario, r, xp) -> Situation:
     ttc = _time_to(xp, gap - scenario.episode.safety_distance_m, r.ego_speed - r.foe_speed, 0.0)
     no, never = r.sumo_collision & False, rel_x * 0.0 + xp.inf
     return Situation(
-        rel_x, rel_y, rel_vx, rel_vy, distance, gap, ttc, no, no, no, never, rel_x * 0.0, never, True, r.foe_speed
+        rel_x, rel_y, rel_vx, rel_vy, distance, gap, ttc, no, no, no, never, rel_x * 0.0, never, True, r.foe_speed, gap < 0
     )
 
 
@@ -260,7 +289,7 @@ def situation(scenario: Scenario, r, box, xp) -> Situation:
         gap = r.foe_route_m - r.ego_route_m
         ttc = _time_to(xp, gap - scenario.episode.safety_distance_m, r.ego_speed, 0.0)
         never = rel_x * 0.0 + xp.inf  # no safety box in scenario 1
-        return Situation(rel_x, rel_y, rel_vx, rel_vy, distance, gap, ttc, no, no, no, never, never, never)
+        return Situation(rel_x, rel_y, rel_vx, rel_vy, distance, gap, ttc, no, no, no, never, never, never, touching=gap < 0)
 
     ego_near, ego_far = box.ego_box_in - r.ego_route_m, box.ego_box_out - r.ego_route_m
     foe_near, foe_far = box.foe_box_in - r.foe_route_m, box.foe_box_out - r.foe_route_m
@@ -269,6 +298,14 @@ def situation(scenario: Scenario, r, box, xp) -> Situation:
     start = xp.maximum(_time_to(xp, ego_near, r.ego_speed, 0.0), _time_to(xp, foe_near, r.foe_speed, 0.0))
     end = xp.minimum(_time_to(xp, ego_far, r.ego_speed, -xp.inf), _time_to(xp, foe_far, r.foe_speed, -xp.inf))
     ttc = xp.where(start < end, start, xp.inf)
+    contact = None
+    if _at_contact(scenario):
+        contact = (
+            box.ego_contact_in - r.ego_route_m,
+            box.ego_contact_out - r.ego_route_m,
+            box.foe_contact_in - r.foe_route_m,
+            box.foe_contact_out - r.foe_route_m,
+        )
     return Situation(
         rel_x,
         rel_y,
@@ -283,6 +320,8 @@ def situation(scenario: Scenario, r, box, xp) -> Situation:
         ego_far,
         foe_near,
         foe_far,
+        touching=_inside(*contact) if contact else False,
+        contact=contact,
     )
 
 
@@ -293,17 +332,20 @@ def outcomes(scenario: Scenario, sit: Situation, ego_speed, sumo_collision, at_t
     """
     e = scenario.episode
     stopped = ego_speed < e.stopped_speed_mps
-    if scenario.follows_lead:
+    if e.collision_at == "contact":
+        collision = sit.touching | sumo_collision
+    elif scenario.on_gap:
         collision = (sit.gap_m < e.safety_distance_m) | sumo_collision
+    else:
+        collision = (sit.ego_in_box & sit.foe_in_box) | sumo_collision
+    if scenario.follows_lead:
         far = sit.gap_m > e.early_stop_gap_m + e.fall_back_headway_s * sit.foe_speed
         early = far & (stopped | at_time_limit | (ego_speed < sit.foe_speed))
         high = collision & False
     elif scenario.is_static:
-        collision = (sit.gap_m < e.safety_distance_m) | sumo_collision
         early = (sit.gap_m > e.early_stop_gap_m) & (stopped | at_time_limit)
         high = collision & False
     else:
-        collision = (sit.ego_in_box & sit.foe_in_box) | sumo_collision
         grace_steps = round(e.restart_grace_s / e.step_s)
         early = stopped & ((sit.gap_m > e.early_stop_gap_m) | (cleared_steps >= grace_steps))
         if e.intersection_speed_limit_mps is None:  # a scenario without a speed rule on its crossing

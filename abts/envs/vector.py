@@ -118,6 +118,7 @@ class AbtsVectorEnv(VectorEnv):
         observation: str = PAPER,
         friction: tuple[float, float] | None = None,
         sensor: str | None = None,
+        collision_at: str | None = None,
     ):
         if num_envs < 1:
             raise ValueError(f"num_envs must be ≥ 1, got {num_envs}")
@@ -138,6 +139,7 @@ class AbtsVectorEnv(VectorEnv):
             layout=observation,
             friction=friction,
             sensor=sensor,
+            collision_at=collision_at,
         )
         self.scenario = self.core.scenario
         self.fast_case_share = check_fast_share(self.scenario, fast_case_share)

@@ -37,7 +37,8 @@ from abts.envs.protocols import (
 )
 from abts.envs.sumo_wheel import wheel_network
 from abts.evaluate.protocol_runs import ncap2026_points, ncap_points, protocol_networks, run_networks
-from abts.world.scenario import MAX_FRICTION, ZONES
+from abts.world.case import scene_keys_set
+from abts.world.scenario import COLLISION_AT, MAX_FRICTION, ZONES
 from abts.world.sensor import PRESETS as SENSORS
 
 PRETRAINED = "pretrained"
@@ -45,6 +46,9 @@ UNIFIED = "unified"
 """``--policy unified``: the shipped ``policies/unified.pt``, one policy trained on every scenario."""
 #: The sensor the Euro NCAP 2026 tests play with unless --sensor says otherwise.
 NCAP_2026_SENSOR = "production"
+#: Where the Euro NCAP 2026 tests judge a collision unless --collision-at says otherwise: where the bodies touch, as
+#: Euro NCAP measures an impact speed.
+NCAP_2026_COLLISION_AT = "contact"
 GUI_MAX_CASES = 10
 """--gui plays every episode in real time: more cases than this is a batch job, not something to watch."""
 
@@ -140,6 +144,13 @@ def get_options(argv=None) -> argparse.Namespace:
         f"[actuator]: {', '.join(SENSORS)} (default: the scenario file's, ideal in the shipped ones; "
         f"{NCAP_2026_SENSOR} with --protocol {EURO_NCAP_2026})",
     )
+    p.add_argument(
+        "--collision-at",
+        choices=COLLISION_AT,
+        help="where a collision is judged: within the safety distance (the paper's rule) or at contact, where the "
+        f"bodies touch (default: the scenario file's, safety_distance in the shipped ones; {NCAP_2026_COLLISION_AT} "
+        f"with --protocol {EURO_NCAP_2026})",
+    )
     p.add_argument("--sumo-seed", type=int, default=0, help="SUMO's --seed (default 0)")
     p.add_argument("--plots", type=int, default=3, help="trajectory plots for this many representative cases (0–3, default 3)")
     p.add_argument("--out", required=True, help="output folder")
@@ -155,6 +166,7 @@ def get_options(argv=None) -> argparse.Namespace:
         except CalculatorMissing as err:
             raise InputError(str(err)) from None
         options.sensor = options.sensor or NCAP_2026_SENSOR  # the protocol's default: a sensor a real car has
+        options.collision_at = options.collision_at or NCAP_2026_COLLISION_AT  # Euro NCAP's impact: at contact
     if options.net is not None:  # cross, A10KW, DRT: a network the SUMO wheel ships
         options.net = str(wheel_network(options.net) or options.net)
     if options.cases and (options.episodes is not None or options.seed is not None):
@@ -559,6 +571,7 @@ def eval_spec(options, policies, out: Path, shown):
         junctions=tuple(options.junction or ()),
         zone=options.zone,
         sensor=getattr(options, "sensor", None),
+        collision_at=getattr(options, "collision_at", None),
     )
 
 
@@ -585,7 +598,8 @@ def write_tables(out: Path, argv, options, scenario, network, spec, source: str,
     from abts.evaluate.metrics import ERROR
 
     labels = [label for label, _ in policies]
-    atomic.write_lines(out / "episodes.csv", csv_lines(metrics.episode_columns(scenario, sites=not network.generated), rows))
+    header = metrics.episode_columns(scenario, sites=not network.generated, scene=scene_keys_set(cases))
+    atomic.write_lines(out / "episodes.csv", csv_lines(header, rows))
     summary = metrics.summarise(rows, labels, scenario.on_gap)
     # whether a case is avoidable or drivable is the case's, not the policy's: read off the first policy's rows
     avoidable, drivable = (sum(bool(r[key]) for r in rows if r["policy"] == labels[0]) for key in ("avoidable", "drivable"))
@@ -597,6 +611,7 @@ def write_tables(out: Path, argv, options, scenario, network, spec, source: str,
         "scenario_file": str(scenario.path) if scenario.path else None,
         "zone": options.zone or scenario.episode.zone if scenario.kind == "intersection" else None,
         "sensor": options.sensor or scenario.sensor.name,
+        "collision_at": options.collision_at or scenario.episode.collision_at,
         "cases_source": source,
         "cases": len(cases),
         "avoidable_cases": avoidable,

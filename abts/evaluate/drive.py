@@ -112,7 +112,8 @@ def _box_choice(kind: str, key: str, scen: Scenario, ego, pose, ego_in, ego_out,
     s = scen.episode.safety_distance_m
     box = rules.BoxCoordinates(ego_in - s, ego_out + s, ego_in, ego_out, foe_in - s, foe_out + s)
     r = _readings(ego, pose, 0.0)
-    sit = rules.situation(SimpleNamespace(kind="intersection", follows_lead=False, is_static=False), r, box, scalar)
+    crossing = SimpleNamespace(kind="intersection", follows_lead=False, is_static=False, episode=scen.episode)
+    sit = rules.situation(crossing, r, box, scalar)
     if sit.ego_to_clear_m <= 0.0 or sit.foe_to_clear_m <= 0.0:
         return None  # one of them is past the other's stretch
     return Choice(kind, key, sit, r, float(sit.gap_m))

@@ -120,15 +120,15 @@ def _lead_metrics(trace: Trace, outcome: str) -> dict:
     return {"impact_relative_speed_mps": relative}
 
 
-def episode_columns(scenario: Scenario, sites: bool = False) -> list[str]:
-    """episodes.csv's header: the case's columns (its case keys; ``sites``: the site's first), then the results.
+def episode_columns(scenario: Scenario, sites: bool = False, scene: tuple[str, ...] = ()) -> list[str]:
+    """episodes.csv's header: the case's columns (its case keys; ``sites``: the site's first; ``scene``: the
+    :data:`abts.world.case.SCENE_KEYS` the run's cases set), then the results.
 
-    With the site columns every row holds its whole case, so a cases CSV of those columns replays it, but for the
-    optional ``night``, ``target`` and ``target_offset_m``, which are no columns (the Euro NCAP 2026 case names
-    carry them).
+    With the site columns every row holds its whole case, so a cases CSV of those columns replays it.  The scene
+    keys are columns only in a run that sets them, so every other run's header stays as it was.
     """
     named = list(site_columns(scenario.kind)) if sites else []
-    physical = [*columns_for(scenario), "friction", *optional_columns(scenario)]  # the intersection's foe_accel: empty if none
+    physical = [*columns_for(scenario), "friction", *optional_columns(scenario), *scene]  # foe_accel: empty if none
     lead = LEAD_METRIC_COLUMNS if scenario.follows_lead else ()
     return [*named, *physical, "case", "policy", "outcome", "avoidable", "drivable", *METRIC_COLUMNS, *lead]
 

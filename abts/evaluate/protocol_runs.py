@@ -140,8 +140,10 @@ def ncap2026_points(out: Path, protocols, rows, labels, options) -> dict | None:
     return {
         "calculator": f"euroncap-rating-2026 {workbook2026.version()}",
         "sensor": options.sensor,
+        "collision_at": options.collision_at,
         "protocols": names,
         "not_played": workbook2026.NOT_PLAYED,
+        "partly_played": workbook2026.PARTLY_PLAYED,
         "verification_seed": options.sumo_seed,
         "policies": policies,
     }

@@ -75,6 +75,8 @@ class EvalSpec:
     """The intersection's collision judged on ``box`` or ``conflict`` (None: the scenario file's)."""
     sensor: str | None = None
     """The sensor and brake preset every case plays with (:mod:`abts.world.sensor`; None: the scenario file's)."""
+    collision_at: str | None = None
+    """Where a collision is judged, ``safety_distance`` or ``contact`` (None: the scenario file's)."""
 
 
 def make_policy(source: str, scenario):
@@ -171,6 +173,7 @@ class Worker:
             junctions=list(spec.junctions) or None,
             zone=spec.zone,
             sensor=spec.sensor,
+            collision_at=spec.collision_at,
             observation=RICHEST,  # each learned policy takes its own layout's features of it
         )
 

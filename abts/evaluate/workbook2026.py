@@ -16,8 +16,10 @@ predictions, and lets the calculator (``euroncap_rating_2026 crash_avoidance``) 
 
 The measured value of a test point is its impact speed in km/h (0 without a collision): the relative speed where
 the target moves along the ego's path (CCRm, CCRb), else the ego's own (a stopped car, a crossing car or
-pedestrian), as :mod:`abts.evaluate.ncap` reads episodes.  abts judges a collision where its rules do (the safety
-distance behind a car, both in the conflict zone), earlier than contact, so the colours are a strict reading.
+pedestrian), as :mod:`abts.evaluate.ncap` reads episodes.  ``abts-eval --protocol euro-ncap-2026`` judges a
+collision where the bodies touch (``--collision-at contact``, its default), as Euro NCAP measures an impact speed:
+an ego that stops 1 m short of the target has avoided it, though it broke abts's 5 m safety distance, which the
+controllers still keep.  ``--collision-at safety_distance`` gives the stricter reading of abts's own rules.
 
 Files: ``<out>/euro-ncap-2026/<policy>.xlsx`` (the workbook the calculator scored; ``compute-score -i`` scores it
 again) and ``<policy>.report.xlsx`` (the calculator's report).
@@ -33,7 +35,7 @@ from pathlib import Path
 
 from abts import atomic
 from abts.envs.ncap2026 import Cell, calculator, grid_cells
-from abts.envs.protocols import PROTOCOLS_2026
+from abts.envs.protocols import PROTOCOLS_2026, plays
 from abts.evaluate import ncap
 
 #: The calculator's colour words as the template writes them.
@@ -46,11 +48,14 @@ PARTS = {"Car & PTW": "car_ptw", "Pedestrian & cyclist": "ped_cyc"}
 NOT_PLAYED = {
     "CCFhos": "head-on, the target swerving into the ego's lane: abts's roads carry no car against a lane's direction",
     "CCFhol": "head-on in the ego's lane: abts's roads carry no car against a lane's direction",
-    "CPTA": "the ego turning across a crossing: abts's pedestrian street has no junction to turn at",
-    "CBTA": "the ego turning across a cyclist's path: abts's pedestrian street has no junction to turn at",
-    "CBNA": "a cyclist crossing from the near side: abts's crossing road user is a walking SUMO person",
-    "CBFA": "a cyclist crossing from the far side: abts's crossing road user is a walking SUMO person",
-    "CBNAO": "a cyclist crossing from behind an obstruction: abts's crossing road user is a walking SUMO person",
+    "CPTA": "the ego turning across a pedestrian crossing: abts's crossroads have no footpaths or crossings",
+    "CBNAO": "a cyclist crossing from behind an obstruction: abts's crossroads have no parked cars to hide one",
+}
+#: The scenarios abts plays in part, and why the rest is not played (those test points are predicted red).
+PARTLY_PLAYED = {
+    "CBTA": "played: the far-side (left) turn across an oncoming cyclist; not played: the far-side turn across a "
+    "cyclist riding the ego's way and both near-side turns (they need a cycle lane beside or against the ego's lane, "
+    "which abts's one-lane crossroads lack)",
 }
 _RUN = (
     "import random, sys; random.seed(int(sys.argv[1])); "
@@ -76,8 +81,15 @@ def played_tests(protocols) -> set[str]:
 
 def played_cells(protocols) -> list[Cell]:
     """The test points the parts play, in the template's order."""
-    blocks = {block for name in protocols if name in PROTOCOLS_2026 for block in PROTOCOLS_2026[name].blocks}
-    return [cell for cell in grid_cells() if cell.block in blocks]
+    parts = [PROTOCOLS_2026[name] for name in protocols if name in PROTOCOLS_2026]
+    return [cell for cell in grid_cells() if any(cell.block in part.blocks and plays(part, cell) for part in parts)]
+
+
+def unplayed_cells(protocols) -> list[Cell]:
+    """The test points of the played scenarios that no part plays (:data:`PARTLY_PLAYED`): predicted red, measured
+    as an impact at the test speed, so that they earn nothing."""
+    tests, played = played_tests(protocols), {cell.name for cell in played_cells(protocols)}
+    return [cell for cell in grid_cells() if cell.test in tests and cell.name not in played]
 
 
 def impact_kmh(row: dict, cell: Cell) -> float:
@@ -218,8 +230,10 @@ def score_policy(rows: dict[str, dict], protocols, workbook_path: Path, seed: in
     missing = [cell.name for cell in cells if cell.name not in rows]
     if missing:
         raise CalculatorError(f"no episode for test point {missing[0]} ({len(missing)} missing)")
+    unplayed = unplayed_cells(protocols)
     values = {cell.name: impact_kmh(rows[cell.name], cell) for cell in cells}
-    colours = {cell.name: colour(cell, values[cell.name]) for cell in cells}
+    values.update({cell.name: cell.vut_kmh for cell in unplayed})
+    colours = {cell.name: colour(cell, values[cell.name]) for cell in (*cells, *unplayed)}
     tests = played_tests(protocols)
     with tempfile.TemporaryDirectory(prefix="abts-ncap2026-") as tmp:
         work = Path(tmp)
@@ -230,7 +244,7 @@ def score_policy(rows: dict[str, dict], protocols, workbook_path: Path, seed: in
         (work / "pre").mkdir()
         _calculator("preprocess", ["-i", "predicted.xlsx", "-o", "pre"], work, seed)
         book = openpyxl.load_workbook(next((work / "pre").glob("*.xlsx")))
-        _fill_verification(book, {(cell.block, cell.row, cell.col): values[cell.name] for cell in cells})
+        _fill_verification(book, {(cell.block, cell.row, cell.col): values[cell.name] for cell in (*cells, *unplayed)})
         book.save(work / "verified.xlsx")
         (work / "score").mkdir()
         _calculator("compute-score", ["-i", "verified.xlsx", "-o", "score"], work)
@@ -253,6 +267,7 @@ def score_policy(rows: dict[str, dict], protocols, workbook_path: Path, seed: in
             "layers": layers,
             "played": bool(played),
             "test_points": len(played),
+            "unplayed_test_points": sum(cell.test == test for cell in unplayed),
             "colours": counts if played else None,
         }
     entry["workbook"] = str(workbook_path)
@@ -270,6 +285,8 @@ def score_table(points: dict, labels: list[str]) -> str:
     ]
     for test, info in first["tests"].items():
         played = f"{info['test_points']}" if info["played"] else "not played"
+        if info.get("unplayed_test_points"):
+            played += f" of {info['test_points'] + info['unplayed_test_points']}"
         cells = [f"{entries[label]['tests'][test]['points']:.3f}" for label in labels]
         lines.append(f"| {test} ({played}, of {info['max_points']:g}) | " + " | ".join(cells) + " |")
     for part, name in (("car_ptw", "Car & PTW"), ("ped_cyc", "Pedestrian & cyclist")):
@@ -284,7 +301,8 @@ def score_table(points: dict, labels: list[str]) -> str:
 def compare_section(points: dict, labels: list[str]) -> str:
     """compare.md's Euro NCAP 2026 section: the table, the sensor, where the workbooks are."""
     return (
-        f"## Euro NCAP 2026 Frontal Collisions ({points['calculator']}, sensor {points['sensor']})\n\n"
+        f"## Euro NCAP 2026 Frontal Collisions ({points['calculator']}, sensor {points['sensor']}, "
+        f"collisions at {points.get('collision_at') or 'safety_distance'})\n\n"
         + score_table(points, labels)
         + "\nWorkbooks: `euro-ncap-2026/<policy>.xlsx`, each scored by the calculator; its report beside it.\n"
     )

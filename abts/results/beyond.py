@@ -150,7 +150,8 @@ def ncap2026_lines(options) -> list[str]:
     lines = [
         "Every 2026 Frontal Collisions test point abts can play, on abts's networks, scored by Euro NCAP's own "
         "calculator from a workbook filled with the simulated runs (docs/design.md; the tests abts cannot play score 0 "
-        "and are listed in docs/experiments.md). No robustness layer is claimed.",
+        "and are listed in docs/experiments.md). A collision is judged where the bodies touch (`--collision-at "
+        "contact`, the protocol's default), its impact speed the one there. No robustness layer is claimed.",
         "",
     ]
     for sensor, points in found:

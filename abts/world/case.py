@@ -34,8 +34,11 @@ from abts.world.scenario import MAX_FRICTION, Scenario
 from abts.world.sites import SITE_COLUMNS, SiteError, site_columns
 
 STATIC_COLUMNS = ("ego_speed", "obstacle_distance")
+#: What a case may set about its scene besides its physics (Euro NCAP 2026's night blocks, targets that are no car,
+#: impact locations): episodes.csv has their columns when a run's cases set them, and a cases CSV may.
+SCENE_KEYS = ("night", "target", "target_offset_m")
 #: Keys a case may carry besides its site and physical columns.
-OPTIONAL_KEYS = ("case", "net", "friction", "night", "target", "target_offset_m")
+OPTIONAL_KEYS = ("case", "net", "friction", *SCENE_KEYS)
 INTERSECTION_COLUMNS = ("ego_speed", "foe_speed", "ego_distance", "foe_distance")
 LEAD_COLUMNS = ("ego_speed", "lead_speed", "lead_gap", "lead_decel", "lead_brake_at_s")
 #: 1 g: a car ahead braking harder is a typo, not a car.
@@ -113,6 +116,11 @@ class Case:
     def site_values(self) -> dict:
         """The site this case names (empty on abts's own networks, where each copy has its one site)."""
         return {k: getattr(self, k) for k in SITE_COLUMNS if getattr(self, k) is not None}
+
+
+def scene_keys_set(cases) -> tuple[str, ...]:
+    """The :data:`SCENE_KEYS` that some of ``cases`` set, in their order."""
+    return tuple(key for key in SCENE_KEYS if any(getattr(case, key) is not None for case in cases))
 
 
 def optional_columns(scenario: Scenario) -> tuple[str, ...]:

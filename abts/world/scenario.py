@@ -28,6 +28,9 @@ BOX_KINDS = ("intersection", "pedestrian")
 GAP_KINDS = (*STATIC_KINDS, "lead_vehicle")
 #: What the intersection's collision is judged on (``[episode] zone``): the paper's box, or the paths' conflict zone.
 ZONES = ("box", "conflict")
+#: Where a collision is judged (``[episode] collision_at``): within the safety distance (the paper's rule, every
+#: scenario file's), or at contact, where the bodies touch (what Euro NCAP measures an impact speed at).
+COLLISION_AT = ("safety_distance", "contact")
 
 
 #: A road friction coefficient above this is a typo, not a road (racing slicks on a dry track reach about 1.5).
@@ -142,6 +145,12 @@ class Episode:
     fall_back_headway_s: float | None = None
     """Lead vehicle: falling back (slower than the car ahead while it moves) with a gap above ``early_stop_gap_m`` +
     this time headway × the car ahead's speed is an early stop; with the car ahead stopped, scenario 1's rule."""
+    collision_at: str = "safety_distance"
+    """Where a collision is judged.  ``safety_distance``, the paper's: the ego closer than the safety distance to
+    the obstacle or the car ahead, or both road users in the (safety-widened) box or conflict zone at once.
+    ``contact``: the bodies touch (the gap below 0; both bodies, not lengthened, in each other's corridor; the
+    person's body in the band the car's body sweeps), so an ego that stops 1 m short has avoided the collision.
+    The controllers keep their safety distance either way: it is only the judge that moves."""
 
 
 @dataclass(frozen=True)
@@ -358,6 +367,15 @@ def with_zone(scenario: Scenario, zone: str | None) -> Scenario:
     return changed
 
 
+def with_collision_at(scenario: Scenario, collision_at: str | None) -> Scenario:
+    """The scenario with its collisions judged ``collision_at`` (:data:`COLLISION_AT`; None: unchanged)."""
+    if collision_at is None or collision_at == scenario.episode.collision_at:
+        return scenario
+    changed = dataclasses.replace(scenario, episode=dataclasses.replace(scenario.episode, collision_at=collision_at))
+    _validate(changed, "collision_at")
+    return changed
+
+
 def scenario_from_dict(data: dict, source: Path | str = "<scenario>") -> Scenario:
     where = str(source)
     known = {"name", "kind", "street", *_SECTIONS, *_OPTIONAL_SECTIONS}
@@ -563,6 +581,8 @@ def _check_kind_keys(s: Scenario, fail) -> None:
         fail("episode", "intersection_speed_limit_mps", f"does not apply to kind '{s.kind}'")
     if s.episode.zone not in ZONES:
         fail("episode", "zone", f"must be one of {list(ZONES)}, got {s.episode.zone!r}")
+    if s.episode.collision_at not in COLLISION_AT:
+        fail("episode", "collision_at", f"must be one of {list(COLLISION_AT)}, got {s.episode.collision_at!r}")
     if s.follows_lead and s.episode.fall_back_headway_s is None:
         fail("episode", "fall_back_headway_s", f"required for kind '{s.kind}'")
     if not s.follows_lead and s.episode.fall_back_headway_s is not None:

@@ -80,6 +80,10 @@ class CarPath:
     """The conflict zone's stretch (intersection kind): front coordinates from which the body, lengthened by the
     safety distance at both ends, overlaps the other car's corridor, and after which it has left it
     (:mod:`abts.world.conflict`); (nan, nan) where the two paths never come that close."""
+    contact_m: tuple[float, float] = (math.nan, math.nan)
+    """The same for the body itself, not lengthened: while both cars are in their contact stretches, they touch
+    (the judge of ``[episode] collision_at = "contact"``, derived only for a scenario judged so); (nan, nan) where the
+    paths never meet, or for a scenario judged within the safety distance."""
 
     @property
     def run_up_m(self) -> float:
@@ -361,6 +365,8 @@ class Needs:
     foe_to_stop_m: tuple[float, float] | None = None
     foe_size_m: tuple[float, float] | None = None
     """The crossing road user's (length, width) when it is no car of the ego's size (:mod:`abts.world.targets`)."""
+    contact: bool = False
+    """The scenario judges collisions at contact: derive each path's contact stretch too (:attr:`CarPath.contact_m`)."""
 
     @property
     def foe_size(self) -> tuple[float, float]:
@@ -394,6 +400,7 @@ def needs_of(scenario, target: str | None = None) -> Needs:
         ego_range,
         foe_range,
         foe_size,
+        e.collision_at == "contact",
     )
 
 
@@ -568,8 +575,11 @@ def _site(net, node, connections, pair, needs: Needs, memo: dict) -> Site | None
         return None  # a path that never touches the junction's outline: no safety box to judge
     ego_conflict, foe_conflict = _conflict(ego_line, ego, foe_line, foe)
     ego_zone, foe_zone = conflict_stretches(ego_line, ego, foe_line, foe, ego_size, needs.foe_size, needs.safety_distance_m)
-    ego = CarPath(**{**asdict(ego), "conflict_m": ego_conflict, "zone_m": ego_zone})
-    foe = CarPath(**{**asdict(foe), "conflict_m": foe_conflict, "zone_m": foe_zone})
+    ego_contact = foe_contact = (math.nan, math.nan)
+    if needs.contact:  # only a scenario judged at contact reads them (they cost about half the zone's search again)
+        ego_contact, foe_contact = conflict_stretches(ego_line, ego, foe_line, foe, ego_size, needs.foe_size, 0.0)
+    ego = CarPath(**{**asdict(ego), "conflict_m": ego_conflict, "zone_m": ego_zone, "contact_m": ego_contact})
+    foe = CarPath(**{**asdict(foe), "conflict_m": foe_conflict, "zone_m": foe_zone, "contact_m": foe_contact})
     footprint |= set(foe.edges) | foe_nodes | ({tls} if tls else set())
     return Site(
         **values,
