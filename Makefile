@@ -6,6 +6,8 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 NET ?= sumo_nets/intersection.net.xml
 ARGS ?=
+# pytest-xdist workers for `make test`: one per CPU by default (`make test WORKERS=0` runs in one process).
+WORKERS ?= auto
 
 .PHONY: install train train-full test test-fast lint format bench nets check-nets results clean
 
@@ -28,10 +30,10 @@ train-full: $(STAMP)
 	$(BIN)/abts-train --net $(NET) $(ARGS)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q $(ARGS)
+	$(BIN)/python -m pytest -q -n $(WORKERS) --dist worksteal $(ARGS)
 
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow" $(ARGS)
+	$(BIN)/python -m pytest -q -n $(WORKERS) --dist worksteal -m "not slow" $(ARGS)
 
 # ruff (pyproject.toml [tool.ruff]): lint and the formatter's check; `make format` rewrites in place.
 lint: $(STAMP)

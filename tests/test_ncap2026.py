@@ -91,7 +91,9 @@ def test_the_calculator_scores_abts_eval_workbooks(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["ncap2026"]["sensor"] == "ideal" and len(summary["runs"]) == 2  # two networks, one calculator
     assert summary["ncap2026"]["collision_at"] == "contact"
-    assert {json.loads((out / run["summary"]).read_text())["sensor"] for run in summary["runs"].values()} == {"ideal"}
+    for run in summary["runs"].values():  # each network's run says how it saw and judged, as its own summary does
+        part = json.loads((out / run["summary"]).read_text())
+        assert (run["sensor"], run["collision_at"]) == (part["sensor"], part["collision_at"]) == ("ideal", "contact")
     points = summary["ncap2026"]["policies"]
     assert "ncap" not in summary  # 2026 tests are scored by the calculator only
     aeb, hold = points["ttc-aeb"], points["hold-speed"]

@@ -54,8 +54,8 @@ def run_networks(argv, options, run, out: Path) -> int:
         parts[stem] = (net, names, json.loads((out / stem / "summary.json").read_text(encoding="utf-8")))
     report = {
         "runs": {
-            stem: {"net": net, "protocols": names, "summary": f"{stem}/summary.json"}
-            for stem, (net, names, _) in parts.items()
+            stem: {"net": net, "protocols": names, "summary": f"{stem}/summary.json", **_judged(summary)}
+            for stem, (net, names, summary) in parts.items()
         },
         "command": ["abts-eval", *argv],
     }
@@ -79,6 +79,11 @@ def run_networks(argv, options, run, out: Path) -> int:
     atomic.write_text(out / "compare.md", compare)
     print("\n" + compare, end="")
     return 0
+
+
+def _judged(summary: dict) -> dict:
+    """How a network's run saw and judged (its summary's ``sensor`` and ``collision_at``)."""
+    return {key: summary.get(key) for key in ("sensor", "collision_at")}
 
 
 def _merged_points(parts: dict, labels: list[str]) -> dict:

@@ -15,6 +15,7 @@ import functools
 import gzip
 import hashlib
 import math
+import os
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -358,7 +359,7 @@ def vtype_file(scenario: Scenario) -> Path:
     target = cache_dir() / "vtypes" / f"{hashlib.sha256(text).hexdigest()[:16]}.rou.xml"
     if not target.is_file():
         target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = target.with_suffix(f".tmp{id(text)}")
+        tmp = target.with_suffix(f".tmp{os.getpid()}")  # test workers and Ray share the cache
         tmp.write_bytes(text)
         tmp.replace(target)
     return target
