@@ -35,6 +35,13 @@ def test_a_stop_2_m_short_of_a_stopped_car_breaks_the_safety_distance_but_touche
     assert contact["outcome"] != "collision" and 0 < contact["gap_m"] < 5 and contact["ego_speed"] == 0
 
 
+def test_a_stop_2_m_short_of_a_stopped_car_ahead_breaks_the_safety_distance_but_touches_nothing():
+    case = {"ego_speed": 10.0, "lead_speed": 0.0, "lead_gap": 8.0, "lead_decel": 0.0, "lead_brake_at_s": 0.0}
+    strict, contact = (_full_brake("abts/LeadVehicle-v0", case, judge) for judge in JUDGES)
+    assert strict["outcome"] == "collision" and strict["gap_m"] > 0
+    assert contact["outcome"] != "collision" and 0 < contact["gap_m"] < 5 and contact["ego_speed"] == 0
+
+
 def test_a_stop_inside_the_conflict_zone_short_of_the_crossing_car_touches_nothing():
     _, network = load_world(net_path("intersection"), collision_at="contact")
     (site,) = network.sites
@@ -135,3 +142,29 @@ def test_abts_eval_judges_where_it_is_told_and_says_so(tmp_path):
         (row,) = csv.DictReader((out / "episodes.csv").open(newline=""))
         outcomes[judge] = row["outcome"]
     assert outcomes == {None: "collision", "contact": "safe"}  # stopped 2.3 m short of the car, not 15 m short
+
+
+def test_a_site_whose_bodies_never_touch_gives_the_contact_tier_nothing_to_avoid():
+    """Where only the lengthened bodies meet (the contact stretch NaN), the last tier sees no threat instead of
+    refusing the NaN, and a site with no contact stretch is not usable for a scenario judged at contact."""
+    import dataclasses
+    import math
+
+    from abts.control.shield import Shield
+    from abts.envs.rules import CONTACT_KEYS
+    from abts.world.sites import needs_of, usable
+
+    env = gym.make("abts/Intersection-v0", collision_at="contact")
+    case = {"ego_speed": 8.0, "foe_speed": 10.0, "ego_distance": 6.4, "foe_distance": 9.3}
+    _, info = env.reset(seed=0, options={"case": case})
+    env.close()
+    scenario, network = load_world(net_path("intersection"), collision_at="contact")
+    (site,) = network.sites
+    tier = Shield(scenario, contact=True)
+    assert tier.threat(info) is not None  # the case above: the bodies would touch
+    never = {**info, **{key: math.nan for key in CONTACT_KEYS}}
+    assert tier.threat(never) is None
+    needs = needs_of(scenario)
+    assert needs.contact and usable(site, needs) == ""
+    apart = dataclasses.replace(site, ego=dataclasses.replace(site.ego, contact_m=(math.nan, math.nan)))
+    assert "no contact stretch" in usable(apart, needs)

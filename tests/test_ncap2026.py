@@ -23,7 +23,7 @@ from abts.envs.protocols import (
     protocol_problem,
 )
 from abts.evaluate import workbook2026
-from abts.evaluate.cli import get_options, main
+from abts.evaluate.cli import InputError, get_options, main
 from abts.world.case import CaseError, check_fits
 
 
@@ -68,6 +68,11 @@ def test_euro_ncap_2026_expands_into_its_parts_and_plays_with_a_production_senso
     assert get_options(["--protocol", EURO_NCAP_2026, "--sensor", "ideal", "--out", "unused"]).sensor == "ideal"
     v431 = get_options(["--protocol", "euro-ncap-ccrs", "--out", "unused"])
     assert v431.sensor is None and v431.collision_at is None  # v4.3.1: the scenario file's
+    mixed = ["--protocol", EURO_NCAP_2026, "--protocol", "euro-ncap-ccrs", "--out", "unused"]
+    with pytest.raises(InputError, match="euro-ncap-ccrs with the scenario file's: run them apart"):
+        get_options(mixed)  # neither set's defaults may silently judge the other
+    both = get_options([*mixed, "--sensor", "ideal", "--collision-at", "contact"])
+    assert (both.sensor, both.collision_at) == ("ideal", "contact")
 
 
 def test_colours_are_the_calculators_bands():

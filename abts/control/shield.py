@@ -241,6 +241,12 @@ def filter_state(scenario: Scenario, info: dict, i: int | None = None, contact: 
     return FilterState(*ego, ego_near - travel, ego_far - travel, *foe, visible, pending, age)
 
 
+def _never_touch(info: dict, i: int | None) -> bool:
+    """Whether the site has no contact stretch (NaN): the lengthened bodies meet there, the bodies themselves never."""
+    value = info.get(CONTACT_KEYS[0])
+    return value is not None and math.isnan(float(value if i is None else np.asarray(value)[i]))
+
+
 def _box_keys(contact: bool) -> tuple[str, ...]:
     """The box's four distances in ``info``: the safety box's, or (``contact``) the bodies' own."""
     return CONTACT_KEYS if contact else ("gap_m", *BOX_KEYS[:3])
@@ -442,7 +448,10 @@ class Shield:
 
     def threat(self, info: dict, i: int | None = None) -> FilterState | None:
         """The state in ``info`` (:func:`filter_state`); None when nothing is to be avoided: no mover seen, the ego
-        past the box, or no future of any mover in it."""
+        past the box, or no future of any mover in it (at contact: also where the bodies themselves never meet, the
+        contact stretch NaN)."""
+        if self.contact and not self.scenario.is_static and _never_touch(info, i):
+            return None
         state = filter_state(self.scenario, info, i, self.contact)
         if state.ego_far_m <= 0.0:
             return None
@@ -607,8 +616,9 @@ class Shield:
         """(the action to apply, whether it overrode ``action``) for the state in ``info``.
 
         The strongest certificate left decides: this filter's (the bounded foe); where it has no escape at all, each
-        of :attr:`fallbacks` in turn (the foe keeping its speed, with the ramp, then without; judged at contact, then
-        the same three against the bodies themselves), so a case the set makes hopeless is still guarded as the
+        of :attr:`fallbacks` in turn (the foe keeping its speed, with the ramp, then without: one when the brake lags;
+        where the scenario judges at contact, then the same against the bodies themselves; :meth:`constant_speed`
+        has none), so a case the set makes hopeless is still guarded as the
         constant-speed filter guards it.  Once an escape for the set exists it
         stays (the guarantee), and this filter alone decides from then on."""
         action = float(min(1.0, max(-1.0, action)))

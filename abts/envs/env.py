@@ -402,11 +402,12 @@ def step_info(core: ScenarioCore, result: StepResult) -> dict:
     if core.model.dead_steps:  # the commands in flight: the filter's forward model starts from them
         info["actuator_pending"] = core.model.pending.copy() if core.vectorised else tuple(core.model.pending[0].tolist())
     if core.sensing:
-        info["world"] = {key: value for key, value in core.world.items() if key in WORLD_KEYS}
+        info["world"] = {k: v for k, v in core.world.items() if k in WORLD_KEYS or k in rules.CONTACT_KEYS}
     return info
 
 
-#: ``info``'s keys that are the truth of what the sensor perceives (``info["world"]``, :mod:`abts.world.sensor`).
+#: ``info``'s keys that are the truth of what the sensor perceives (``info["world"]``, :mod:`abts.world.sensor`;
+#: judged at contact, :data:`abts.envs.rules.CONTACT_KEYS` too).
 WORLD_KEYS = ("gap_m", "distance_m", "ttc_s", "ego_to_clear_m", "foe_to_box_m", "foe_to_clear_m", "foe_speed")
 
 

@@ -296,6 +296,8 @@ def _impact_shifts(scenario, protocol: Protocol, impact: float | None) -> tuple[
         return width / 2, -CCCSCP_IMPACT_SHARE * length
     if impact is None:
         return 0.0, 0.0
+    if protocol.crossing_from not in ("right", "left"):
+        raise ValueError(f"{protocol.test}: a crossing test with impact locations needs crossing_from 'right' or 'left'")
     right_of_centre_m = (impact - 0.5) * scenario.vehicle.width_m
     past_centre_line_m = -right_of_centre_m if protocol.crossing_from == "right" else right_of_centre_m
     return width / 2, -(past_centre_line_m + length / 2)

@@ -161,6 +161,13 @@ def get_options(argv=None) -> argparse.Namespace:
     if any(name in PROTOCOLS_2026 for name in options.protocol or ()):
         from abts.envs.ncap2026 import CalculatorMissing, calculator
 
+        older = [name for name in options.protocol if name not in PROTOCOLS_2026]
+        if older and not (options.sensor and options.collision_at):
+            raise InputError(
+                f"--protocol {EURO_NCAP_2026} plays with its own defaults (--sensor {NCAP_2026_SENSOR}, --collision-at "
+                f"{NCAP_2026_COLLISION_AT}), {older[0]} with the scenario file's: run them apart, or give both flags"
+            )
+
         try:
             calculator()
         except CalculatorMissing as err:

@@ -17,6 +17,7 @@ import hashlib
 import math
 import os
 import re
+import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -357,11 +358,12 @@ def vtype_file(scenario: Scenario) -> Path:
     write_vtypes(root, scenario, FOREIGN_SPEED_FACTOR)
     text = etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
     target = cache_dir() / "vtypes" / f"{hashlib.sha256(text).hexdigest()[:16]}.rou.xml"
-    if not target.is_file():
+    if not target.is_file():  # test workers and Ray share the cache: a temporary file of one's own, then renamed
         target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = target.with_suffix(f".tmp{os.getpid()}")  # test workers and Ray share the cache
-        tmp.write_bytes(text)
-        tmp.replace(target)
+        handle, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.")
+        with os.fdopen(handle, "wb") as file:
+            file.write(text)
+        os.replace(tmp, target)
     return target
 
 

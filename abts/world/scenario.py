@@ -150,7 +150,8 @@ class Episode:
     the obstacle or the car ahead, or both road users in the (safety-widened) box or conflict zone at once.
     ``contact``: the bodies touch (the gap below 0; both bodies, not lengthened, in each other's corridor; the
     person's body in the band the car's body sweeps), so an ego that stops 1 m short has avoided the collision.
-    The controllers keep their safety distance either way: it is only the judge that moves."""
+    The controllers keep their safety distance either way; the filter does but for its last tier at contact
+    (:class:`abts.control.shield.Shield`), where no escape keeps it."""
 
 
 @dataclass(frozen=True)

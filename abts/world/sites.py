@@ -674,6 +674,8 @@ def usable(site: Site, needs: Needs) -> str:
             return f"{name} run-up {path.run_up_m:.1f} m < {needs.run_up_m:.1f} m"
         if site.foe is not None and math.isnan(path.zone_m[0]):
             return "the two paths never come within a car's width of each other: no conflict zone"
+        if site.foe is not None and needs.contact and math.isnan(path.contact_m[0]):
+            return "the two bodies never touch, only their lengthened ones: no contact stretch to judge a collision at"
         need = 0.0 if math.isnan(path.box_m[1]) else path.box_m[1] - path.stop_m + EXIT_BEYOND_BOX_M
         if path.exit_m + 1e-9 < need:
             return f"{name} exit {path.exit_m:.1f} m < {need:.1f} m"
