@@ -46,8 +46,8 @@ RELATIVE = ("CCRm", "CCRb")
 PARTS = {"Car & PTW": "car_ptw", "Pedestrian & cyclist": "ped_cyc"}
 #: The calculator's Frontal Collisions scenarios abts does not play, and why (scored 0: prediction method N/A).
 NOT_PLAYED = {
-    "CCFhos": "head-on, the target swerving into the ego's lane: abts's roads carry no car against a lane's direction",
-    "CCFhol": "head-on in the ego's lane: abts's roads carry no car against a lane's direction",
+    "CCFhos": "head-on: abts's roads carry no car driving toward the ego in its lane",
+    "CCFhol": "head-on: abts's roads carry no car driving toward the ego in its lane",
     "CPTA": "the ego turning across a pedestrian crossing: abts's crossroads have no footpaths or crossings",
     "CBNAO": "a cyclist crossing from behind an obstruction: abts's crossroads have no parked cars to hide one",
 }
