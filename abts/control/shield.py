@@ -187,9 +187,7 @@ def state_keys(scenario: Scenario, contact: bool = False) -> tuple[str, ...]:
     """The ``info`` keys the filter reads in ``scenario`` (``contact``: its tier at contact, :func:`filter_state`)."""
     if scenario.follows_lead:  # scenario 1's, and the car ahead's speed
         return EGO_KEYS + ("foe_speed",)
-    keys = EGO_KEYS if scenario.is_static else EGO_KEYS + BOX_KEYS
-    if contact and not scenario.is_static:
-        keys = EGO_KEYS[:-1] + _box_keys(True) + ("foe_speed",)
+    keys = EGO_KEYS if scenario.is_static else (*EGO_KEYS[:-1], *_box_keys(contact), "foe_speed")
     return keys + ("visible",) if scenario.kind == "pedestrian" or not scenario.sensor.is_ideal else keys
 
 
